@@ -144,6 +144,20 @@ Rigid3d LookAt(const Eigen::Vector3d& center, const Eigen::Vector3d& look_at, co
   return Rigid3d(R, -R * center);
 }
 
+std::vector<CalibratedCamera> NominalCameras(const RigConfig& rig, bool require_all) {
+  std::vector<CalibratedCamera> cameras;
+  for (const auto& c : rig.cameras) {
+    if (!c.intrinsics || !c.cam_from_rig) {
+      if (require_all)
+        throw InputError(Concat(rig.source.string(), ": camera '", c.id, "' has no ",
+                                c.intrinsics ? "pose (center_mm, look_at_mm)" : "intrinsics"));
+      continue;
+    }
+    cameras.push_back({c.id, c.settings.width, c.settings.height, *c.intrinsics, *c.cam_from_rig});
+  }
+  return cameras;
+}
+
 const RigCameraConfig* RigConfig::Find(const std::string& camera_id) const {
   for (const auto& c : cameras)
     if (c.id == camera_id) return &c;

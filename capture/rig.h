@@ -31,16 +31,14 @@
 #include <vector>
 
 #include "capture/camera.h"
+#include "core/camera_model.h"
 #include "core/transform.h"
 
 namespace hs::capture {
 
 // Nominal pinhole + OpenCV distortion (k1, k2, p1, p2, k3), in pixels of the
-// configured resolution. Calibration (later) replaces these with measured ones.
-struct PinholeIntrinsics {
-  double fx = 0, fy = 0, cx = 0, cy = 0;
-  std::vector<double> dist;  // 0, 4, 5 or 8 OpenCV coefficients
-};
+// configured resolution. Calibration replaces these with measured ones.
+using PinholeIntrinsics = CameraIntrinsics;
 
 struct RigCameraConfig {
   std::string id;
@@ -68,6 +66,11 @@ struct RigConfig {
 // for malformed YAML, missing or unknown fields, bad values, duplicate ids.
 RigConfig LoadRigConfig(const std::filesystem::path& file);
 RigConfig ParseRigConfig(const std::string& yaml_text, const std::filesystem::path& source_name);
+
+// The nominal camera models of every camera with intrinsics and a pose in the
+// rig file (rig frame = world frame); InputError naming the first camera that
+// lacks either when `require_all`.
+std::vector<CalibratedCamera> NominalCameras(const RigConfig& rig, bool require_all = true);
 
 // cam_from_rig for a camera at `center` looking at `look_at` with `up` roughly up in the image.
 Rigid3d LookAt(const Eigen::Vector3d& center, const Eigen::Vector3d& look_at, const Eigen::Vector3d& up);

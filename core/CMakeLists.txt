@@ -4,6 +4,7 @@ find_package(OpenMP REQUIRED)
 # CGAL stays in three translation units: mesh_io.cpp (readers), mesh_remesh.cpp and surface_distance.cpp (AABB tree).
 hs_add_library(hs_core
   SOURCES
+    camera_model.cpp
     error.cpp
     file_util.cpp
     mesh.cpp
