@@ -11,6 +11,7 @@ packages=(
   libgtest-dev libgmock-dev libbenchmark-dev
   libopencv-dev libopencv-contrib-dev
   libaravis-dev libusb-1.0-0-dev libv4l-dev libcamera-dev
+  libceres-dev libpcl-dev colmap opencv-doc
   python3 python3-numpy python3-sklearn
 )
 
