@@ -8,8 +8,10 @@ hs_add_library(hs_sim
     hand_shape.cpp
     isosurface.cpp
     render_preview.cpp
+    rig_renderer.cpp
+    rig_truth.cpp
     scan_artefacts.cpp
     subject_generator.cpp
     template_builder.cpp
-  PUBLIC_DEPS hs_model hs_core opencv_core
+  PUBLIC_DEPS hs_capture hs_model hs_core opencv_core
   PRIVATE_DEPS opencv_imgproc opencv_imgcodecs)

@@ -3,6 +3,7 @@ find_package(CLI11 REQUIRED)
 hs_add_library(hs_station
   SOURCES
     commands_sim.cpp
+    commands_sim_capture.cpp
     data_paths.cpp
     commands_model_posture.cpp
     commands_model_ssm.cpp

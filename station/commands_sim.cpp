@@ -62,6 +62,9 @@ sim::PreviewOptions ViewOptions(const std::string& view, int width, int height) 
 
 }  // namespace
 
+// station/commands_sim_capture.cpp
+void RegisterSimCaptureCommand(CLI::App& sim);
+
 void RegisterSimCommands(CLI::App& app) {
   CLI::App* sim = app.add_subcommand("sim", "synthetic hands with exact ground truth");
   sim->require_subcommand(1);
@@ -128,6 +131,8 @@ void RegisterSimCommands(CLI::App& app) {
     sim::WriteMosaic(rargs->out, images, std::min<int>(rargs->columns, images.size()));
     std::cout << "rendered " << images.size() << " meshes -> " << rargs->out << "\n";
   });
+
+  RegisterSimCaptureCommand(*sim);
 }
 
 }  // namespace hs::station
