@@ -1,6 +1,7 @@
 #include "sim/rig_renderer.h"
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <limits>
 #include <opencv2/imgproc.hpp>
@@ -58,12 +59,13 @@ double ValueNoise(const Eigen::Vector3d& p, std::uint64_t seed) {
   return lerp(lerp(x00, x10, v), lerp(x01, x11, v), w);
 }
 
-// Standard normal from a counter (deterministic, independent of threads).
+// Unit-variance, zero-mean noise from a counter (deterministic, independent of
+// threads): the sum of four 16-bit uniforms (Irwin-Hall), Gaussian to within
+// its +-3.46 sigma bounds, at a fraction of the cost of Box-Muller.
 double CounterNormal(std::uint64_t key) {
-  const std::uint64_t a = SplitMix(key), b = SplitMix(a ^ 0x5851F42D4C957F2Dull);
-  const double u1 = (static_cast<double>(a >> 11) + 0.5) / 9007199254740992.0;
-  const double u2 = static_cast<double>(b >> 11) / 9007199254740992.0;
-  return std::sqrt(-2.0 * std::log(u1)) * std::cos(2 * kPi * u2);
+  const std::uint64_t h = SplitMix(key);
+  const double sum = static_cast<double>((h & 0xFFFF) + ((h >> 16) & 0xFFFF) + ((h >> 32) & 0xFFFF) + (h >> 48));
+  return (sum / 65536.0 - 2.0) * 1.7320508075688772;
 }
 
 void FaceAndVertexNormals(TriangleMesh& mesh) {
@@ -88,14 +90,24 @@ struct Raster {
   std::vector<int> id;
 };
 
+// Per-vertex screen positions, kept between renders (fresh memory costs page faults).
+struct VertexScratch {
+  std::vector<float> su, sv, iz;
+};
+
 void RasteriseMesh(const std::vector<Eigen::Vector3d>& V, const Faces& F, const std::vector<Eigen::Vector3d>& face_normals,
-                   const Rigid3d& cam_from_rest, bool with_ids, Raster& r) {
+                   const Rigid3d& cam_from_rest, bool with_ids, Raster& r, VertexScratch& scratch) {
   r.inv_z.assign(static_cast<size_t>(r.w) * r.h, 0.0f);
   if (with_ids) r.id.assign(static_cast<size_t>(r.w) * r.h, -1);
   const Eigen::Matrix3d R = cam_from_rest.rotation.toRotationMatrix();
   const Eigen::Vector3d T = cam_from_rest.translation;
   const size_t nv = V.size();
-  std::vector<float> su(nv), sv(nv), iz(nv);
+  scratch.su.resize(nv);
+  scratch.sv.resize(nv);
+  scratch.iz.resize(nv);
+  float* su = scratch.su.data();
+  float* sv = scratch.sv.data();
+  float* iz = scratch.iz.data();
   constexpr double kNear = 5.0;  // mm: nothing of the hand is this close to a camera
   for (size_t i = 0; i < nv; ++i) {
     const Eigen::Vector3d p = R * V[i] + T;
@@ -448,10 +460,34 @@ struct RigRenderer::Impl {
   const RigRenderer& owner;
   std::vector<Eigen::Vector3d> V, N;        // rest positions and vertex normals
   std::vector<Eigen::Vector3d> face_normals;
+  std::vector<float> shading;  // per vertex: 1 + #projectors factors (VertexShading)
   std::vector<Projector> projectors;
   std::vector<std::unique_ptr<CameraData>> cameras;
   std::unordered_map<std::string, int> by_id;
   std::unique_ptr<std::counting_semaphore<256>> slots;
+
+  // Buffers of one render, pooled: at most max_parallel_renders are in use.
+  struct Scratch {
+    Raster raster;
+    VertexScratch vertices;
+    std::vector<std::uint8_t> cls;
+    cv::Mat fg, bg, depth, coverage, sigma, linear, blurred;
+    std::vector<cv::Mat> layers, channels;
+  };
+  std::mutex pool_mutex;
+  std::vector<double> render_seconds;
+  std::vector<std::unique_ptr<Scratch>> pool;
+  std::unique_ptr<Scratch> TakeScratch() {
+    std::lock_guard lock(pool_mutex);
+    if (pool.empty()) return std::make_unique<Scratch>();
+    auto s = std::move(pool.back());
+    pool.pop_back();
+    return s;
+  }
+  void ReturnScratch(std::unique_ptr<Scratch> s) {
+    std::lock_guard lock(pool_mutex);
+    pool.push_back(std::move(s));
+  }
   Eigen::Vector3d tint = Eigen::Vector3d::Ones();
 
   explicit Impl(const RigRenderer& o) : owner(o) {}
@@ -538,50 +574,68 @@ struct RigRenderer::Impl {
     return (1 - b) * ((1 - a) * r0[0] + a * r0[1]) + b * ((1 - a) * r1[0] + a * r1[1]);
   }
 
-  // Irradiance at a surface point (rest position and normal; the hand's motion M).
-  double Irradiance(const Eigen::Vector3d& p_rest, const Eigen::Vector3d& n_rest, const Rigid3d& world_from_rest) const {
+  // The view-independent factors of a vertex's radiance, at rest: albedo times
+  // (ambient + dome), and per projector albedo * irradiance * cos * falloff *
+  // visibility, which the pattern value multiplies per sample. Interpolated over
+  // a face (vertices ~0.3 mm apart, the albedo's finest octave ~1.3 mm), so
+  // shadow edges get a penumbra of one face; the speckle itself is exact per sample.
+  void VertexShading(int v, float* out) const {
     const RigRenderOptions& o = owner.options_;
-    const Eigen::Vector3d p = world_from_rest * p_rest;
-    const Eigen::Vector3d n = world_from_rest.rotation * n_rest;
+    const Eigen::Vector3d& p = V[v];
+    const Eigen::Vector3d& n = N[v];
+    const double albedo = Albedo(p);
     double dome = 0;
     for (const auto& [dir, weight] : DomeLights()) dome += weight * std::max(0.0, n.dot(dir));
-    double e = o.ambient + o.diffuse_light * dome;
-    for (const Projector& pr : projectors) {
+    out[0] = static_cast<float>(albedo * (o.ambient + o.diffuse_light * dome));
+    for (size_t j = 0; j < projectors.size(); ++j) {
+      const Projector& pr = projectors[j];
+      out[1 + j] = 0;
       const Eigen::Vector3d to_proj = pr.center - p;
       const double dist = to_proj.norm();
       const double cos_theta = n.dot(to_proj) / dist;
       if (cos_theta <= 0) continue;
       const Eigen::Vector3d q = pr.proj_from_world * p;
       if (q.z() <= 1) continue;
-      const double u = pr.fp * q.x() / q.z() + pr.cp, v = pr.fp * q.y() / q.z() + pr.cp;
-      const float pattern = Bilinear(pr.pattern, u, v);
-      if (pattern <= 0) continue;
-      // Visibility from the rest-pose shadow map (the hand's own shadows move with it).
-      const Eigen::Vector3d qr = pr.proj_from_world * p_rest;
       const Raster& s = pr.shadow;
-      const double su = s.fx * qr.x() / qr.z() + s.cx, sv = s.fy * qr.y() / qr.z() + s.cy;
-      const int i = static_cast<int>(std::floor(su)), j = static_cast<int>(std::floor(sv));
-      if (i < 0 || j < 0 || i + 1 >= s.w || j + 1 >= s.h) continue;
-      float nearest = 0;  // the largest 1/z of the four texels: the nearest surface
-      for (int dj = 0; dj < 2; ++dj)
-        for (int di = 0; di < 2; ++di) nearest = std::max(nearest, s.inv_z[static_cast<size_t>(j + dj) * s.w + i + di]);
-      if (nearest > 0) {
-        // Lit unless all four texels see a surface well in front of the point: the
-        // farthest texel decides, so a texel on the point's own surface clears it.
-        double farthest = 0;
-        for (int dj = 0; dj < 2; ++dj)
-          for (int di = 0; di < 2; ++di) {
-            const float z = s.inv_z[static_cast<size_t>(j + dj) * s.w + i + di];
-            farthest = std::max(farthest, z > 0 ? 1.0 / z : std::numeric_limits<double>::infinity());
-          }
-        const double texel_mm = qr.z() / s.fx;
-        const double bias = 0.4 + 2.0 * texel_mm / std::max(cos_theta, 0.15);
-        if (qr.z() > farthest + bias) continue;
-      }
+      const double su = s.fx * q.x() / q.z() + s.cx, sv = s.fy * q.y() / q.z() + s.cy;
+      const int i = static_cast<int>(std::floor(su)), k = static_cast<int>(std::floor(sv));
+      if (i < 0 || k < 0 || i + 1 >= s.w || k + 1 >= s.h) continue;
+      // Lit unless all four texels see a surface well in front of the point: the
+      // farthest texel decides, so a texel on the point's own surface clears it.
+      double farthest = 0;
+      for (int dk = 0; dk < 2; ++dk)
+        for (int di = 0; di < 2; ++di) {
+          const float z = s.inv_z[static_cast<size_t>(k + dk) * s.w + i + di];
+          farthest = std::max(farthest, z > 0 ? 1.0 / z : std::numeric_limits<double>::infinity());
+        }
+      const double texel_mm = q.z() / s.fx;
+      const double bias = 0.4 + 2.0 * texel_mm / std::max(cos_theta, 0.15);
+      if (q.z() > farthest + bias) continue;
       const double falloff = (pr.reference_distance * pr.reference_distance) / (dist * dist);
-      e += pr.irradiance * pattern * cos_theta * falloff;
+      out[1 + j] = static_cast<float>(albedo * pr.irradiance * cos_theta * falloff);
     }
-    return e;
+  }
+
+  // Radiance (irradiance units) of a surface sample: face `f`, barycentrics (bu, bv),
+  // world position p (the pattern stays on the projectors' rays).
+  double SampleRadiance(int f, double bu, double bv, const Eigen::Vector3d& p_world) const {
+    const Faces& F = owner.scene_.mesh.F;
+    const int stride = static_cast<int>(projectors.size()) + 1;
+    const float* s0 = &shading[static_cast<size_t>(F(f, 0)) * stride];
+    const float* s1 = &shading[static_cast<size_t>(F(f, 1)) * stride];
+    const float* s2 = &shading[static_cast<size_t>(F(f, 2)) * stride];
+    const double b0 = 1 - bu - bv;
+    double radiance = b0 * s0[0] + bu * s1[0] + bv * s2[0];
+    for (size_t j = 0; j < projectors.size(); ++j) {
+      const double w = b0 * s0[1 + j] + bu * s1[1 + j] + bv * s2[1 + j];
+      if (w <= 0) continue;
+      const Projector& pr = projectors[j];
+      const Eigen::Vector3d q = pr.proj_from_world * p_world;
+      if (q.z() <= 1) continue;
+      const double iz = 1.0 / q.z();
+      radiance += w * Bilinear(pr.pattern, pr.fp * q.x() * iz + pr.cp, pr.fp * q.y() * iz + pr.cp);
+    }
+    return radiance;
   }
 
   void BuildProjectors() {
@@ -612,16 +666,27 @@ struct RigRenderer::Impl {
       for (int r = 0; r < res; ++r) {
         const float* in = blurred.ptr<float>(r);
         float* out = pr.pattern.ptr<float>(r);
-        for (int col = 0; col < res; ++col)
-          out[col] = 0.5f + 0.5f * static_cast<float>(o.speckle_contrast) * std::tanh(gain * (in[col] - static_cast<float>(mean[0])));
+        for (int col = 0; col < res; ++col) {
+          // Soft clipping (a rational tanh, |error| < 0.025): bright and dark blobs with smooth edges.
+          const float x = std::clamp(gain * (in[col] - static_cast<float>(mean[0])), -3.0f, 3.0f);
+          out[col] = 0.5f + 0.5f * static_cast<float>(o.speckle_contrast) * x * (27 + x * x) / (27 + 9 * x * x);
+        }
       }
       pr.shadow.w = pr.shadow.h = 2048;
       pr.shadow.fx = pr.shadow.fy = (2048 / 2.0) / half;
       pr.shadow.cx = pr.shadow.cy = 2047 / 2.0;
     }
 #pragma omp parallel for schedule(dynamic, 1)
-    for (int i = 0; i < static_cast<int>(projectors.size()); ++i)
-      RasteriseMesh(V, owner.scene_.mesh.F, face_normals, projectors[i].proj_from_world, false, projectors[i].shadow);
+    for (int i = 0; i < static_cast<int>(projectors.size()); ++i) {
+      VertexScratch vs;
+      RasteriseMesh(V, owner.scene_.mesh.F, face_normals, projectors[i].proj_from_world, false, projectors[i].shadow, vs);
+    }
+    const int stride = static_cast<int>(projectors.size()) + 1;
+    shading.assign(V.size() * stride, 0.0f);
+#pragma omp parallel for schedule(static)
+    for (int v = 0; v < static_cast<int>(V.size()); ++v) VertexShading(v, &shading[static_cast<size_t>(v) * stride]);
+    // The shadow maps are only needed for the vertex factors.
+    for (Projector& pr : projectors) pr.shadow.inv_z = {};
   }
 };
 
@@ -662,6 +727,11 @@ RigRenderer::RigRenderer(std::vector<CalibratedCamera> cameras, RigScene scene, 
 
 RigRenderer::~RigRenderer() = default;
 
+std::vector<double> RigRenderer::RenderSeconds() const {
+  std::lock_guard lock(impl_->pool_mutex);
+  return impl_->render_seconds;
+}
+
 int RigRenderer::CameraIndex(const std::string& id) const {
   const auto it = impl_->by_id.find(id);
   return it == impl_->by_id.end() ? -1 : it->second;
@@ -691,11 +761,21 @@ cv::Mat RigRenderer::Render(const capture::FrameRequest& request) {
     std::counting_semaphore<256>& s;
     ~Release() { s.release(); }
   } release{*impl_->slots};
-  return RenderView(index, request.settings, TimeOf(request), request.sequence).image;
+  const auto start = std::chrono::steady_clock::now();
+  cv::Mat image = RenderInternal(index, request.settings, TimeOf(request), request.sequence, false).image;
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  std::lock_guard lock(impl_->pool_mutex);
+  impl_->render_seconds.push_back(seconds);
+  return image;
 }
 
 RenderedView RigRenderer::RenderView(int camera_index, const capture::CameraSettings& settings, double time_s,
                                      std::uint64_t sequence) const {
+  return RenderInternal(camera_index, settings, time_s, sequence, true);
+}
+
+RenderedView RigRenderer::RenderInternal(int camera_index, const capture::CameraSettings& settings, double time_s,
+                                         std::uint64_t sequence, bool maps) const {
   HS_CHECK(camera_index >= 0 && camera_index < static_cast<int>(cameras_.size()), "camera index ", camera_index);
   const CalibratedCamera& cam = cameras_[camera_index];
   if (settings.width != cam.width || settings.height != cam.height)
@@ -709,14 +789,25 @@ RenderedView RigRenderer::RenderView(int camera_index, const capture::CameraSett
   const int W = cam.width, H = cam.height;
   const Faces& F = scene_.mesh.F;
 
-  cv::Mat fg = cv::Mat::zeros(H, W, CV_32FC1), bg = cv::Mat::zeros(H, W, CV_32FC1);
-  cv::Mat depth = cv::Mat::zeros(H, W, CV_32FC1), coverage = cv::Mat::zeros(H, W, CV_32FC1);
+  struct ScratchLease {
+    Impl& impl;
+    std::unique_ptr<Impl::Scratch> s;
+    ~ScratchLease() { impl.ReturnScratch(std::move(s)); }
+  } lease{*impl_, impl_->TakeScratch()};
+  Impl::Scratch& sc = *lease.s;
+  for (cv::Mat* m : {&sc.fg, &sc.bg, &sc.depth, &sc.coverage}) {
+    m->create(H, W, CV_32FC1);
+    m->setTo(0);
+  }
+  cv::Mat fg = sc.fg, bg = sc.bg, depth = sc.depth, coverage = sc.coverage;
 
   const int motion_samples = o.motion_blur_samples;
   const bool steady = scene_.tremor.Steady();
   const double exposure_s = settings.exposure_us * 1e-6;
-  Raster raster = cd.raster;
-  std::vector<std::uint8_t> cls;
+  Raster& raster = sc.raster;
+  raster.w = cd.raster.w, raster.h = cd.raster.h;
+  raster.fx = cd.raster.fx, raster.fy = cd.raster.fy, raster.cx = cd.raster.cx, raster.cy = cd.raster.cy;
+  std::vector<std::uint8_t>& cls = sc.cls;
   RenderedView view;
   view.time_s = time_s;
   view.world_from_rest = scene_.tremor.WorldFromRest(time_s);
@@ -726,7 +817,7 @@ RenderedView RigRenderer::RenderView(int camera_index, const capture::CameraSett
     const double t = passes == 1 ? time_s : time_s + (pass + 0.5) / passes * exposure_s;
     const Rigid3d world_from_rest = scene_.tremor.WorldFromRest(t);
     const Rigid3d cam_from_rest = cam.cam_from_world * world_from_rest;
-    RasteriseMesh(im.V, F, im.face_normals, cam_from_rest, true, raster);
+    RasteriseMesh(im.V, F, im.face_normals, cam_from_rest, true, raster, sc.vertices);
     // Raster pixel classes: 0 no surface within one pixel, 1 continuous surface,
     // 2 silhouette or occlusion edge (depth jump > 2 mm) within one pixel.
     const int rw = raster.w, rh = raster.h;
@@ -841,9 +932,7 @@ RenderedView RigRenderer::RenderView(int camera_index, const capture::CameraSett
             if (raster_index(n, si, sj) && cls[static_cast<size_t>(sj) * rw + si] != 0 &&
                 find_hit(dir, si, sj, edge || cls[static_cast<size_t>(sj) * rw + si] == 2, face, t_hit, bu, bv)) {
               const Eigen::Vector3d p = origin + t_hit * dir;
-              const Eigen::Vector3d nn =
-                  ((1 - bu - bv) * im.N[F(face, 0)] + bu * im.N[F(face, 1)] + bv * im.N[F(face, 2)]).normalized();
-              fg_sum += im.Albedo(p) * im.Irradiance(p, nn, world_from_rest);
+              fg_sum += im.SampleRadiance(face, bu, bv, world_from_rest * p);
               z_sum += (R_cam * p + cam_from_rest.translation).z();
               ++hits;
             } else {
@@ -872,49 +961,52 @@ RenderedView RigRenderer::RenderView(int camera_index, const capture::CameraSett
   const bool colour = settings.pixel_format == capture::PixelFormat::kBgr8 ||
                       (settings.pixel_format != capture::PixelFormat::kMono8 &&
                        settings.pixel_format != capture::PixelFormat::kMono16);
-  std::vector<cv::Mat> channels;
-  if (colour) {
-    for (int ch = 2; ch >= 0; --ch) channels.push_back(fg * static_cast<float>(im.tint(ch)) + bg);  // B, G, R
-  }
-  cv::Mat linear = fg + bg;
-  cv::Mat sigma(H, W, CV_32FC1);
+  std::vector<cv::Mat>& channels = sc.channels;
+  channels.resize(colour ? 3 : 0);
+  for (int ch = 0; ch < static_cast<int>(channels.size()); ++ch)  // B, G, R
+    cv::scaleAdd(fg, im.tint(2 - ch), bg, channels[ch]);
+  cv::add(fg, bg, sc.linear);
+  cv::Mat& sigma = sc.sigma;
+  sigma.create(H, W, CV_32FC1);
   const double focal_mm = k.fx * o.pixel_pitch_um * 1e-3;
   const double zf = cd.focus_mm;
   const double coc_scale = (focal_mm / o.f_number) * k.fx / std::max(zf - focal_mm, 1.0);  // px per unit |z - zf| / z
   float sigma_max = static_cast<float>(o.lens_blur_px);
   for (int y = 0; y < H; ++y) {
     const float* d = depth.ptr<float>(y);
-    const float* cv_ = coverage.ptr<float>(y);
+    const float* cov = coverage.ptr<float>(y);
     float* s = sigma.ptr<float>(y);
     for (int x = 0; x < W; ++x) {
-      const double z = cv_[x] >= 0.5f ? d[x] : o.background_distance_mm;
-      double c = o.depth_of_field ? coc_scale * std::abs(z - zf) / z : 0.0;
+      const double z = cov[x] >= 0.5f ? d[x] : o.background_distance_mm;
+      const double c = o.depth_of_field ? coc_scale * std::abs(z - zf) / z : 0.0;
       s[x] = static_cast<float>(std::sqrt(o.lens_blur_px * o.lens_blur_px + 0.0625 * c * c));
       sigma_max = std::max(sigma_max, s[x]);
     }
   }
-  auto blur_layers = [&](const cv::Mat& src) {
-    if (sigma_max <= 0.05f) return src.clone();
-    std::vector<float> levels;
-    for (float s = static_cast<float>(o.lens_blur_px); s < sigma_max + 0.25f; s += 0.25f) levels.push_back(s);
-    if (levels.size() == 1) levels.push_back(levels[0] + 0.25f);
-    std::vector<cv::Mat> layers(levels.size());
+  constexpr float kLayerStep = 0.25f;  // px of sigma between layers
+  std::vector<float> levels;
+  for (float l = static_cast<float>(o.lens_blur_px); l < sigma_max + kLayerStep; l += kLayerStep) levels.push_back(l);
+  if (levels.size() == 1) levels.push_back(levels[0] + kLayerStep);
+  // Blurs src into out (both CV_32FC1): per pixel between the two layers around its sigma.
+  auto blur_layers = [&](const cv::Mat& src, cv::Mat& out) {
+    std::vector<cv::Mat>& layers = sc.layers;
+    layers.resize(levels.size());
     for (size_t l = 0; l < levels.size(); ++l) {
-      if (levels[l] <= 0.05f) layers[l] = src.clone();
+      if (levels[l] <= 0.05f) src.copyTo(layers[l]);
       else cv::GaussianBlur(src, layers[l], cv::Size(0, 0), levels[l], levels[l], cv::BORDER_REFLECT);
     }
-    cv::Mat out(H, W, CV_32FC1);
+    out.create(H, W, CV_32FC1);
+    const int top = static_cast<int>(levels.size()) - 1;
     for (int y = 0; y < H; ++y) {
       const float* s = sigma.ptr<float>(y);
       float* r = out.ptr<float>(y);
       for (int x = 0; x < W; ++x) {
-        const float f = std::clamp((s[x] - levels[0]) / 0.25f, 0.0f, static_cast<float>(levels.size() - 1));
-        const int l = std::min(static_cast<int>(f), static_cast<int>(levels.size()) - 2);
+        const float f = std::clamp((s[x] - levels[0]) / kLayerStep, 0.0f, static_cast<float>(top));
+        const int l = std::min(static_cast<int>(f), top - 1);
         const float a = f - l;
         r[x] = (1 - a) * layers[l].ptr<float>(y)[x] + a * layers[l + 1].ptr<float>(y)[x];
       }
     }
-    return out;
   };
 
   // Sensor: a linear response in DN (8-bit scale) to exposure and gain.
@@ -927,22 +1019,25 @@ RenderedView RigRenderer::RenderView(int camera_index, const capture::CameraSett
     if (o.noise) {
       const double electrons = std::max(0.0, dn / gain / dn_per_electron_0db);
       const double sd_e = std::sqrt(electrons + o.read_noise_electrons * o.read_noise_electrons);
-      dn += CounterNormal(noise_key ^ SplitMix(counter)) * sd_e * dn_per_electron_0db * gain;
+      dn += CounterNormal(noise_key + counter * 0x9E3779B97F4A7C15ull) * sd_e * dn_per_electron_0db * gain;
     }
     return dn;
   };
 
-  view.radiance = blur_layers(linear) * scale;
-  view.depth = depth;
-  view.coverage = coverage;
+  blur_layers(sc.linear, sc.blurred);
+  if (maps) {
+    view.radiance = sc.blurred * scale;
+    view.depth = depth.clone();
+    view.coverage = coverage.clone();
+  }
   const auto format = settings.pixel_format;
   cv::Mat out(H, W, capture::CvTypeOf(format));
   if (!colour) {
     const bool mono16 = format == capture::PixelFormat::kMono16;
     for (int y = 0; y < H; ++y) {
-      const float* r = view.radiance.ptr<float>(y);
+      const float* r = sc.blurred.ptr<float>(y);
       for (int x = 0; x < W; ++x) {
-        const double dn = sense(r[x], static_cast<std::uint64_t>(y) * W + x);
+        const double dn = sense(static_cast<float>(r[x] * scale), static_cast<std::uint64_t>(y) * W + x);
         if (mono16) out.ptr<std::uint16_t>(y)[x] = static_cast<std::uint16_t>(std::clamp(std::lround(dn * 257.0), 0L, 65535L));
         else out.ptr<std::uint8_t>(y)[x] = static_cast<std::uint8_t>(std::clamp(std::lround(dn), 0L, 255L));
       }
@@ -952,7 +1047,10 @@ RenderedView RigRenderer::RenderView(int camera_index, const capture::CameraSett
     const double wb[3] = {settings.white_balance.automatic ? 1.0 : settings.white_balance.blue_gain, 1.0,
                           settings.white_balance.automatic ? 1.0 : settings.white_balance.red_gain};
     std::vector<cv::Mat> blurred(3);
-    for (int ch = 0; ch < 3; ++ch) blurred[ch] = blur_layers(channels[ch]) * (scale * wb[ch]);
+    for (int ch = 0; ch < 3; ++ch) {
+      blur_layers(channels[ch], blurred[ch]);
+      blurred[ch] *= scale * wb[ch];
+    }
     // Bayer sites: which of B (0), G (1), R (2) each (row, column) parity carries.
     int site[2][2] = {{1, 1}, {1, 1}};
     switch (format) {

@@ -28,7 +28,6 @@
 #include <mutex>
 #include <nlohmann/json.hpp>
 #include <opencv2/core.hpp>
-#include <semaphore>
 #include <string>
 #include <vector>
 
@@ -190,6 +189,8 @@ class RigRenderer : public capture::FrameSource {
   double TimeOf(const capture::FrameRequest& request) const;
   double TimeOf(std::uint64_t sequence, std::int64_t trigger_time_ns, std::int64_t exposure_start_ns) const;
   int CameraIndex(const std::string& id) const;  // -1 if unknown
+  // Wall time of each Render() so far (after waiting for a render slot), seconds.
+  std::vector<double> RenderSeconds() const;
 
   const std::vector<CalibratedCamera>& cameras() const { return cameras_; }
   const RigScene& scene() const { return scene_; }
@@ -198,6 +199,8 @@ class RigRenderer : public capture::FrameSource {
   struct Impl;
 
  private:
+  RenderedView RenderInternal(int camera_index, const capture::CameraSettings& settings, double time_s,
+                              std::uint64_t sequence, bool maps) const;
   std::vector<CalibratedCamera> cameras_;
   RigScene scene_;
   RigRenderOptions options_;

@@ -6,7 +6,6 @@
 #include <iomanip>
 #include <iostream>
 #include <memory>
-#include <mutex>
 
 #include "capture/capture_set.h"
 #include "capture/rig.h"
@@ -45,29 +44,6 @@ double Seconds(std::chrono::steady_clock::time_point since) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - since).count();
 }
 
-// Times every render (the per-camera figure of the report).
-class TimedSource : public capture::FrameSource {
- public:
-  explicit TimedSource(std::shared_ptr<sim::RigRenderer> renderer) : renderer_(std::move(renderer)) {}
-  cv::Mat Render(const capture::FrameRequest& request) override {
-    const auto start = std::chrono::steady_clock::now();
-    cv::Mat image = renderer_->Render(request);
-    const double s = Seconds(start);
-    std::lock_guard lock(mutex_);
-    seconds_.push_back(s);
-    return image;
-  }
-  std::vector<double> seconds() const {
-    std::lock_guard lock(mutex_);
-    return seconds_;
-  }
-
- private:
-  std::shared_ptr<sim::RigRenderer> renderer_;
-  mutable std::mutex mutex_;
-  std::vector<double> seconds_;
-};
-
 void SimCapture(const SimCaptureArgs& a) {
   const auto t_start = std::chrono::steady_clock::now();
   capture::RigConfig config = capture::LoadRigConfig(a.rig);
@@ -104,11 +80,10 @@ void SimCapture(const SimCaptureArgs& a) {
   render_options.noise = !a.no_noise;
   render_options.noise_seed = a.seed;
   auto renderer = std::make_shared<sim::RigRenderer>(cameras, std::move(scene), render_options);
-  auto timed = std::make_shared<TimedSource>(renderer);
   const double renderer_s = Seconds(t0);
 
   capture::BackendRegistry registry;
-  registry.Register("sim", [timed] { return std::make_unique<capture::SimBackend>(capture::SimBackendOptions{}, timed); });
+  registry.Register("sim", [renderer] { return std::make_unique<capture::SimBackend>(capture::SimBackendOptions{}, renderer); });
   t0 = std::chrono::steady_clock::now();
   capture::Rig rig(config, registry);
   for (const auto& [id, why] : rig.OpenFailures()) std::cerr << "warning: " << why << "\n";
@@ -139,7 +114,7 @@ void SimCapture(const SimCaptureArgs& a) {
   sim::WriteRigTruth(truth_dir, truth);
   const double truth_s = Seconds(t0);
 
-  const std::vector<double> per_camera = timed->seconds();
+  const std::vector<double> per_camera = renderer->RenderSeconds();
   double sum = 0, worst = 0;
   for (double s : per_camera) sum += s, worst = std::max(worst, s);
   const double mean = per_camera.empty() ? 0 : sum / per_camera.size();

@@ -5,3 +5,9 @@ hs_add_test(sim_test
     subject_test.cpp
   DEPS hs_sim hs_core
   TIMEOUT 900)
+
+# The rig renderer in its own binary: sim_test already takes minutes.
+hs_add_test(rig_render_test
+  SOURCES rig_renderer_test.cpp
+  DEPS hs_sim hs_capture hs_core
+  TIMEOUT 300)
