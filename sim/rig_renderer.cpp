@@ -152,9 +152,9 @@ void RasteriseMesh(const std::vector<Eigen::Vector3d>& V, const Faces& F, const 
   }
 }
 
-// Möller-Trumbore; t along the (not necessarily unit) direction.
-bool IntersectTriangle(const Eigen::Vector3d& o, const Eigen::Vector3d& d, const Eigen::Vector3d& a,
-                       const Eigen::Vector3d& b, const Eigen::Vector3d& c, double& t, double& u, double& v) {
+// Barycentrics (u, v) of the ray's crossing with the triangle's plane and its t.
+bool RayPlaneBarycentric(const Eigen::Vector3d& o, const Eigen::Vector3d& d, const Eigen::Vector3d& a,
+                         const Eigen::Vector3d& b, const Eigen::Vector3d& c, double& t, double& u, double& v) {
   const Eigen::Vector3d e1 = b - a, e2 = c - a;
   const Eigen::Vector3d p = d.cross(e2);
   const double det = e1.dot(p);
@@ -162,13 +162,29 @@ bool IntersectTriangle(const Eigen::Vector3d& o, const Eigen::Vector3d& d, const
   const double inv = 1.0 / det;
   const Eigen::Vector3d s = o - a;
   u = s.dot(p) * inv;
-  constexpr double kTol = 1e-9;
-  if (u < -kTol || u > 1 + kTol) return false;
   const Eigen::Vector3d q = s.cross(e1);
   v = d.dot(q) * inv;
-  if (v < -kTol || u + v > 1 + kTol) return false;
   t = e2.dot(q) * inv;
-  return t > 0;
+  return true;
+}
+
+// adjacency[3 f + k]: the face across the edge opposite corner k of face f (-1 on a border).
+std::vector<int> FaceAdjacency(const Faces& F) {
+  std::vector<std::pair<std::uint64_t, int>> edges;
+  edges.reserve(static_cast<size_t>(F.rows()) * 3);
+  for (int f = 0; f < F.rows(); ++f)
+    for (int k = 0; k < 3; ++k) {
+      const std::uint64_t a = F(f, (k + 1) % 3), b = F(f, (k + 2) % 3);
+      edges.emplace_back(std::min(a, b) << 32 | std::max(a, b), 3 * f + k);
+    }
+  std::sort(edges.begin(), edges.end());
+  std::vector<int> adjacency(edges.size(), -1);
+  for (size_t i = 0; i + 1 < edges.size(); ++i)
+    if (edges[i].first == edges[i + 1].first && (i + 2 >= edges.size() || edges[i + 2].first != edges[i].first)) {
+      adjacency[edges[i].second] = edges[i + 1].second / 3;
+      adjacency[edges[i + 1].second] = edges[i].second / 3;
+    }
+  return adjacency;
 }
 
 // Six soft directional lights with unequal weights, so shading shows the shape.
@@ -460,6 +476,7 @@ struct RigRenderer::Impl {
   const RigRenderer& owner;
   std::vector<Eigen::Vector3d> V, N;        // rest positions and vertex normals
   std::vector<Eigen::Vector3d> face_normals;
+  std::vector<int> adjacency;  // FaceAdjacency
   std::vector<float> shading;  // per vertex: 1 + #projectors factors (VertexShading)
   std::vector<Projector> projectors;
   std::vector<std::unique_ptr<CameraData>> cameras;
@@ -712,6 +729,7 @@ RigRenderer::RigRenderer(std::vector<CalibratedCamera> cameras, RigScene scene, 
     impl_->V[v] = m.V.row(v).transpose();
     impl_->N[v] = m.normals.row(v).transpose();
   }
+  impl_->adjacency = FaceAdjacency(m.F);
   impl_->face_normals.resize(m.NumFaces());
   for (int f = 0; f < m.NumFaces(); ++f) {
     const Eigen::Vector3d& a = impl_->V[m.F(f, 0)];
@@ -853,53 +871,49 @@ RenderedView RigRenderer::RenderInternal(int camera_index, const capture::Camera
       rj = static_cast<int>(std::lround(raster.fy * n.y() + raster.cy));
       return ri >= 0 && rj >= 0 && ri < rw && rj < rh;
     };
-    // The nearest exact hit among the faces the raster proposes around (ri, rj).
+    // Walks from face f across the edge the ray passes beyond until the face
+    // containing the ray's crossing (a few steps: faces are about a pixel);
+    // stops at a back face (a silhouette) or a border.
+    auto walk = [&](int f, const Eigen::Vector3d& dir, double& t, double& u, double& v) {
+      for (int step = 0; step < 8; ++step) {
+        if (im.face_normals[f].dot(dir) >= 0) return -1;
+        if (!RayPlaneBarycentric(origin, dir, im.V[F(f, 0)], im.V[F(f, 1)], im.V[F(f, 2)], t, u, v)) return -1;
+        const double w[3] = {1 - u - v, u, v};
+        const int k = static_cast<int>(std::min_element(w, w + 3) - w);
+        if (w[k] >= -1e-9) return t > 0 ? f : -1;
+        f = im.adjacency[3 * f + k];
+        if (f < 0) return -1;
+      }
+      return -1;
+    };
+    // The nearest exact hit among the faces the raster proposes around (ri, rj),
+    // each the start of a walk to the face the ray crosses.
     auto find_hit = [&](const Eigen::Vector3d& dir, int ri, int rj, bool edge, int& face, double& t_hit, double& bu,
                         double& bv) {
       const int c0 = raster.id[static_cast<size_t>(rj) * rw + ri];
       double t, u, v;
-      if (!edge && c0 >= 0 &&
-          IntersectTriangle(origin, dir, im.V[F(c0, 0)], im.V[F(c0, 1)], im.V[F(c0, 2)], t, u, v)) {
-        face = c0, t_hit = t, bu = u, bv = v;
-        return true;
+      if (!edge && c0 >= 0) {
+        const int f = walk(c0, dir, t, u, v);
+        if (f >= 0) {
+          face = f, t_hit = t, bu = u, bv = v;
+          return true;
+        }
       }
-      int tested[25];
+      int tested[9];
       int n_tested = 0;
       face = -1;
       t_hit = std::numeric_limits<double>::infinity();
-      for (int radius = 1; radius <= 2 && face < 0; ++radius)
-        for (int dj = -radius; dj <= radius; ++dj)
-          for (int di = -radius; di <= radius; ++di) {
-            if (std::max(std::abs(di), std::abs(dj)) != radius && radius > 1) continue;
-            const int ii = ri + di, jj = rj + dj;
-            if (ii < 0 || jj < 0 || ii >= rw || jj >= rh) continue;
-            const int f = raster.id[static_cast<size_t>(jj) * rw + ii];
-            if (f < 0 || std::find(tested, tested + n_tested, f) != tested + n_tested) continue;
-            tested[n_tested++] = f;
-            if (IntersectTriangle(origin, dir, im.V[F(f, 0)], im.V[F(f, 1)], im.V[F(f, 2)], t, u, v) && t < t_hit)
-              face = f, t_hit = t, bu = u, bv = v;
-          }
-      if (face >= 0) return true;
-      if (!edge && c0 >= 0) {
-        // A ray between raster samples through a sliver face none of them saw: the
-        // plane of the centre face is within a few micrometres of the surface there.
-        const Eigen::Vector3d& a = im.V[F(c0, 0)];
-        const Eigen::Vector3d& nf = im.face_normals[c0];
-        const double denom = nf.dot(dir);
-        if (std::abs(denom) > 1e-12) {
-          t_hit = nf.dot(a - origin) / denom;
-          const Eigen::Vector3d p = origin + t_hit * dir;
-          // Barycentrics of the projection (may fall slightly outside the face).
-          const Eigen::Vector3d e1 = im.V[F(c0, 1)] - a, e2 = im.V[F(c0, 2)] - a, w = p - a;
-          const double d00 = e1.dot(e1), d01 = e1.dot(e2), d11 = e2.dot(e2), d20 = w.dot(e1), d21 = w.dot(e2);
-          const double den = d00 * d11 - d01 * d01;
-          bu = den != 0 ? (d11 * d20 - d01 * d21) / den : 0;
-          bv = den != 0 ? (d00 * d21 - d01 * d20) / den : 0;
-          face = c0;
-          return t_hit > 0;
+      for (int dj = -1; dj <= 1; ++dj)
+        for (int di = -1; di <= 1; ++di) {
+          const int ii = ri + di, jj = rj + dj;
+          if (ii < 0 || jj < 0 || ii >= rw || jj >= rh) continue;
+          const int start = raster.id[static_cast<size_t>(jj) * rw + ii];
+          if (start < 0 || std::find(tested, tested + n_tested, start) != tested + n_tested) continue;
+          tested[n_tested++] = start;
+          const int f = walk(start, dir, t, u, v);
+          if (f >= 0 && t < t_hit) face = f, t_hit = t, bu = u, bv = v;
         }
-      }
-      return false;
+      return face >= 0;
     };
 
     const float pass_weight = 1.0f / passes;

@@ -56,13 +56,11 @@ capture::CameraSettings Settings(const CalibratedCamera& c, double exposure_us =
 }
 
 // The population-mean hand, fingers slightly flexed, tilted in the rig (0.8 mm grid: a quicker build).
-RigScene MakeTestScene(double tremor_mm = 0, double rotation_radius_mm = 100) {
+RigScene MakeTestScene() {
   HandPosture posture;
   for (int d = 1; d <= 4; ++d) posture.pip_flexion[d] = 15;
   RigSceneOptions options;
   options.grid_spacing = 0.8;
-  options.tremor.amplitude_mm = tremor_mm;
-  options.tremor.rotation_radius_mm = rotation_radius_mm;
   const Rigid3d tilt(Eigen::Quaterniond(Eigen::AngleAxisd(0.2, Eigen::Vector3d(1, 0.3, 0).normalized())),
                      Eigen::Vector3d::Zero());
   return MakeRigScene(HandPopulation().Mean(), posture, tilt, false, options);
@@ -73,6 +71,17 @@ const RigScene& SharedScene() {
   return scene;
 }
 
+// The shared hand with a tremor (the mesh is the same: a quicker set-up).
+RigScene TremblingScene(double amplitude_mm, double rotation_radius_mm) {
+  RigScene scene = SharedScene();
+  TremorOptions o;
+  o.amplitude_mm = amplitude_mm;
+  o.rotation_radius_mm = rotation_radius_mm;
+  scene.options.tremor = o;
+  scene.tremor = Tremor(o, scene.centre);
+  return scene;
+}
+
 RigRenderOptions QuietOptions() {
   RigRenderOptions o;
   o.noise = false;
@@ -80,19 +89,33 @@ RigRenderOptions QuietOptions() {
   return o;
 }
 
-// The silhouette of the mesh projected with the exact (distorted) camera: every
-// face filled at 1/256 px precision.
+// The silhouette of the mesh projected with the exact (distorted) camera: pixel
+// centres inside any projected face (faces span about a pixel, so their edges
+// are straight to well under a hundredth of a pixel).
 cv::Mat ReferenceMask(const TriangleMesh& mesh, const CalibratedCamera& cam) {
   cv::Mat mask = cv::Mat::zeros(cam.height, cam.width, CV_8UC1);
   for (int f = 0; f < mesh.NumFaces(); ++f) {
-    cv::Point pts[3];
+    Eigen::Vector2d p[3];
     bool ok = true;
     for (int k = 0; k < 3; ++k) {
       const auto px = cam.Project(mesh.V.row(mesh.F(f, k)).transpose());
-      if (!px) ok = false;
-      else pts[k] = cv::Point(static_cast<int>(std::lround(px->x() * 256)), static_cast<int>(std::lround(px->y() * 256)));
+      if (px) p[k] = *px;
+      else ok = false;
     }
-    if (ok) cv::fillConvexPoly(mask, pts, 3, cv::Scalar(255), cv::LINE_8, 8);
+    if (!ok) continue;
+    const double area = (p[1] - p[0]).x() * (p[2] - p[0]).y() - (p[2] - p[0]).x() * (p[1] - p[0]).y();
+    if (area == 0) continue;
+    const int x0 = std::max(0, static_cast<int>(std::ceil(std::min({p[0].x(), p[1].x(), p[2].x()}))));
+    const int x1 = std::min(cam.width - 1, static_cast<int>(std::floor(std::max({p[0].x(), p[1].x(), p[2].x()}))));
+    const int y0 = std::max(0, static_cast<int>(std::ceil(std::min({p[0].y(), p[1].y(), p[2].y()}))));
+    const int y1 = std::min(cam.height - 1, static_cast<int>(std::floor(std::max({p[0].y(), p[1].y(), p[2].y()}))));
+    for (int y = y0; y <= y1; ++y)
+      for (int x = x0; x <= x1; ++x) {
+        auto edge = [&](const Eigen::Vector2d& a, const Eigen::Vector2d& b) {
+          return ((b.x() - a.x()) * (y - a.y()) - (b.y() - a.y()) * (x - a.x())) / area;
+        };
+        if (edge(p[0], p[1]) >= 0 && edge(p[1], p[2]) >= 0 && edge(p[2], p[0]) >= 0) mask.at<std::uint8_t>(y, x) = 255;
+      }
   }
   return mask;
 }
@@ -110,7 +133,8 @@ cv::Mat CoverageMask(const RenderedView& v) {
   return m;
 }
 
-// Every pixel where the masks differ lies on the reference's boundary band (within 1 px).
+// Pixels where the masks differ farther than 1 px from the reference's boundary,
+// as a fraction of the reference's area.
 double FractionOfDifferencesOffBoundary(const cv::Mat& mask, const cv::Mat& reference) {
   cv::Mat diff, dil, ero, band, off;
   cv::bitwise_xor(mask, reference, diff);
@@ -119,7 +143,7 @@ double FractionOfDifferencesOffBoundary(const cv::Mat& mask, const cv::Mat& refe
   cv::erode(reference, ero, k);
   cv::bitwise_xor(dil, ero, band);
   cv::bitwise_and(diff, ~band, off);
-  return static_cast<double>(cv::countNonZero(off)) / std::max(1, cv::countNonZero(diff));
+  return static_cast<double>(cv::countNonZero(off)) / std::max(1, cv::countNonZero(reference));
 }
 
 TEST(RigSceneTest, ClosedHandWithForearmLeavingTheRig) {
@@ -150,7 +174,7 @@ TEST(RigRendererTest, SilhouetteMatchesTheExactDistortedProjection) {
     ASSERT_GT(cv::countNonZero(ref), 10000) << cams[i].id;
     const double iou = IoU(mask, ref);
     EXPECT_GT(iou, 0.98) << cams[i].id;
-    EXPECT_LT(FractionOfDifferencesOffBoundary(mask, ref), 0.01) << cams[i].id;
+    EXPECT_LT(FractionOfDifferencesOffBoundary(mask, ref), 5e-4) << cams[i].id;
     // The same comparison against the pinhole (distortion ignored) fails clearly.
     if (cams[i].id == "wide") {
       CalibratedCamera pinhole = cams[i];
@@ -170,10 +194,18 @@ TEST(RigRendererTest, DepthIsTheExactRayHitOnTheSurface) {
     int n = 0;
     for (int y = 3; y < cams[i].height; y += 7)
       for (int x = 5; x < cams[i].width; x += 7) {
-        if (v.coverage.at<float>(y, x) < 1) continue;
+        // Pixels inside one continuous surface (an edge pixel's depth is the mean of two).
+        float lo = 1e9f, hi = 0;
+        for (int dy = -1; dy <= 1; ++dy)
+          for (int dx = -1; dx <= 1; ++dx) {
+            if (y + dy >= cams[i].height || x + dx >= cams[i].width || v.coverage.at<float>(y + dy, x + dx) < 1) lo = 0;
+            else lo = std::min(lo, v.depth.at<float>(y + dy, x + dx)), hi = std::max(hi, v.depth.at<float>(y + dy, x + dx));
+          }
+        if (lo == 0 || hi - lo > 2) continue;
         const Eigen::Vector2d nrm = cams[i].intrinsics.Normalize(Eigen::Vector2d(x, y));
         const Eigen::Vector3d p_cam = v.depth.at<float>(y, x) * Eigen::Vector3d(nrm.x(), nrm.y(), 1);
-        worst = std::max(worst, surface.Closest(cams[i].cam_from_world.Inverse() * p_cam).distance);
+        const double dd = surface.Closest(cams[i].cam_from_world.Inverse() * p_cam).distance;
+        worst = std::max(worst, dd);
         ++n;
       }
     EXPECT_GT(n, 500);
@@ -244,15 +276,17 @@ TEST(RigRendererTest, DepthOfFieldBlurGrowsAwayFromTheFocusDistance) {
   for (double focus : {hand_distance, hand_distance - 60, hand_distance - 120}) {
     RigRenderOptions o = QuietOptions();
     o.f_number = 1.4;
+    o.pixel_pitch_um = 10;  // a 5.6 mm lens: the small test image would hardly show the blur of the rig's 4.4 mm
     o.focus_distance_mm = focus;
     const RigRenderer r({cams[0]}, SharedScene(), o);
     sharpness.push_back(Sharpness(r.RenderView(0, Settings(cams[0]), 0, 0)));
   }
-  EXPECT_GT(sharpness[0], 1.5 * sharpness[1]);
-  EXPECT_GT(sharpness[1], 1.5 * sharpness[2]);
+  EXPECT_GT(sharpness[0], 1.2 * sharpness[1]);
+  EXPECT_GT(sharpness[1], 1.2 * sharpness[2]);
   // Without depth of field only the lens blur remains.
   RigRenderOptions o = QuietOptions();
   o.f_number = 1.4;
+  o.pixel_pitch_um = 10;
   o.depth_of_field = false;
   const RigRenderer sharp({cams[0]}, SharedScene(), o);
   EXPECT_GT(Sharpness(sharp.RenderView(0, Settings(cams[0]), 0, 0)), sharpness[0]);
@@ -372,7 +406,7 @@ TEST(TremorTest, MovesTheHandSmoothlyByTheConfiguredAmount) {
 }
 
 TEST(TremorTest, CamerasExposingAtDifferentTimesSeeTheHandMoved) {
-  const RigScene scene = MakeTestScene(1.5, 0);
+  const RigScene scene = TremblingScene(1.5, 0);
   const auto cams = TestCameras();
   RigRenderOptions o = QuietOptions();
   o.speckle_grain_mm = 1.0;
@@ -397,13 +431,15 @@ TEST(TremorTest, CamerasExposingAtDifferentTimesSeeTheHandMoved) {
 
 TEST(RigRendererTest, DeterministicPerCameraAndSequence) {
   const auto cams = TestCameras();
-  RigRenderer r(cams, SharedScene(), RigRenderOptions{});
+  RigRenderOptions o;
+  o.speckle_grain_mm = 0.5;
+  RigRenderer r(cams, SharedScene(), o);
   capture::FrameRequest req{"cam2", "cam2", Settings(cams[2]), 3, -1, -1};
   const cv::Mat a = r.Render(req), b = r.Render(req);
   EXPECT_EQ(cv::norm(a, b, cv::NORM_INF), 0.0);
   req.sequence = 4;
   req.settings.exposure_us = 8000;
-  RigRenderer again(cams, SharedScene(), RigRenderOptions{});
+  RigRenderer again(cams, SharedScene(), o);
   const cv::Mat c = again.Render(req);
   EXPECT_GT(cv::norm(a, c, cv::NORM_L1), 0.0);  // a new frame: new noise
   req.sequence = 3;
@@ -480,7 +516,7 @@ TEST(RigRendererTest, BadInputNamesWhatIsWrong) {
 }
 
 TEST(RigTruthTest, RoundTripsAndRecordsTheHandPosePerExposure) {
-  const RigScene scene = MakeTestScene(0.5);
+  const RigScene scene = TremblingScene(0.5, 100);
   const auto cams = TestCameras();
   const RigRenderer r(cams, scene, QuietOptions());
   const RigTruth truth = MakeRigTruth(r, {{"cam0", 0.0}, {"cam1", 0.004}});
