@@ -2,7 +2,10 @@
 // real capture path (sim backend + rig renderer -> Rig::Capture -> capture set),
 // with the ground truth written beside the set.
 #include <CLI/CLI.hpp>
+#include <algorithm>
 #include <chrono>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 #include <iomanip>
 #include <iostream>
 #include <memory>
@@ -38,7 +41,35 @@ struct SimCaptureArgs {
   std::string name;
   std::string template_dir;
   int png_compression = 1;
+  std::string preview;
+  std::vector<std::string> preview_cameras = {"cam00", "cam19", "cam27", "cam45"};
+  int preview_scale = 5;
 };
+
+// A 2-column mosaic of some cameras' images, reduced by `scale` (grey PNG).
+void WritePreview(const capture::RigCaptureResult& shot, const SimCaptureArgs& a) {
+  std::vector<cv::Mat> tiles;
+  for (const std::string& id : a.preview_cameras) {
+    const auto it = std::find_if(shot.cameras.begin(), shot.cameras.end(), [&](const auto& c) { return c.camera_id == id; });
+    if (it == shot.cameras.end() || !it->ok()) throw InputError(Concat("--preview-cameras: no image from camera '", id, "'"));
+    cv::Mat grey = it->frame.image;
+    if (grey.channels() == 3) cv::cvtColor(grey, grey, cv::COLOR_BGR2GRAY);
+    if (grey.depth() != CV_8U) grey.convertTo(grey, CV_8U, 1.0 / 256);
+    cv::Mat small;
+    cv::resize(grey, small, cv::Size(grey.cols / a.preview_scale, grey.rows / a.preview_scale), 0, 0, cv::INTER_AREA);
+    if (!tiles.empty() && small.size() != tiles[0].size()) cv::resize(small, small, tiles[0].size(), 0, 0, cv::INTER_AREA);
+    tiles.push_back(small);
+  }
+  if (tiles.empty()) return;
+  const int columns = std::min<int>(2, tiles.size()), rows = (static_cast<int>(tiles.size()) + columns - 1) / columns;
+  const int w = tiles[0].cols, h = tiles[0].rows;
+  cv::Mat mosaic(rows * h, columns * w, CV_8UC1, cv::Scalar(0));
+  for (size_t i = 0; i < tiles.size(); ++i)
+    tiles[i].copyTo(mosaic(cv::Rect(static_cast<int>(i % columns) * w, static_cast<int>(i / columns) * h, w, h)));
+  std::vector<uchar> png;
+  if (!cv::imencode(".png", mosaic, png, {cv::IMWRITE_PNG_COMPRESSION, 9})) throw InputError(Concat("cannot encode ", a.preview));
+  WriteFileAtomically(a.preview, [&](std::ostream& out) { out.write(reinterpret_cast<const char*>(png.data()), png.size()); });
+}
 
 double Seconds(std::chrono::steady_clock::time_point since) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - since).count();
@@ -100,6 +131,8 @@ void SimCapture(const SimCaptureArgs& a) {
   write_options.Check();
   const capture::CaptureSetWriteResult written = capture::WriteCaptureSet(shot, a.out, name, nullptr, write_options);
   const double write_s = Seconds(t0);
+
+  if (!a.preview.empty()) WritePreview(shot, a);
 
   t0 = std::chrono::steady_clock::now();
   std::vector<std::pair<std::string, double>> exposures;
@@ -177,6 +210,9 @@ void RegisterSimCaptureCommand(CLI::App& sim) {
   cmd->add_option("--name", a->name, "capture set name (default: <rig>-<subject>-seed<N>)");
   cmd->add_option("--template", a->template_dir, "template folder (default: the built-in one)");
   cmd->add_option("--png-compression", a->png_compression, "zlib level 0..9")->capture_default_str();
+  cmd->add_option("--preview", a->preview, "also write a reduced mosaic of some cameras (PNG)");
+  cmd->add_option("--preview-cameras", a->preview_cameras, "cameras of the preview mosaic")->capture_default_str();
+  cmd->add_option("--preview-scale", a->preview_scale, "reduction of the preview tiles")->capture_default_str()->check(CLI::Range(1, 16));
   cmd->callback([a] { SimCapture(*a); });
 }
 
