@@ -15,6 +15,7 @@
 #include "capture/sim_camera.h"
 #include "core/error.h"
 #include "core/file_util.h"
+#include "sim/hand_coverage.h"
 #include "sim/rig_renderer.h"
 #include "sim/rig_truth.h"
 #include "sim/subject_generator.h"
@@ -147,6 +148,15 @@ void SimCapture(const SimCaptureArgs& a) {
   sim::WriteRigTruth(truth_dir, truth);
   const double truth_s = Seconds(t0);
 
+  // The quality gate's hand-coverage measure on what was captured.
+  double coverage_min = 1, coverage_sum = 0;
+  int coverage_n = 0;
+  for (const auto& c : shot.cameras) {
+    if (!c.ok()) continue;
+    const int i = renderer->CameraIndex(c.camera_id);
+    const double v = sim::HandCoverage(cameras[i], c.frame.image);
+    coverage_min = std::min(coverage_min, v), coverage_sum += v, ++coverage_n;
+  }
   const std::vector<double> per_camera = renderer->RenderSeconds();
   double sum = 0, worst = 0;
   for (double s : per_camera) sum += s, worst = std::max(worst, s);
@@ -160,6 +170,7 @@ void SimCapture(const SimCaptureArgs& a) {
                            {"cameras_ok", shot.NumOk()},
                            {"scene_faces", faces},
                            {"sync_skew_ms", shot.sync_skew_ns * 1e-6},
+                           {"hand_coverage", {{"min", coverage_min}, {"mean", coverage_n ? coverage_sum / coverage_n : 0.0}}},
                            {"seconds", {{"subject", subject_s},
                                         {"scene", scene_s},
                                         {"renderer_setup", renderer_s},
@@ -179,7 +190,8 @@ void SimCapture(const SimCaptureArgs& a) {
             << " s; renderer setup " << renderer_s << " s\n"
             << "rig " << config.id << ": " << shot.NumOk() << "/" << shot.cameras.size() << " cameras in " << capture_s
             << " s (render per camera: mean " << mean << " s, max " << worst << " s, sum " << sum
-            << " s), exposure skew " << std::setprecision(3) << shot.sync_skew_ns * 1e-6 << " ms\n"
+            << " s), exposure skew " << std::setprecision(3) << shot.sync_skew_ns * 1e-6 << " ms, hand coverage min "
+            << coverage_min << " mean " << (coverage_n ? coverage_sum / coverage_n : 0.0) << "\n"
             << std::setprecision(2) << "capture set " << written.path.string() << " (" << written.written.size()
             << " images): " << write_s << " s\n"
             << "truth " << truth_dir.string() << ": " << truth_s << " s\n"

@@ -14,6 +14,7 @@
 #include "core/error.h"
 #include "core/mesh_measures.h"
 #include "core/surface_distance.h"
+#include "sim/hand_coverage.h"
 #include "sim/hand_shape.h"
 #include "sim/rig_renderer.h"
 #include "sim/rig_truth.h"
@@ -545,6 +546,34 @@ TEST(RigTruthTest, RoundTripsAndRecordsTheHandPosePerExposure) {
   fs::remove(dir / "truth.json");
   EXPECT_THROW(ReadRigTruth(dir), InputError);
   fs::remove_all(dir.parent_path());
+}
+
+TEST(HandCoverageTest, FractionOfTheExpectedHandRegionThatIsTexturedForeground) {
+  const auto cams = TestCameras();
+  RigRenderOptions o;
+  o.speckle_grain_mm = 0.5;
+  const RigRenderer r(cams, SharedScene(), o);
+  HandCoverageOptions hc;
+  hc.working_volume = Eigen::AlignedBox3d(Eigen::Vector3d(-50, -90, -30), Eigen::Vector3d(50, 90, 30));
+  const RenderedView v = r.RenderView(0, Settings(cams[0]), 0, 0);
+  const double coverage = HandCoverage(cams[0], v.image, hc);
+  // The hand fills much of the projected working volume, and only where it is.
+  EXPECT_GT(coverage, 0.4);
+  EXPECT_LT(coverage, 0.95);
+  EXPECT_EQ(HandCoverage(cams[0], cv::Mat::zeros(v.image.size(), CV_8UC1), hc), 0.0);
+  // A flat bright image is not textured.
+  EXPECT_LT(HandCoverage(cams[0], cv::Mat(v.image.size(), CV_8UC1, cv::Scalar(150)), hc), 0.01);
+  // The gate's hook finds the camera by id.
+  capture::CaptureSetCamera entry;
+  entry.id = "cam0";
+  EXPECT_DOUBLE_EQ(MakeHandCoverage(cams, hc)(entry, v.image), coverage);
+  entry.id = "nope";
+  EXPECT_THROW(MakeHandCoverage(cams, hc)(entry, v.image), InputError);
+  // A camera looking away from the working volume expects nothing.
+  const CalibratedCamera away = TestCamera("away", {0, 0, 300}, {0, 1, 0});
+  CalibratedCamera turned = away;
+  turned.cam_from_world = capture::LookAt({0, 0, 300}, {0, 0, 600}, {0, 1, 0});
+  EXPECT_EQ(HandCoverage(turned, v.image, hc), 0.0);
 }
 
 }  // namespace
