@@ -471,6 +471,7 @@ struct RigRenderer::Impl {
     std::vector<float> grid_background;  // background radiance (irradiance units) at the grid nodes
     Raster raster;                        // geometry only (buffers live per render)
     double focus_mm = 300;
+    bool distorted = false;
   };
 
   const RigRenderer& owner;
@@ -521,6 +522,7 @@ struct RigRenderer::Impl {
     c.gh = static_cast<int>(std::ceil((cam.height + 8.0) / CameraData::kStep)) + 2;
     c.grid.resize(static_cast<size_t>(c.gw) * c.gh);
     c.grid_background.resize(c.grid.size());
+    c.distorted = cam.intrinsics.HasDistortion();
     Eigen::Vector2d lo(1e9, 1e9), hi(-1e9, -1e9);
     const Eigen::Matrix3d world_from_cam = cam.cam_from_world.rotation.conjugate().toRotationMatrix();
     const double bg = owner.options_.background;
@@ -551,16 +553,14 @@ struct RigRenderer::Impl {
   // Undistorted normalized coordinates of a pixel position: bilinear on the
   // grid, then one fixed-point step of the exact model (error ~1e-4 px).
   Eigen::Vector2d Ray(const CameraData& c, const CameraIntrinsics& k, double x, double y, bool exact) const {
+    if (!c.distorted) return Eigen::Vector2d((x - k.cx) / k.fx, (y - k.cy) / k.fy);
     const double gx = (x - CameraData::kOrigin) / CameraData::kStep, gy = (y - CameraData::kOrigin) / CameraData::kStep;
     const int i = std::clamp(static_cast<int>(gx), 0, c.gw - 2), j = std::clamp(static_cast<int>(gy), 0, c.gh - 2);
     const double u = gx - i, v = gy - j;
     const size_t b = static_cast<size_t>(j) * c.gw + i;
     const Eigen::Vector2d n = (1 - v) * ((1 - u) * c.grid[b] + u * c.grid[b + 1]) +
                               v * ((1 - u) * c.grid[b + c.gw] + u * c.grid[b + c.gw + 1]);
-    if (!exact || !k.HasDistortion()) {
-      if (!k.HasDistortion()) return Eigen::Vector2d((x - k.cx) / k.fx, (y - k.cy) / k.fy);
-      return n;
-    }
+    if (!exact) return n;
     const Eigen::Vector2d d((x - k.cx) / k.fx, (y - k.cy) / k.fy);
     return n - (k.Distort(n) - d);
   }
@@ -867,8 +867,8 @@ RenderedView RigRenderer::RenderInternal(int camera_index, const capture::Camera
     const Eigen::Vector3d origin = -(rest_from_cam * cam_from_rest.translation);
     const Eigen::Matrix3d R_cam = cam_from_rest.rotation.toRotationMatrix();
     auto raster_index = [&](const Eigen::Vector2d& n, int& ri, int& rj) {
-      ri = static_cast<int>(std::lround(raster.fx * n.x() + raster.cx));
-      rj = static_cast<int>(std::lround(raster.fy * n.y() + raster.cy));
+      ri = static_cast<int>(std::floor(raster.fx * n.x() + raster.cx + 0.5));
+      rj = static_cast<int>(std::floor(raster.fy * n.y() + raster.cy + 0.5));
       return ri >= 0 && rj >= 0 && ri < rw && rj < rh;
     };
     // Walks from face f across the edge the ray passes beyond until the face
