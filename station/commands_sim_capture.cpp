@@ -180,7 +180,7 @@ void SimCapture(const SimCaptureArgs& a) {
                                         {"total", total_s},
                                         {"render_per_camera_mean", mean},
                                         {"render_per_camera_max", worst},
-                                        {"render_cpu_sum", sum}}},
+                                        {"render_wall_sum", sum}}},
                            {"capture_set", written.path.string()},
                            {"truth", truth_dir.string()}};
   WriteJson(fs::path(a.out) / (name + ".report.json"), report);
