@@ -430,6 +430,37 @@ TEST(TremorTest, CamerasExposingAtDifferentTimesSeeTheHandMoved) {
   EXPECT_EQ(cv::norm(via_request, r.RenderView(0, Settings(cams[0]), 0.02, 0).image, cv::NORM_INF), 0.0);
 }
 
+TEST(TremorTest, MotionBlurAveragesThePosesOverTheExposure) {
+  TremorOptions fast;
+  fast.amplitude_mm = 3.0;  // ~1.5 mm of motion within an 8 ms exposure: a few pixels here
+  fast.rotation_radius_mm = 0;
+  RigScene scene = SharedScene();
+  scene.tremor = Tremor(fast, scene.centre);
+  const auto cams = TestCameras();
+  RigRenderOptions o = QuietOptions();
+  const RigRenderer still({cams[0]}, scene, o);
+  o.motion_blur_samples = 6;
+  const RigRenderer blurred({cams[0]}, scene, o);
+  // The moment of fastest image motion of the hand centre within the first second.
+  double t = 0, longest = 0;
+  for (int i = 0; i < 1000; ++i) {
+    const Eigen::Vector2d a = *cams[0].Project(scene.tremor.WorldFromRest(i * 1e-3) * scene.centre);
+    const Eigen::Vector2d b = *cams[0].Project(scene.tremor.WorldFromRest(i * 1e-3 + 0.008) * scene.centre);
+    if ((b - a).norm() > longest) longest = (b - a).norm(), t = i * 1e-3;
+  }
+  ASSERT_GT(longest, 1.5);  // px over the exposure
+  // The silhouette smears: more partly covered pixels. (The speckle hardly blurs: it
+  // stays on the projectors' rays while the skin moves under it.)
+  auto partial = [](const RenderedView& v) {
+    cv::Mat lo, hi, both;
+    cv::compare(v.coverage, 0.05, lo, cv::CMP_GT);
+    cv::compare(v.coverage, 0.95, hi, cv::CMP_LT);
+    cv::bitwise_and(lo, hi, both);
+    return cv::countNonZero(both);
+  };
+  EXPECT_GT(partial(blurred.RenderView(0, Settings(cams[0]), t, 0)), 1.5 * partial(still.RenderView(0, Settings(cams[0]), t, 0)));
+}
+
 TEST(RigRendererTest, DeterministicPerCameraAndSequence) {
   const auto cams = TestCameras();
   RigRenderOptions o;
