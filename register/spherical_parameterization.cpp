@@ -161,6 +161,7 @@ int AuthalicEvolution(Vertices& X, const Faces& F, const Eigen::VectorXd& surfac
   Solver solver;
   bool analysed = false;
   double best = MeasureAreaDistortion(V, X, F).mean_abs_log2;
+  Vertices best_X = X;
   int stalled = 0, it = 0;
   for (; it < o.authalic_iterations; ++it) {
     Eigen::VectorXd a = model::LumpedMass(X, F, model::MassType::kBarycentric);
@@ -242,12 +243,14 @@ int AuthalicEvolution(Vertices& X, const Faces& F, const Eigen::VectorXd& surfac
     if (!moved) break;
     if (current < best - 1e-3) {
       best = current;
+      best_X = X;
       stalled = 0;
     } else if (++stalled >= 3) {
       ++it;
       break;
     }
   }
+  X = std::move(best_X);
   return it;
 }
 
@@ -394,10 +397,8 @@ SphericalParameterization ComputeSphericalParameterization(const TriangleMesh& m
   start = std::chrono::steady_clock::now();
   if (o.authalic_iterations > 0) {
     r.authalic_iterations = AuthalicEvolution(X, F, share, X0, o);
-    r.centroid_norm = MoebiusCentre(X, share, o);
-  } else {
-    r.centroid_norm = r.conformal_centroid_norm;
   }
+  r.centroid_norm = WeightedCentroid(X, share).norm();
   r.flipped_faces = CountFlippedFaces(X, F);
   r.distortion = MeasureAreaDistortion(X0, X, F);
   if (r.flipped_faces > 0)

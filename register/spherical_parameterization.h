@@ -62,7 +62,8 @@ struct SphericalParameterization {
   AreaDistortion distortion;            // of `sphere` (after the authalic evolution)
   int conformal_flipped_faces = 0;  // faces whose sphere triangle is inverted, after centring
   int flipped_faces = 0;            // the same for `sphere`
-  // |centre of mass of the surface's area carried to the sphere|, after centring and at the end.
+  // |centre of mass of the surface's area carried to the sphere|, after centring and at the end
+  // (the authalic evolution is not re-centred: a Moebius map would undo its area balance).
   double conformal_centroid_norm = 0;
   double centroid_norm = 0;
   int flow_steps = 0;
