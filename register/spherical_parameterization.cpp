@@ -220,7 +220,8 @@ int AuthalicEvolution(Vertices& X, const Faces& F, const Eigen::VectorXd& surfac
     // triangle folds; the rest of the sphere moves on.
     Vertices Y;
     bool moved = false;
-    for (int halving = 0; halving < 30; ++halving) {
+    // After 20 halvings the vertices still folding triangles stay where they are.
+    for (int halving = 0; halving < 26; ++halving) {
       Y = X + step;
       NormaliseRows(Y);
       std::vector<char> halve(n, 0);
@@ -236,7 +237,7 @@ int AuthalicEvolution(Vertices& X, const Faces& F, const Eigen::VectorXd& surfac
         break;
       }
       for (int i = 0; i < n; ++i)
-        if (halve[i]) step.row(i) *= 0.5;
+        if (halve[i]) step.row(i) *= halving < 20 ? 0.5 : 0.0;
     }
     if (moved) X = std::move(Y);
     const double current = MeasureAreaDistortion(V, X, F).mean_abs_log2;

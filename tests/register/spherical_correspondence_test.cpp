@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <cstdio>
 #include <numbers>
 #include <numeric>
 #include <random>
@@ -45,13 +46,16 @@ TEST(SphericalCorrespondence, RotatedTemplateRecoversTheRotation) {
   scan.V = (tpl.V * R.transpose()).rowwise() + Eigen::RowVector3d(10, -20, 30);
   const SphericalCorrespondenceResult r = ComputeSphericalCorrespondence(tpl, testing::TemplateSphere(), scan);
   // Every stage is rotation-equivariant, so the sphere rotation is the rigid one; the search
-  // finds it to within the signal raster's resolution (measured 0.86 degrees).
+  // finds it to within the signal raster's resolution (measured 0.25 degrees).
   EXPECT_LT(AngleDegrees(r.scan_sphere_from_template_sphere, R), 2.0);
   EXPECT_GT(r.correlation, 0.95);
   const Eigen::VectorXd err = VertexErrors(r.vertices, scan.V);
   const DistanceStats e = Summarize(err);
+  std::printf("rotated template: rotation error %.2f deg, mean %.2f mm, p95 %.2f mm\n",
+              AngleDegrees(r.scan_sphere_from_template_sphere, R), e.mean, e.p95);
   // Even here fingertips are off: they hold about 1e-6 of the sphere, so a rotation error of
-  // 1 degree moves them by centimetres (measured mean 7.9 mm, p95 37.6 mm). Regression bound.
+  // a quarter of a degree moves them by centimetres (measured mean 4.2 mm, p95 24.4 mm).
+  // Regression bound.
   EXPECT_LT(e.mean, 12.0) << "p95 " << e.p95 << " max " << e.max;
   EXPECT_EQ(r.confidence.size(), tpl.NumVertices());
   EXPECT_GE(r.confidence.minCoeff(), 0.0);
@@ -75,10 +79,12 @@ TEST(SphericalCorrespondence, SimulatedSubjectStandardPreset) {
   for (int i = 0; i < tpl.mesh.NumVertices(); ++i)
     if (tpl.mesh.labels[i] == model::kPalm) palm.push_back(err(i));
   const DistanceStats palm_stats = Summarize(Eigen::Map<Eigen::VectorXd>(palm.data(), palm.size()));
+  std::printf("standard subject: palm mean %.2f mm, all mean %.2f mm, p95 %.2f mm\n", palm_stats.mean, all.mean,
+              all.p95);
   RecordProperty("mean_mm", std::to_string(all.mean));
   RecordProperty("p95_mm", std::to_string(all.p95));
-  // A wrong rotation puts the palm tens of millimetres off (measured: palm 5.0 mm, all 13.9 mm,
-  // p95 48 mm). Regression bounds, far from the target (mean < 1 mm, p95 < 2.5 mm).
+  // A wrong rotation puts the palm tens of millimetres off (measured: palm 5.3 mm, all 13.0 mm,
+  // p95 45 mm). Regression bounds, far from the target (mean < 1 mm, p95 < 2.5 mm).
   EXPECT_LT(palm_stats.mean, 8.0) << "all: mean " << all.mean << " p95 " << all.p95;
   EXPECT_LT(all.mean, 20.0) << "p95 " << all.p95;
   // Every output point lies on the scan.

@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <cstdio>
 #include <numbers>
 
 #include "core/error.h"
@@ -54,15 +55,17 @@ TEST(SphericalParameterization, EllipsoidIsCentredAndTheAuthalicStepReducesAreaD
   for (int i = 0; i < ellipsoid.NumVertices(); ++i)
     if (ellipsoid.V(i, 0) > 0) ellipsoid.V(i, 0) *= 1.6;
   const SphericalParameterization p = ComputeSphericalParameterization(ellipsoid);
+  std::printf("ellipsoid: mean |log2| %.3f -> %.3f, centroid %.4f\n", p.conformal_distortion.mean_abs_log2,
+              p.distortion.mean_abs_log2, p.centroid_norm);
   EXPECT_LT(MaxRadiusError(p.sphere), 1e-12);
   EXPECT_EQ(p.conformal_flipped_faces, 0);
   EXPECT_EQ(p.flipped_faces, 0);
   EXPECT_LT(p.conformal_centroid_norm, 1e-6);
-  // The authalic flow is not re-centred; it keeps the centre of mass near the origin (measured 0.006).
+  // The authalic flow is not re-centred; it keeps the centre of mass near the origin (measured 0.0004).
   EXPECT_LT(AreaCentroidNorm(ellipsoid, p.sphere), 0.02);
   EXPECT_NEAR(AreaCentroidNorm(ellipsoid, p.sphere), p.centroid_norm, 1e-9);
   EXPECT_GT(p.conformal_distortion.mean_abs_log2, 1.0);  // an elongated shape is far from authalic when conformal
-  // Measured: mean |log2 area ratio| 2.95 -> 1.89.
+  // Measured: mean |log2 area ratio| 2.95 -> 1.70.
   EXPECT_LT(p.distortion.mean_abs_log2, 0.75 * p.conformal_distortion.mean_abs_log2);
   EXPECT_GT(p.distortion.fraction_within_2x, p.conformal_distortion.fraction_within_2x);
 }
@@ -75,7 +78,7 @@ TEST(SphericalParameterization, TemplateHand) {
   EXPECT_LT(p.flow_radial_deviation, SphericalParameterizationOptions().flow_tolerance);
   EXPECT_LT(p.conformal_centroid_norm, 1e-6);
   EXPECT_NEAR(AreaCentroidNorm(mesh, p.sphere), p.centroid_norm, 1e-9);
-  EXPECT_LT(p.centroid_norm, 0.02);  // measured 0.005: the authalic flow is not re-centred
+  EXPECT_LT(p.centroid_norm, 0.02);  // measured 0.010: the authalic flow is not re-centred
   // Measured: 1 inverted face after the flow.
   EXPECT_LE(p.conformal_flipped_faces, 5);
   EXPECT_LE(p.flipped_faces, mesh.NumFaces() / 1000);
