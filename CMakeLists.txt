@@ -31,7 +31,7 @@ endif()
 add_subdirectory(core)
 add_subdirectory(capture)
 add_subdirectory(model)
-# reconstruct/ arrives with the reconstruction issue.
+add_subdirectory(reconstruct)
 add_subdirectory(sim)
 add_subdirectory(station)
 

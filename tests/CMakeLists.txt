@@ -1,5 +1,6 @@
 add_subdirectory(core)
 add_subdirectory(capture)
 add_subdirectory(model)
+add_subdirectory(reconstruct)
 add_subdirectory(sim)
 add_subdirectory(station)
