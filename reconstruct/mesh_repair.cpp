@@ -1,0 +1,153 @@
+#include "reconstruct/mesh_repair.h"
+
+#include <CGAL/Exact_predicates_inexact_constructions_kernel.h>
+#include <CGAL/Polygon_mesh_processing/clip.h>
+#include <CGAL/Polygon_mesh_processing/orient_polygon_soup.h>
+#include <CGAL/Polygon_mesh_processing/polygon_soup_to_polygon_mesh.h>
+#include <CGAL/Polygon_mesh_processing/repair_polygon_soup.h>
+#include <CGAL/Polygon_mesh_processing/triangulate_faces.h>
+#include <CGAL/Polygon_mesh_processing/triangulate_hole.h>
+#include <CGAL/Surface_mesh.h>
+
+#include <vector>
+
+#include "core/error.h"
+#include "core/mesh_measures.h"
+
+namespace hs::reconstruct {
+namespace {
+
+namespace PMP = CGAL::Polygon_mesh_processing;
+using Kernel = CGAL::Exact_predicates_inexact_constructions_kernel;
+using SurfaceMesh = CGAL::Surface_mesh<Kernel::Point_3>;
+
+SurfaceMesh ToSurfaceMesh(const TriangleMesh& input) {
+  std::vector<Kernel::Point_3> points(input.V.rows());
+  for (Eigen::Index i = 0; i < input.V.rows(); ++i) points[i] = {input.V(i, 0), input.V(i, 1), input.V(i, 2)};
+  std::vector<std::vector<std::size_t>> polygons(input.F.rows());
+  for (Eigen::Index f = 0; f < input.F.rows(); ++f)
+    polygons[f] = {std::size_t(input.F(f, 0)), std::size_t(input.F(f, 1)), std::size_t(input.F(f, 2))};
+  PMP::repair_polygon_soup(points, polygons);
+  PMP::orient_polygon_soup(points, polygons);
+  SurfaceMesh mesh;
+  PMP::polygon_soup_to_polygon_mesh(points, polygons, mesh);
+  return mesh;
+}
+
+TriangleMesh FromSurfaceMesh(SurfaceMesh& mesh) {
+  mesh.collect_garbage();
+  TriangleMesh out;
+  out.V.resize(mesh.number_of_vertices(), 3);
+  for (auto v : mesh.vertices()) {
+    const auto& p = mesh.point(v);
+    out.V.row(v.idx()) << p.x(), p.y(), p.z();
+  }
+  out.F.resize(mesh.number_of_faces(), 3);
+  for (auto f : mesh.faces()) {
+    int k = 0;
+    for (auto v : vertices_around_face(mesh.halfedge(f), mesh)) {
+      HS_CHECK(k < 3, "non-triangle face after repair");
+      out.F(f.idx(), k++) = static_cast<int>(v.idx());
+    }
+  }
+  return out;
+}
+
+}  // namespace
+
+TriangleMesh LargestComponent(const TriangleMesh& mesh) {
+  if (mesh.F.rows() == 0) return mesh;
+  int count = 0;
+  const std::vector<int> component = FaceComponents(mesh, &count);
+  if (count <= 1) return mesh;
+  const Eigen::VectorXd areas = FaceAreas(mesh);
+  std::vector<double> area(count, 0);
+  for (Eigen::Index f = 0; f < mesh.F.rows(); ++f) area[component[f]] += areas[f];
+  const int best = static_cast<int>(std::max_element(area.begin(), area.end()) - area.begin());
+  std::vector<int> remap(mesh.V.rows(), -1);
+  TriangleMesh out;
+  std::vector<Eigen::Vector3i> faces;
+  std::vector<Eigen::Vector3d> vertices;
+  for (Eigen::Index f = 0; f < mesh.F.rows(); ++f) {
+    if (component[f] != best) continue;
+    Eigen::Vector3i face;
+    for (int k = 0; k < 3; ++k) {
+      int& r = remap[mesh.F(f, k)];
+      if (r < 0) {
+        r = static_cast<int>(vertices.size());
+        vertices.push_back(mesh.V.row(mesh.F(f, k)).transpose());
+      }
+      face[k] = r;
+    }
+    faces.push_back(face);
+  }
+  out.V.resize(static_cast<Eigen::Index>(vertices.size()), 3);
+  for (size_t i = 0; i < vertices.size(); ++i) out.V.row(i) = vertices[i].transpose();
+  out.F.resize(static_cast<Eigen::Index>(faces.size()), 3);
+  for (size_t i = 0; i < faces.size(); ++i) out.F.row(i) = faces[i].transpose();
+  return out;
+}
+
+int FillHoles(TriangleMesh& input) {
+  SurfaceMesh mesh = ToSurfaceMesh(input);
+  std::vector<SurfaceMesh::Halfedge_index> borders;
+  for (auto h : mesh.halfedges())
+    if (mesh.is_border(h)) borders.push_back(h);
+  int filled = 0;
+  std::vector<bool> done(mesh.number_of_halfedges(), false);
+  for (auto h : borders) {
+    if (done[h.idx()] || !mesh.is_border(h)) continue;
+    for (auto g : halfedges_around_face(h, mesh)) done[g.idx()] = true;
+    std::vector<SurfaceMesh::Face_index> patch_faces;
+    std::vector<SurfaceMesh::Vertex_index> patch_vertices;
+    const bool ok = std::get<0>(PMP::triangulate_refine_and_fair_hole(
+        mesh, h, std::back_inserter(patch_faces), std::back_inserter(patch_vertices)));
+    if (ok) ++filled;
+  }
+  input = FromSurfaceMesh(mesh);
+  return filled;
+}
+
+TriangleMesh CutAndCap(const TriangleMesh& input, const Eigen::Vector3d& normal, double offset) {
+  SurfaceMesh mesh = ToSurfaceMesh(input);
+  if (!CGAL::is_closed(mesh)) throw InputError("cut and cap: the mesh must be closed before cutting");
+  // CGAL's clip keeps the negative side of the plane a x + b y + c z + d = 0.
+  const Kernel::Plane_3 plane(normal.x(), normal.y(), normal.z(), -offset);
+  const size_t before = mesh.number_of_faces();
+  PMP::clip(mesh, plane, CGAL::parameters::clip_volume(true));
+  if (mesh.number_of_faces() == 0 || mesh.number_of_faces() == before)
+    throw InputError("cut and cap: the plane does not cut the mesh");
+  PMP::triangulate_faces(mesh);
+  return LargestComponent(FromSurfaceMesh(mesh));
+}
+
+int RemoveSpikes(TriangleMesh& mesh, double factor) {
+  const int n = static_cast<int>(mesh.V.rows());
+  std::vector<std::vector<int>> ring(n);
+  for (Eigen::Index f = 0; f < mesh.F.rows(); ++f)
+    for (int k = 0; k < 3; ++k) {
+      ring[mesh.F(f, k)].push_back(mesh.F(f, (k + 1) % 3));
+      ring[mesh.F(f, k)].push_back(mesh.F(f, (k + 2) % 3));
+    }
+  const Eigen::VectorXd lengths = EdgeLengths(mesh);
+  const double edge = lengths.size() ? lengths.mean() : 0.0;
+  int moved = 0;
+  Vertices V = mesh.V;
+  for (int i = 0; i < n; ++i) {
+    auto& r = ring[i];
+    std::sort(r.begin(), r.end());
+    r.erase(std::unique(r.begin(), r.end()), r.end());
+    if (r.size() < 3) continue;
+    Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
+    for (int j : r) centroid += mesh.V.row(j).transpose();
+    centroid /= r.size();
+    if ((mesh.V.row(i).transpose() - centroid).norm() > factor * edge) {
+      V.row(i) = centroid.transpose();
+      ++moved;
+    }
+  }
+  mesh.V = V;
+  return moved;
+}
+
+}  // namespace hs::reconstruct

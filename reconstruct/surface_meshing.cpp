@@ -1,0 +1,185 @@
+#include "reconstruct/surface_meshing.h"
+
+#include <pcl/PolygonMesh.h>
+#include <pcl/conversions.h>
+#include <pcl/filters/radius_outlier_removal.h>
+#include <pcl/filters/statistical_outlier_removal.h>
+#include <pcl/kdtree/kdtree_flann.h>
+#include <pcl/common/common.h>
+#include <pcl/point_types.h>
+#include <pcl/surface/poisson.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+
+#include "core/error.h"
+#include "core/mesh_measures.h"
+#include "core/mesh_remesh.h"
+#include "reconstruct/mesh_repair.h"
+
+namespace hs::reconstruct {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+using Cloud = pcl::PointCloud<pcl::PointNormal>;
+
+TriangleMesh FromPcl(const pcl::PolygonMesh& pm) {
+  pcl::PointCloud<pcl::PointXYZ> vertices;
+  pcl::fromPCLPointCloud2(pm.cloud, vertices);
+  TriangleMesh mesh;
+  mesh.V.resize(static_cast<Eigen::Index>(vertices.size()), 3);
+  for (size_t i = 0; i < vertices.size(); ++i) mesh.V.row(i) << vertices[i].x, vertices[i].y, vertices[i].z;
+  std::vector<Eigen::Vector3i> faces;
+  for (const auto& poly : pm.polygons) {
+    // Poisson gives triangles; fan any larger polygon.
+    for (size_t k = 1; k + 1 < poly.vertices.size(); ++k)
+      faces.emplace_back(poly.vertices[0], poly.vertices[k], poly.vertices[k + 1]);
+  }
+  mesh.F.resize(static_cast<Eigen::Index>(faces.size()), 3);
+  for (size_t i = 0; i < faces.size(); ++i) mesh.F.row(i) = faces[i].transpose();
+  return mesh;
+}
+
+// Drops faces with a vertex farther than `distance` from every point.
+TriangleMesh Trim(const TriangleMesh& mesh, const Cloud::Ptr& cloud, double distance, int* trimmed) {
+  pcl::KdTreeFLANN<pcl::PointNormal> tree;
+  tree.setInputCloud(cloud);
+  std::vector<char> supported(mesh.V.rows());
+#pragma omp parallel for
+  for (Eigen::Index i = 0; i < mesh.V.rows(); ++i) {
+    pcl::PointNormal p;
+    p.x = static_cast<float>(mesh.V(i, 0)), p.y = static_cast<float>(mesh.V(i, 1)), p.z = static_cast<float>(mesh.V(i, 2));
+    std::vector<int> index(1);
+    std::vector<float> d2(1);
+    supported[i] = tree.nearestKSearch(p, 1, index, d2) == 1 && d2[0] <= distance * distance;
+  }
+  TriangleMesh out;
+  out.V = mesh.V;
+  std::vector<Eigen::Vector3i> faces;
+  for (Eigen::Index f = 0; f < mesh.F.rows(); ++f)
+    if (supported[mesh.F(f, 0)] && supported[mesh.F(f, 1)] && supported[mesh.F(f, 2)]) faces.push_back(mesh.F.row(f).transpose());
+  *trimmed = static_cast<int>(mesh.F.rows() - faces.size());
+  out.F.resize(static_cast<Eigen::Index>(faces.size()), 3);
+  for (size_t i = 0; i < faces.size(); ++i) out.F.row(i) = faces[i].transpose();
+  return LargestComponent(out);  // also drops the vertices no face uses
+}
+
+}  // namespace
+
+void SurfaceMeshingOptions::Check() const {
+  if (statistical_neighbours < 2) throw InputError("meshing: statistical_neighbours must be >= 2");
+  if (!(statistical_std_ratio > 0)) throw InputError("meshing: statistical_std_ratio must be > 0");
+  if (!(radius_mm > 0) || radius_min_neighbours < 0) throw InputError("meshing: radius_mm > 0 and radius_min_neighbours >= 0");
+  if (!(poisson_cell_mm > 0)) throw InputError(Concat("meshing: poisson_cell_mm must be > 0 (got ", poisson_cell_mm, ")"));
+  if (max_poisson_depth < 5 || max_poisson_depth > 13)
+    throw InputError(Concat("meshing: max_poisson_depth must be in 5..13 (got ", max_poisson_depth, ")"));
+  if (!(trim_distance_mm > 0)) throw InputError("meshing: trim_distance_mm must be > 0");
+  if (cut && std::abs(cut->normal.norm() - 1) > 1e-6) throw InputError("meshing: the cut plane's normal must be a unit vector");
+}
+
+nlohmann::json SurfaceMeshingReport::ToJson() const {
+  nlohmann::json j = {{"points_in", points_in},
+                      {"after_statistical_outlier_removal", after_statistical},
+                      {"after_radius_outlier_removal", after_radius},
+                      {"poisson_depth", poisson_depth},
+                      {"poisson_vertices", poisson_vertices},
+                      {"trimmed_faces", trimmed_faces},
+                      {"faces_in_dropped_components", components_dropped_faces},
+                      {"holes_filled", holes_filled},
+                      {"spikes_removed", spikes},
+                      {"vertices", vertices},
+                      {"faces", faces},
+                      {"watertight", watertight},
+                      {"genus", genus},
+                      {"warnings", warnings}};
+  for (const auto& [stage, s] : seconds) j["seconds"][stage] = s;
+  return j;
+}
+
+TriangleMesh MeshPointCloud(const PointCloud& points, const SurfaceMeshingOptions& options,
+                            SurfaceMeshingReport* report_out) {
+  options.Check();
+  if (points.NumPoints() < 100) throw InputError(Concat("meshing: ", points.NumPoints(), " points; need at least 100"));
+  if (!points.HasNormals()) throw InputError("meshing: the points have no normals (Poisson needs oriented points)");
+  SurfaceMeshingReport report;
+  auto t = Clock::now();
+  const auto lap = [&](const char* stage) {
+    const auto now = Clock::now();
+    report.seconds.emplace_back(stage, std::chrono::duration<double>(now - t).count());
+    t = now;
+  };
+
+  Cloud::Ptr cloud(new Cloud);
+  cloud->resize(points.NumPoints());
+  for (int i = 0; i < points.NumPoints(); ++i) {
+    auto& p = (*cloud)[i];
+    p.x = static_cast<float>(points.positions(i, 0)), p.y = static_cast<float>(points.positions(i, 1)),
+    p.z = static_cast<float>(points.positions(i, 2));
+    p.normal_x = static_cast<float>(points.normals(i, 0)), p.normal_y = static_cast<float>(points.normals(i, 1)),
+    p.normal_z = static_cast<float>(points.normals(i, 2));
+  }
+  report.points_in = points.NumPoints();
+
+  Cloud::Ptr statistical(new Cloud);
+  pcl::StatisticalOutlierRemoval<pcl::PointNormal> sor;
+  sor.setInputCloud(cloud);
+  sor.setMeanK(options.statistical_neighbours);
+  sor.setStddevMulThresh(options.statistical_std_ratio);
+  sor.filter(*statistical);
+  report.after_statistical = static_cast<int>(statistical->size());
+  Cloud::Ptr clean(new Cloud);
+  pcl::RadiusOutlierRemoval<pcl::PointNormal> ror;
+  ror.setInputCloud(statistical);
+  ror.setRadiusSearch(options.radius_mm);
+  ror.setMinNeighborsInRadius(options.radius_min_neighbours);
+  ror.filter(*clean);
+  report.after_radius = static_cast<int>(clean->size());
+  lap("outlier_removal");
+  if (clean->size() < 100) throw InputError(Concat("meshing: only ", clean->size(), " points survive outlier removal"));
+
+  Eigen::Vector4f lo, hi;
+  pcl::getMinMax3D(*clean, lo, hi);
+  const double extent = (hi - lo).head<3>().maxCoeff() * 1.1;  // PCL's Poisson pads the box by 10 %
+  report.poisson_depth = std::clamp(static_cast<int>(std::ceil(std::log2(extent / options.poisson_cell_mm))), 5,
+                                    options.max_poisson_depth);
+  pcl::Poisson<pcl::PointNormal> poisson;
+  poisson.setDepth(report.poisson_depth);
+  poisson.setInputCloud(clean);
+  pcl::PolygonMesh poisson_mesh;
+  poisson.reconstruct(poisson_mesh);
+  TriangleMesh mesh = FromPcl(poisson_mesh);
+  report.poisson_vertices = static_cast<int>(mesh.V.rows());
+  lap("poisson");
+  if (mesh.F.rows() == 0) throw InputError("meshing: Poisson reconstruction produced no surface");
+
+  const Eigen::Index faces_before = mesh.F.rows();
+  mesh = Trim(mesh, clean, options.trim_distance_mm, &report.trimmed_faces);
+  report.components_dropped_faces = static_cast<int>(faces_before - report.trimmed_faces - mesh.F.rows());
+  lap("trim");
+  report.holes_filled = FillHoles(mesh);
+  lap("fill_holes");
+  if (options.cut) {
+    mesh = CutAndCap(mesh, options.cut->normal, options.cut->offset);
+    lap("cut");
+  }
+  report.spikes = RemoveSpikes(mesh, options.spike_factor);
+  if (options.target_edge_length > 0) {
+    RemeshOptions remesh;
+    remesh.target_edge_length = options.target_edge_length;
+    remesh.feature_angle_degrees = 170;  // a hand has no creases to keep; the wrist cap edge is smoothed too
+    mesh = RemeshIsotropic(mesh, remesh);
+    lap("remesh");
+  }
+  const MeshTopologyReport topology = AnalyzeTopology(mesh);
+  report.vertices = topology.num_vertices;
+  report.faces = topology.num_faces;
+  report.watertight = topology.watertight;
+  report.genus = topology.genus;
+  if (!topology.watertight) report.warnings.push_back(Concat("the mesh is not watertight (", topology.num_boundary_loops, " open boundaries, ", topology.num_nonmanifold_edges, " non-manifold edges)"));
+  else if (topology.genus != 0) report.warnings.push_back(Concat("the mesh has genus ", topology.genus, " (touching fingers fused?)"));
+  if (report_out) *report_out = report;
+  return mesh;
+}
+
+}  // namespace hs::reconstruct
