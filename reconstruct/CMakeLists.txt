@@ -12,9 +12,12 @@ hs_add_library(hs_reconstruct
     colmap_runner.cpp
     dense_stereo.cpp
     mesh_repair.cpp
+    reconstruction.cpp
+    scan_accuracy.cpp
     sparse_reconstruction.cpp
     surface_meshing.cpp
-  PUBLIC_DEPS hs_core opencv_core
+    wrist_cut.cpp
+  PUBLIC_DEPS hs_capture hs_core opencv_core
   PRIVATE_DEPS SQLite::SQLite3 opencv_imgproc opencv_calib3d CGAL::CGAL ${PCL_LIBRARIES})
 # PCL exports include dirs and definitions rather than targets.
 target_include_directories(hs_reconstruct SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})
