@@ -2,17 +2,20 @@
 // real capture path (sim backend + rig renderer -> Rig::Capture -> capture set),
 // with the ground truth written beside the set.
 #include <CLI/CLI.hpp>
+#include <algorithm>
 #include <chrono>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 #include <iomanip>
 #include <iostream>
 #include <memory>
-#include <mutex>
 
 #include "capture/capture_set.h"
 #include "capture/rig.h"
 #include "capture/sim_camera.h"
 #include "core/error.h"
 #include "core/file_util.h"
+#include "sim/hand_coverage.h"
 #include "sim/rig_renderer.h"
 #include "sim/rig_truth.h"
 #include "sim/subject_generator.h"
@@ -39,34 +42,39 @@ struct SimCaptureArgs {
   std::string name;
   std::string template_dir;
   int png_compression = 1;
+  std::string preview;
+  std::vector<std::string> preview_cameras = {"cam00", "cam19", "cam27", "cam45"};
+  int preview_scale = 5;
 };
+
+// A 2-column mosaic of some cameras' images, reduced by `scale` (grey PNG).
+void WritePreview(const capture::RigCaptureResult& shot, const SimCaptureArgs& a) {
+  std::vector<cv::Mat> tiles;
+  for (const std::string& id : a.preview_cameras) {
+    const auto it = std::find_if(shot.cameras.begin(), shot.cameras.end(), [&](const auto& c) { return c.camera_id == id; });
+    if (it == shot.cameras.end() || !it->ok()) throw InputError(Concat("--preview-cameras: no image from camera '", id, "'"));
+    cv::Mat grey = it->frame.image;
+    if (grey.channels() == 3) cv::cvtColor(grey, grey, cv::COLOR_BGR2GRAY);
+    if (grey.depth() != CV_8U) grey.convertTo(grey, CV_8U, 1.0 / 256);
+    cv::Mat small;
+    cv::resize(grey, small, cv::Size(grey.cols / a.preview_scale, grey.rows / a.preview_scale), 0, 0, cv::INTER_AREA);
+    if (!tiles.empty() && small.size() != tiles[0].size()) cv::resize(small, small, tiles[0].size(), 0, 0, cv::INTER_AREA);
+    tiles.push_back(small);
+  }
+  if (tiles.empty()) return;
+  const int columns = std::min<int>(2, tiles.size()), rows = (static_cast<int>(tiles.size()) + columns - 1) / columns;
+  const int w = tiles[0].cols, h = tiles[0].rows;
+  cv::Mat mosaic(rows * h, columns * w, CV_8UC1, cv::Scalar(0));
+  for (size_t i = 0; i < tiles.size(); ++i)
+    tiles[i].copyTo(mosaic(cv::Rect(static_cast<int>(i % columns) * w, static_cast<int>(i / columns) * h, w, h)));
+  std::vector<uchar> png;
+  if (!cv::imencode(".png", mosaic, png, {cv::IMWRITE_PNG_COMPRESSION, 9})) throw InputError(Concat("cannot encode ", a.preview));
+  WriteFileAtomically(a.preview, [&](std::ostream& out) { out.write(reinterpret_cast<const char*>(png.data()), png.size()); });
+}
 
 double Seconds(std::chrono::steady_clock::time_point since) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - since).count();
 }
-
-// Times every render (the per-camera figure of the report).
-class TimedSource : public capture::FrameSource {
- public:
-  explicit TimedSource(std::shared_ptr<sim::RigRenderer> renderer) : renderer_(std::move(renderer)) {}
-  cv::Mat Render(const capture::FrameRequest& request) override {
-    const auto start = std::chrono::steady_clock::now();
-    cv::Mat image = renderer_->Render(request);
-    const double s = Seconds(start);
-    std::lock_guard lock(mutex_);
-    seconds_.push_back(s);
-    return image;
-  }
-  std::vector<double> seconds() const {
-    std::lock_guard lock(mutex_);
-    return seconds_;
-  }
-
- private:
-  std::shared_ptr<sim::RigRenderer> renderer_;
-  mutable std::mutex mutex_;
-  std::vector<double> seconds_;
-};
 
 void SimCapture(const SimCaptureArgs& a) {
   const auto t_start = std::chrono::steady_clock::now();
@@ -104,11 +112,10 @@ void SimCapture(const SimCaptureArgs& a) {
   render_options.noise = !a.no_noise;
   render_options.noise_seed = a.seed;
   auto renderer = std::make_shared<sim::RigRenderer>(cameras, std::move(scene), render_options);
-  auto timed = std::make_shared<TimedSource>(renderer);
   const double renderer_s = Seconds(t0);
 
   capture::BackendRegistry registry;
-  registry.Register("sim", [timed] { return std::make_unique<capture::SimBackend>(capture::SimBackendOptions{}, timed); });
+  registry.Register("sim", [renderer] { return std::make_unique<capture::SimBackend>(capture::SimBackendOptions{}, renderer); });
   t0 = std::chrono::steady_clock::now();
   capture::Rig rig(config, registry);
   for (const auto& [id, why] : rig.OpenFailures()) std::cerr << "warning: " << why << "\n";
@@ -126,6 +133,8 @@ void SimCapture(const SimCaptureArgs& a) {
   const capture::CaptureSetWriteResult written = capture::WriteCaptureSet(shot, a.out, name, nullptr, write_options);
   const double write_s = Seconds(t0);
 
+  if (!a.preview.empty()) WritePreview(shot, a);
+
   t0 = std::chrono::steady_clock::now();
   std::vector<std::pair<std::string, double>> exposures;
   for (const auto& c : shot.cameras)
@@ -139,7 +148,16 @@ void SimCapture(const SimCaptureArgs& a) {
   sim::WriteRigTruth(truth_dir, truth);
   const double truth_s = Seconds(t0);
 
-  const std::vector<double> per_camera = timed->seconds();
+  // The quality gate's hand-coverage measure on what was captured.
+  double coverage_min = 1, coverage_sum = 0;
+  int coverage_n = 0;
+  for (const auto& c : shot.cameras) {
+    if (!c.ok()) continue;
+    const int i = renderer->CameraIndex(c.camera_id);
+    const double v = sim::HandCoverage(cameras[i], c.frame.image);
+    coverage_min = std::min(coverage_min, v), coverage_sum += v, ++coverage_n;
+  }
+  const std::vector<double> per_camera = renderer->RenderSeconds();
   double sum = 0, worst = 0;
   for (double s : per_camera) sum += s, worst = std::max(worst, s);
   const double mean = per_camera.empty() ? 0 : sum / per_camera.size();
@@ -152,6 +170,7 @@ void SimCapture(const SimCaptureArgs& a) {
                            {"cameras_ok", shot.NumOk()},
                            {"scene_faces", faces},
                            {"sync_skew_ms", shot.sync_skew_ns * 1e-6},
+                           {"hand_coverage", {{"min", coverage_min}, {"mean", coverage_n ? coverage_sum / coverage_n : 0.0}}},
                            {"seconds", {{"subject", subject_s},
                                         {"scene", scene_s},
                                         {"renderer_setup", renderer_s},
@@ -161,7 +180,7 @@ void SimCapture(const SimCaptureArgs& a) {
                                         {"total", total_s},
                                         {"render_per_camera_mean", mean},
                                         {"render_per_camera_max", worst},
-                                        {"render_cpu_sum", sum}}},
+                                        {"render_wall_sum", sum}}},
                            {"capture_set", written.path.string()},
                            {"truth", truth_dir.string()}};
   WriteJson(fs::path(a.out) / (name + ".report.json"), report);
@@ -171,7 +190,8 @@ void SimCapture(const SimCaptureArgs& a) {
             << " s; renderer setup " << renderer_s << " s\n"
             << "rig " << config.id << ": " << shot.NumOk() << "/" << shot.cameras.size() << " cameras in " << capture_s
             << " s (render per camera: mean " << mean << " s, max " << worst << " s, sum " << sum
-            << " s), exposure skew " << std::setprecision(3) << shot.sync_skew_ns * 1e-6 << " ms\n"
+            << " s), exposure skew " << std::setprecision(3) << shot.sync_skew_ns * 1e-6 << " ms, hand coverage min "
+            << coverage_min << " mean " << (coverage_n ? coverage_sum / coverage_n : 0.0) << "\n"
             << std::setprecision(2) << "capture set " << written.path.string() << " (" << written.written.size()
             << " images): " << write_s << " s\n"
             << "truth " << truth_dir.string() << ": " << truth_s << " s\n"
@@ -202,6 +222,9 @@ void RegisterSimCaptureCommand(CLI::App& sim) {
   cmd->add_option("--name", a->name, "capture set name (default: <rig>-<subject>-seed<N>)");
   cmd->add_option("--template", a->template_dir, "template folder (default: the built-in one)");
   cmd->add_option("--png-compression", a->png_compression, "zlib level 0..9")->capture_default_str();
+  cmd->add_option("--preview", a->preview, "also write a reduced mosaic of some cameras (PNG)");
+  cmd->add_option("--preview-cameras", a->preview_cameras, "cameras of the preview mosaic")->capture_default_str();
+  cmd->add_option("--preview-scale", a->preview_scale, "reduction of the preview tiles")->capture_default_str()->check(CLI::Range(1, 16));
   cmd->callback([a] { SimCapture(*a); });
 }
 
