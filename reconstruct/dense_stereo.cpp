@@ -156,6 +156,8 @@ void DenseStereoOptions::Check() const {
     throw InputError(Concat("dense stereo: block_size must be odd and in 1..21 (got ", block_size, ")"));
   if (!(consistency_mm > 0)) throw InputError("dense stereo: consistency_mm must be > 0");
   if (min_consistent_views < 0) throw InputError("dense stereo: min_consistent_views must be >= 0");
+  if (max_check_views < min_consistent_views) throw InputError("dense stereo: max_check_views must be >= min_consistent_views");
+  if (!(fusion_cell_mm > 0)) throw InputError("dense stereo: fusion_cell_mm must be > 0");
 }
 
 nlohmann::json DenseResult::ToJson() const {
@@ -246,7 +248,17 @@ DenseResult ComputeDenseCloud(const std::vector<StereoView>& views, const Workin
   for (const auto& v : scaled)
     footprint += (v.camera.Center() - volume.center).norm() / v.camera.intrinsics.fx;
   footprint /= n;
-  const double cell = std::max(0.05, footprint);
+  const double cell = std::max(options.fusion_cell_mm, footprint);
+  // The cameras that can confirm a reference camera's depths: its nearest by viewing direction.
+  std::vector<std::vector<int>> check(n);
+  for (int i = 0; i < n; ++i) {
+    std::vector<std::pair<double, int>> order;
+    for (int k = 0; k < n; ++k)
+      if (k != i) order.emplace_back(-cameras[i].ViewDirection().dot(cameras[k].ViewDirection()), k);
+    std::sort(order.begin(), order.end());
+    for (int k = 0; k < std::min<int>(options.max_check_views, order.size()); ++k)
+      if (-order[k].first > 0) check[i].push_back(order[k].second);
+  }
   std::vector<std::unordered_map<VoxelKey, VoxelSum, VoxelHash>> partial(n);
   std::vector<int> kept(n, 0);
 #pragma omp parallel for schedule(dynamic)
@@ -262,8 +274,7 @@ DenseResult ComputeDenseCloud(const std::vector<StereoView>& views, const Workin
         const Eigen::Vector3d p(q[0], q[1], q[2]);
         Eigen::Vector3d sum = p;
         int agree = 0;
-        for (int k = 0; k < n; ++k) {
-          if (k == i) continue;
+        for (int k : check[i]) {
           const auto& other = scaled[k].camera;
           const Eigen::Vector3d pk = other.cam_from_world * p;
           if (pk.z() <= 0) continue;

@@ -40,6 +40,8 @@ struct DenseStereoOptions {
   int min_intensity = 35;           // grey level below which a pixel is background (dark rig interior)
   double consistency_mm = 0.4;      // depths agree when within this (along the ray)
   int min_consistent_views = 2;     // other cameras that must agree for a point to be kept
+  int max_check_views = 12;         // cameras checked for agreement: the nearest by viewing direction
+  double fusion_cell_mm = 0.4;      // fused points are pooled in cells of this size (at least the pixel footprint)
   int num_threads = 0;              // 0: OpenMP default
   void Check() const;
 };

@@ -1,11 +1,9 @@
 #include "reconstruct/mesh_repair.h"
 
 #include <CGAL/Exact_predicates_inexact_constructions_kernel.h>
-#include <CGAL/Polygon_mesh_processing/clip.h>
 #include <CGAL/Polygon_mesh_processing/orient_polygon_soup.h>
 #include <CGAL/Polygon_mesh_processing/polygon_soup_to_polygon_mesh.h>
 #include <CGAL/Polygon_mesh_processing/repair_polygon_soup.h>
-#include <CGAL/Polygon_mesh_processing/triangulate_faces.h>
 #include <CGAL/Polygon_mesh_processing/triangulate_hole.h>
 #include <CGAL/Surface_mesh.h>
 
@@ -106,19 +104,6 @@ int FillHoles(TriangleMesh& input) {
   }
   input = FromSurfaceMesh(mesh);
   return filled;
-}
-
-TriangleMesh CutAndCap(const TriangleMesh& input, const Eigen::Vector3d& normal, double offset) {
-  SurfaceMesh mesh = ToSurfaceMesh(input);
-  if (!CGAL::is_closed(mesh)) throw InputError("cut and cap: the mesh must be closed before cutting");
-  // CGAL's clip keeps the negative side of the plane a x + b y + c z + d = 0.
-  const Kernel::Plane_3 plane(normal.x(), normal.y(), normal.z(), -offset);
-  const size_t before = mesh.number_of_faces();
-  PMP::clip(mesh, plane, CGAL::parameters::clip_volume(true));
-  if (mesh.number_of_faces() == 0 || mesh.number_of_faces() == before)
-    throw InputError("cut and cap: the plane does not cut the mesh");
-  PMP::triangulate_faces(mesh);
-  return LargestComponent(FromSurfaceMesh(mesh));
 }
 
 int RemoveSpikes(TriangleMesh& mesh, double factor) {

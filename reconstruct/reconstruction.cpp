@@ -28,9 +28,9 @@ cv::Mat ToGrey(const cv::Mat& image) {
 
 SparseOptions ReconstructionOptions::DefaultSparse() {
   SparseOptions s;
-  s.max_image_size = 1024;  // sparse points only check the calibration and bound the volume
-  s.max_num_features = 4096;
-  s.neighbours = 4;
+  s.max_image_size = 800;  // sparse points only check the calibration and bound the volume
+  s.max_num_features = 2048;
+  s.neighbours = 3;
   return s;
 }
 

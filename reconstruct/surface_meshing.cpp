@@ -9,8 +9,11 @@
 #include <pcl/point_types.h>
 #include <pcl/surface/poisson.h>
 
+#include <opencv2/imgproc.hpp>
+
 #include <algorithm>
 #include <chrono>
+#include <omp.h>
 #include <cmath>
 
 #include "core/error.h"
@@ -65,6 +68,43 @@ TriangleMesh Trim(const TriangleMesh& mesh, const Cloud::Ptr& cloud, double dist
   return LargestComponent(out);  // also drops the vertices no face uses
 }
 
+// Drops the points beyond the cut plane and closes the cut with a flat disc of
+// points (normals along the plane's normal) filling the convex hull of the
+// section, so Poisson makes the cap itself and the surface stays closed.
+Cloud::Ptr CutPoints(const Cloud::Ptr& cloud, const CutPlane& cut, int* cap_points) {
+  const Eigen::Vector3f n = cut.normal.cast<float>();
+  const float offset = static_cast<float>(cut.offset);
+  Cloud::Ptr kept(new Cloud);
+  std::vector<cv::Point2f> section;
+  const Eigen::Vector3f u = n.unitOrthogonal(), v = n.cross(u);
+  double spacing = 0;
+  for (const auto& p : *cloud) {
+    const float d = n.dot(p.getVector3fMap()) - offset;
+    if (d > 0) continue;
+    kept->push_back(p);
+    if (d > -1.0f) section.emplace_back(u.dot(p.getVector3fMap()), v.dot(p.getVector3fMap()));
+  }
+  *cap_points = 0;
+  if (section.size() < 20) return kept;
+  std::vector<cv::Point2f> hull;
+  cv::convexHull(section, hull);
+  // Cap spacing: the mean nearest spacing of the section points, roughly.
+  const double area = cv::contourArea(hull);
+  spacing = std::clamp(std::sqrt(area / std::max<size_t>(section.size(), 1)), 0.2, 1.0);
+  const cv::Rect2f box = cv::boundingRect(hull);
+  for (float a = box.x; a <= box.x + box.width; a += static_cast<float>(spacing)) {
+    for (float b = box.y; b <= box.y + box.height; b += static_cast<float>(spacing)) {
+      if (cv::pointPolygonTest(hull, cv::Point2f(a, b), true) < spacing) continue;
+      pcl::PointNormal q;
+      q.getVector3fMap() = offset * n + a * u + b * v;
+      q.getNormalVector3fMap() = n;
+      kept->push_back(q);
+      ++*cap_points;
+    }
+  }
+  return kept;
+}
+
 }  // namespace
 
 void SurfaceMeshingOptions::Check() const {
@@ -82,6 +122,7 @@ nlohmann::json SurfaceMeshingReport::ToJson() const {
   nlohmann::json j = {{"points_in", points_in},
                       {"after_statistical_outlier_removal", after_statistical},
                       {"after_radius_outlier_removal", after_radius},
+                      {"cap_points", cap_points},
                       {"poisson_depth", poisson_depth},
                       {"poisson_vertices", poisson_vertices},
                       {"trimmed_faces", trimmed_faces},
@@ -138,6 +179,12 @@ TriangleMesh MeshPointCloud(const PointCloud& points, const SurfaceMeshingOption
   lap("outlier_removal");
   if (clean->size() < 100) throw InputError(Concat("meshing: only ", clean->size(), " points survive outlier removal"));
 
+  if (options.cut) {
+    clean = CutPoints(clean, *options.cut, &report.cap_points);
+    lap("cut");
+    if (clean->size() < 100) throw InputError("meshing: the cut plane leaves fewer than 100 points");
+  }
+
   Eigen::Vector4f lo, hi;
   pcl::getMinMax3D(*clean, lo, hi);
   const double extent = (hi - lo).head<3>().maxCoeff() * 1.1;  // PCL's Poisson pads the box by 10 %
@@ -145,6 +192,7 @@ TriangleMesh MeshPointCloud(const PointCloud& points, const SurfaceMeshingOption
                                     options.max_poisson_depth);
   pcl::Poisson<pcl::PointNormal> poisson;
   poisson.setDepth(report.poisson_depth);
+  poisson.setThreads(std::max(1, omp_get_max_threads()));
   poisson.setInputCloud(clean);
   pcl::PolygonMesh poisson_mesh;
   poisson.reconstruct(poisson_mesh);
@@ -153,15 +201,21 @@ TriangleMesh MeshPointCloud(const PointCloud& points, const SurfaceMeshingOption
   lap("poisson");
   if (mesh.F.rows() == 0) throw InputError("meshing: Poisson reconstruction produced no surface");
 
+  // Trimming removes surface the points do not support (Poisson closes every
+  // gap); the holes it leaves are filled by faired patches. When that does not
+  // close the surface (a hole CGAL cannot fill), the untrimmed surface is used.
   const Eigen::Index faces_before = mesh.F.rows();
-  mesh = Trim(mesh, clean, options.trim_distance_mm, &report.trimmed_faces);
-  report.components_dropped_faces = static_cast<int>(faces_before - report.trimmed_faces - mesh.F.rows());
+  TriangleMesh trimmed = Trim(mesh, clean, options.trim_distance_mm, &report.trimmed_faces);
+  report.components_dropped_faces = static_cast<int>(faces_before - report.trimmed_faces - trimmed.F.rows());
   lap("trim");
-  report.holes_filled = FillHoles(mesh);
+  report.holes_filled = FillHoles(trimmed);
   lap("fill_holes");
-  if (options.cut) {
-    mesh = CutAndCap(mesh, options.cut->normal, options.cut->offset);
-    lap("cut");
+  if (IsWatertight(trimmed)) {
+    mesh = std::move(trimmed);
+  } else {
+    report.warnings.push_back("trimming left holes that could not be filled: the untrimmed Poisson surface is used");
+    mesh = LargestComponent(mesh);
+    report.holes_filled += FillHoles(mesh);
   }
   report.spikes = RemoveSpikes(mesh, options.spike_factor);
   if (options.target_edge_length > 0) {

@@ -10,6 +10,7 @@ namespace hs::station {
 void RegisterSimCommands(CLI::App& app);
 void RegisterCaptureCommands(CLI::App& app);
 void RegisterMeshCommands(CLI::App& app);
+void RegisterReconstructCommands(CLI::App& app);
 // The `model` group: skeleton, posture correction, shape models (added to `model_group`).
 void RegisterModelPostureCommands(CLI::App& model_group);
 void RegisterModelSsmCommands(CLI::App& model_group);

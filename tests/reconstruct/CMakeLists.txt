@@ -7,3 +7,10 @@ hs_add_test(reconstruct_test
   DEPS hs_reconstruct hs_reconstruct_test_scene opencv_imgcodecs
   TIMEOUT 900)
 target_compile_definitions(reconstruct_test PRIVATE HS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
+# End to end on the simulated 50-camera rig (renderer -> capture set -> scan).
+hs_add_test(reconstruct_sim_test
+  SOURCES reconstruction_test.cpp
+  DEPS hs_reconstruct hs_sim
+  TIMEOUT 1200)
+target_compile_definitions(reconstruct_sim_test PRIVATE HS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

@@ -64,11 +64,12 @@ TEST(SurfaceMeshing, GapIsClosedAndCutIsCapped) {
   std::cout << report.ToJson().dump() << "\n";
   EXPECT_TRUE(report.watertight);
   EXPECT_EQ(report.genus, 0);
-  EXPECT_GT(mesh.V.col(1).minCoeff(), -20.05);
+  EXPECT_GT(report.cap_points, 1000);
+  EXPECT_GT(mesh.V.col(1).minCoeff(), -20.3);
   EXPECT_LT(mesh.V.col(1).minCoeff(), -19.5);
-  // The cap is flat: vertices on the cut plane are many.
+  // The cap is flat: many vertices lie on the cut plane (Poisson's surface passes through the disc of points).
   int on_plane = 0;
-  for (Eigen::Index i = 0; i < mesh.V.rows(); ++i) on_plane += std::abs(mesh.V(i, 1) + 20) < 0.05;
+  for (Eigen::Index i = 0; i < mesh.V.rows(); ++i) on_plane += std::abs(mesh.V(i, 1) + 20) < 0.15;
   EXPECT_GT(on_plane, 500);
 }
 

@@ -1,0 +1,117 @@
+// handstation reconstruct scan | evaluate: capture set + rig calibration -> the
+// scan mesh (COLMAP sparse, CPU dense stereo, PCL meshing), and its accuracy
+// against the simulator's ground truth.
+#include <iomanip>
+#include <iostream>
+#include <memory>
+
+#include "capture/capture_set.h"
+#include "capture/rig.h"
+#include "core/error.h"
+#include "core/file_util.h"
+#include "core/mesh_io.h"
+#include "reconstruct/reconstruction.h"
+#include "reconstruct/scan_accuracy.h"
+#include "sim/rig_truth.h"
+#include "station/commands.h"
+
+namespace hs::station {
+namespace fs = std::filesystem;
+namespace {
+
+struct ScanArgs {
+  std::string set, rig, out, truth, workspace;
+  bool no_colmap = false, no_wrist_cut = false;
+  double cell = 0.5, edge = 1.0, scale = 0.5;
+  int min_cameras = 20;
+};
+
+// The wrist plane of the truth (hand frame y = 0, distal +y) as an exclusion
+// plane for the accuracy: the forearm side is not the hand.
+reconstruct::CutPlane ForearmSide(const sim::RigTruth& truth) {
+  const Eigen::Vector3d distal = truth.world_from_hand.rotation * Eigen::Vector3d::UnitY();
+  return {-distal, -distal.dot(truth.world_from_hand.translation)};
+}
+
+nlohmann::json Evaluate(const TriangleMesh& scan, const sim::RigTruth& truth, reconstruct::ScanAccuracy* out) {
+  reconstruct::ScanAccuracyOptions options;
+  options.exclude = ForearmSide(truth);
+  const reconstruct::ScanAccuracy accuracy = reconstruct::EvaluateScan(scan, truth.hand, options);
+  if (out) *out = accuracy;
+  return accuracy.ToJson();
+}
+
+void PrintAccuracy(const reconstruct::ScanAccuracy& a) {
+  std::cout << std::fixed << std::setprecision(3) << "accuracy vs truth: scan -> hand mean " << a.scan_to_reference.mean
+            << " mm, p95 " << a.scan_to_reference.p95 << " mm; hand -> scan mean " << a.reference_to_scan.mean
+            << " mm, p95 " << a.reference_to_scan.p95 << " mm; completeness (1 mm) " << std::setprecision(1)
+            << 100 * a.completeness << " %\n";
+}
+
+void Scan(const ScanArgs& a) {
+  const capture::CaptureSet set = capture::ReadCaptureSet(a.set);
+  const capture::RigConfig rig = capture::LoadRigConfig(a.rig);
+  const std::vector<CalibratedCamera> cameras = capture::NominalCameras(rig);
+  reconstruct::ReconstructionOptions options;
+  options.run_colmap = !a.no_colmap;
+  options.cut_wrist = !a.no_wrist_cut;
+  options.meshing.poisson_cell_mm = a.cell;
+  options.meshing.target_edge_length = a.edge;
+  options.dense.scale = a.scale;
+  options.min_cameras = a.min_cameras;
+  EnsureDirectory(a.out);
+  const fs::path workspace = a.workspace.empty() ? fs::path(a.out) / "work" : fs::path(a.workspace);
+  reconstruct::ReconstructionResult result = reconstruct::ReconstructCaptureSet(set, cameras, workspace, options);
+  nlohmann::json report = result.report.ToJson();
+  report["rig"] = rig.id;
+  WriteMesh(fs::path(a.out) / "scan.ply", result.mesh);
+  WritePointCloud(fs::path(a.out) / "dense_points.ply", result.points);
+  if (!a.truth.empty()) {
+    reconstruct::ScanAccuracy accuracy;
+    report["accuracy"] = Evaluate(result.mesh, sim::ReadRigTruth(a.truth), &accuracy);
+    PrintAccuracy(accuracy);
+  }
+  WriteJson(fs::path(a.out) / "report.json", report);
+  std::cout << std::fixed << std::setprecision(2) << "scan " << (fs::path(a.out) / "scan.ply").string() << ": "
+            << result.mesh.NumVertices() << " vertices, watertight " << report["meshing"]["watertight"]
+            << ", genus " << report["meshing"]["genus"] << "; " << report["cameras_used"] << " cameras, "
+            << result.points.NumPoints() << " dense points; " << report["seconds"]["total"].get<double>() << " s\n";
+  for (const auto& [stage, s] : result.report.seconds) std::cout << "  " << stage << ": " << s << " s\n";
+  for (const auto& w : result.report.warnings) std::cout << "warning: " << w << "\n";
+  std::cout << "report " << (fs::path(a.out) / "report.json").string() << "\n";
+}
+
+}  // namespace
+
+void RegisterReconstructCommands(CLI::App& app) {
+  CLI::App* group = app.add_subcommand("reconstruct", "capture set -> watertight hand scan (COLMAP, dense stereo, PCL)");
+  group->require_subcommand(1);
+
+  auto a = std::make_shared<ScanArgs>();
+  CLI::App* scan = group->add_subcommand("scan", "reconstruct the scan mesh of one capture set");
+  scan->add_option("--set", a->set, "capture set folder")->required();
+  scan->add_option("--rig", a->rig, "rig file whose cameras (nominal calibration) the set was taken with")->required();
+  scan->add_option("--out", a->out, "output folder: scan.ply, dense_points.ply, report.json")->required();
+  scan->add_option("--truth", a->truth, "simulator truth folder (<set>.truth): adds the accuracy to the report");
+  scan->add_option("--workspace", a->workspace, "COLMAP workspace (default <out>/work)");
+  scan->add_flag("--no-colmap", a->no_colmap, "skip COLMAP (no drift check; default working volume)");
+  scan->add_flag("--no-wrist-cut", a->no_wrist_cut, "keep the forearm as reconstructed");
+  scan->add_option("--poisson-cell", a->cell, "finest Poisson cell, mm")->capture_default_str()->check(CLI::Range(0.1, 5.0));
+  scan->add_option("--edge", a->edge, "target edge length of the scan mesh, mm")->capture_default_str()->check(CLI::Range(0.2, 5.0));
+  scan->add_option("--stereo-scale", a->scale, "image scale for dense matching")->capture_default_str()->check(CLI::Range(0.2, 1.0));
+  scan->add_option("--min-cameras", a->min_cameras, "refuse below this many usable cameras")->capture_default_str()->check(CLI::Range(2, 1000));
+  scan->callback([a] { Scan(*a); });
+
+  auto e = std::make_shared<std::pair<std::string, std::string>>();
+  CLI::App* evaluate = group->add_subcommand("evaluate", "accuracy and completeness of a scan against the simulator's truth");
+  evaluate->add_option("scan", e->first, "scan mesh")->required();
+  evaluate->add_option("--truth", e->second, "truth folder (<set>.truth)")->required();
+  evaluate->callback([e] {
+    reconstruct::ScanAccuracy accuracy;
+    const nlohmann::json j = Evaluate(ReadMesh(e->first), sim::ReadRigTruth(e->second), &accuracy);
+    PrintAccuracy(accuracy);
+    std::cout << j.dump(2) << "\n";
+  });
+}
+
+}  // namespace hs::station

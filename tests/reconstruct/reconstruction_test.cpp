@@ -1,0 +1,147 @@
+// The reconstruction stage end to end on the simulated 50-camera rig: a
+// synthetic hand rendered through the real capture path, reconstructed, and
+// compared with the simulator's surface; then the same with cameras missing,
+// a blurred and an over-exposed image and a trembling hand; then a refusal.
+#include "reconstruct/reconstruction.h"
+
+#include <gtest/gtest.h>
+
+#include <opencv2/imgproc.hpp>
+
+#include "capture/rig.h"
+#include "capture/sim_camera.h"
+#include "core/error.h"
+#include "reconstruct/scan_accuracy.h"
+#include "sim/rig_renderer.h"
+#include "sim/subject_generator.h"
+#include "sim/template_builder.h"
+
+namespace hs::reconstruct {
+namespace {
+namespace fs = std::filesystem;
+
+const model::HandTemplate& Template() {
+  static const model::HandTemplate t = sim::BuildTemplate();
+  return t;
+}
+
+// Blurs or over-exposes the named cameras' frames, as a bad lens or a flash would.
+class DegradingSource : public capture::FrameSource {
+ public:
+  DegradingSource(std::shared_ptr<capture::FrameSource> inner, std::string blurred, std::string bright)
+      : inner_(std::move(inner)), blurred_(std::move(blurred)), bright_(std::move(bright)) {}
+  cv::Mat Render(const capture::FrameRequest& r) override {
+    cv::Mat image = inner_->Render(r);
+    if (r.camera_id == blurred_) cv::GaussianBlur(image, image, cv::Size(0, 0), 6);
+    if (r.camera_id == bright_) image.convertTo(image, -1, 4.0, 60);
+    return image;
+  }
+
+ private:
+  std::shared_ptr<capture::FrameSource> inner_;
+  std::string blurred_, bright_;
+};
+
+struct SimulatedScan {
+  capture::CaptureSet set;
+  std::vector<CalibratedCamera> cameras;
+  sim::RigScene scene;
+};
+
+struct ScanSetup {
+  int silent_cameras = 0;       // the last N cameras never answer
+  std::string blurred, bright;  // camera ids
+  double tremor_mm = 0;
+  std::string name;
+};
+
+SimulatedScan Capture(const ScanSetup& setup) {
+  capture::RigConfig config = capture::LoadRigConfig(HS_SOURCE_DIR "/config/rigs/sim-50.yaml");
+  const std::vector<CalibratedCamera> cameras = capture::NominalCameras(config);
+  for (int k = 0; k < setup.silent_cameras; ++k) config.cameras[config.cameras.size() - 1 - k].address += "?never_answer=1";
+  for (auto& c : config.cameras) c.address += c.address.find('?') == std::string::npos ? "?jitter_ms=4" : "&jitter_ms=4";
+  sim::SubjectOptions subject_options;
+  subject_options.write_scan = false;
+  const sim::Subject subject = sim::SubjectGenerator(Template(), subject_options).Generate(11, 0);
+  sim::RigSceneOptions scene_options;
+  scene_options.tremor.amplitude_mm = setup.tremor_mm;
+  auto renderer = std::make_shared<sim::RigRenderer>(cameras, sim::MakeRigScene(subject, scene_options));
+  auto source = std::make_shared<DegradingSource>(renderer, setup.blurred, setup.bright);
+  capture::BackendRegistry registry;
+  registry.Register("sim", [source] { return std::make_unique<capture::SimBackend>(capture::SimBackendOptions{}, source); });
+  capture::Rig rig(config, registry);
+  capture::RigCaptureOptions options;
+  options.grab_timeout = std::chrono::milliseconds(setup.silent_cameras ? 300 : 5000);
+  options.max_attempts = 1;
+  const capture::RigCaptureResult shot = rig.Capture(options);
+  const fs::path dir = fs::temp_directory_path() / ("hs_recon_e2e_" + std::to_string(::getpid()));
+  fs::remove_all(dir / setup.name);
+  const auto written = capture::WriteCaptureSet(shot, dir, setup.name);
+  return {capture::ReadCaptureSet(written.path), cameras, renderer->scene()};
+}
+
+ScanAccuracy Accuracy(const TriangleMesh& mesh, const sim::RigScene& scene) {
+  const Eigen::Vector3d distal = scene.world_from_hand.rotation * Eigen::Vector3d::UnitY();
+  ScanAccuracyOptions options;
+  options.exclude = CutPlane{-distal, -distal.dot(scene.world_from_hand.translation)};
+  return EvaluateScan(mesh, scene.hand, options);
+}
+
+ReconstructionOptions WithoutColmap() {
+  // COLMAP's steps are tested on their own (colmap_test); here the working volume is the rig's.
+  ReconstructionOptions options;
+  options.run_colmap = false;
+  return options;
+}
+
+TEST(Reconstruction, FiftyCameraScanMeetsTheAccuracyTargets) {
+  const SimulatedScan scan = Capture({.name = "clean"});
+  const fs::path work = fs::temp_directory_path() / ("hs_recon_e2e_work_" + std::to_string(::getpid()));
+  const ReconstructionResult r = ReconstructCaptureSet(scan.set, scan.cameras, work, WithoutColmap());
+  const nlohmann::json report = r.report.ToJson();
+  EXPECT_TRUE(report["meshing"]["watertight"].get<bool>());
+  EXPECT_EQ(report["meshing"]["genus"].get<int>(), 0);
+  EXPECT_EQ(report["cameras_used"].get<int>(), 50);
+  const ScanAccuracy a = Accuracy(r.mesh, scan.scene);
+  std::cout << "clean: " << a.ToJson().dump() << "\nseconds " << report["seconds"].dump() << "\n";
+  EXPECT_LT(a.scan_to_reference.mean, 0.2);   // issue 6: mean absolute surface error < 0.2 mm
+  EXPECT_LT(a.scan_to_reference.p95, 0.6);    // 95th percentile < 0.6 mm
+  EXPECT_GT(a.completeness, 0.98);            // ground-truth area within 1 mm of the scan
+  EXPECT_FALSE(report["wrist"].is_null()) << "the wrist was not found";
+  EXPECT_GT(report["meshing"]["cap_points"].get<int>(), 100) << "the wrist cut was not capped";
+  EXPECT_EQ(report["warnings"].size(), 0u) << report["warnings"].dump();
+}
+
+TEST(Reconstruction, DegradesGracefullyAndSaysWhy) {
+  const SimulatedScan scan =
+      Capture({.silent_cameras = 10, .blurred = "cam05", .bright = "cam12", .tremor_mm = 0.2, .name = "degraded"});
+  ASSERT_EQ(scan.set.missing.size(), 10u);
+  const fs::path work = fs::temp_directory_path() / ("hs_recon_e2e_work2_" + std::to_string(::getpid()));
+  const ReconstructionResult r = ReconstructCaptureSet(scan.set, scan.cameras, work, WithoutColmap());
+  const nlohmann::json report = r.report.ToJson();
+  EXPECT_EQ(report["cameras_used"].get<int>(), 38);
+  EXPECT_EQ(report["missing"].size(), 10u);
+  const std::string warnings = report["warnings"].dump();
+  EXPECT_NE(warnings.find("cam05 left out: blurred"), std::string::npos) << warnings;
+  EXPECT_NE(warnings.find("cam12 left out: over-exposed"), std::string::npos) << warnings;
+  EXPECT_NE(warnings.find("cam49 gave no frame"), std::string::npos) << warnings;
+  EXPECT_TRUE(report["meshing"]["watertight"].get<bool>());
+  const ScanAccuracy a = Accuracy(r.mesh, scan.scene);
+  std::cout << "degraded: " << a.ToJson().dump() << "\n";
+  EXPECT_LT(a.scan_to_reference.mean, 0.35);
+  EXPECT_GT(a.completeness, 0.9);
+}
+
+TEST(Reconstruction, RefusesBelowTheMinimumOfCameras) {
+  const SimulatedScan scan = Capture({.silent_cameras = 35, .name = "sparse"});
+  const fs::path work = fs::temp_directory_path() / ("hs_recon_e2e_work3_" + std::to_string(::getpid()));
+  try {
+    ReconstructCaptureSet(scan.set, scan.cameras, work, WithoutColmap());
+    FAIL() << "15 cameras must be refused";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("15 usable cameras, at least 20"), std::string::npos) << e.what();
+  }
+}
+
+}  // namespace
+}  // namespace hs::reconstruct
