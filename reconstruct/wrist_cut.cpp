@@ -37,43 +37,54 @@ std::optional<WristCutResult> EstimateWristCut(const PointCloud& points, const W
   // Blend towards the rig's arm direction when the principal axis is far from it (a fist is not elongated).
   if (axis.dot(-arm) < std::cos(45 * M_PI / 180)) axis = -arm;
 
-  // Cross-section width: twice the largest standard deviation of a slice, times 2 (a full ellipse axis ~ 4 sd).
+  // Cross-section width: the 5-95 % extent of a slice along its principal in-plane axis.
   const Eigen::VectorXd s = centred * axis;
   const double lo = s.minCoeff(), hi = s.maxCoeff();
   const int slices = std::max(1, static_cast<int>((hi - lo) / options.slice_mm));
-  std::vector<Eigen::Matrix3d> second(slices, Eigen::Matrix3d::Zero());
-  std::vector<Eigen::Vector3d> first(slices, Eigen::Vector3d::Zero());
-  std::vector<int> count(slices, 0);
+  std::vector<std::vector<Eigen::Vector3d>> members(slices);
   for (int i = 0; i < n; ++i) {
     const int k = std::min(slices - 1, static_cast<int>((s[i] - lo) / options.slice_mm));
-    const Eigen::Vector3d p = centred.row(i).transpose() - s[i] * axis;
-    first[k] += p;
-    second[k] += p * p.transpose();
-    ++count[k];
+    members[k].push_back(centred.row(i).transpose() - s[i] * axis);
   }
+  std::vector<size_t> counts;
+  for (const auto& m : members) counts.push_back(m.size());
+  std::nth_element(counts.begin(), counts.begin() + slices / 2, counts.end());
+  const size_t min_count = std::max<size_t>(20, counts[slices / 2] / 4);  // partial sections at the volume's edge do not count
   WristCutResult result;
   result.axis = axis;
   std::vector<double> width(slices, 0);
   for (int k = 0; k < slices; ++k) {
-    if (count[k] < 20) continue;
-    const Eigen::Vector3d m = first[k] / count[k];
-    const Eigen::Matrix3d cov = second[k] / count[k] - m * m.transpose();
+    const auto& m = members[k];
+    if (m.size() < min_count) continue;
+    Eigen::Vector3d mean_k = Eigen::Vector3d::Zero();
+    for (const auto& p : m) mean_k += p;
+    mean_k /= m.size();
+    Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
+    for (const auto& p : m) cov += (p - mean_k) * (p - mean_k).transpose();
     Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> e(cov);
-    width[k] = 4 * std::sqrt(std::max(0.0, e.eigenvalues()[2]));
+    const Eigen::Vector3d major = e.eigenvectors().col(2);
+    std::vector<double> t;
+    for (const auto& p : m) t.push_back(p.dot(major));
+    std::sort(t.begin(), t.end());
+    width[k] = t[(95 * (t.size() - 1)) / 100] - t[(5 * (t.size() - 1)) / 100];
     result.profile.emplace_back(lo + (k + 0.5) * options.slice_mm, width[k]);
   }
   // From the proximal end: the palm is the widest section in the proximal 60 %;
-  // the wrist the narrowest section between the proximal end and the palm,
-  // leaving out the first sections (cut by the edge of the working volume).
+  // the narrow part before it is the forearm ending in the wrist, and the wrist
+  // is the distal end of that narrow part (within 5 % of its narrowest width).
   const int reach = static_cast<int>(0.6 * slices);
-  const int skip = std::max(1, static_cast<int>(std::ceil(6.0 / options.slice_mm)));
+  int first = 0;
+  while (first < slices && width[first] == 0) ++first;
   int palm = -1;
-  for (int k = 0; k <= reach; ++k)
+  for (int k = first; k <= reach; ++k)
     if (width[k] > 0 && (palm < 0 || width[k] > width[palm])) palm = k;
-  if (palm <= skip) return std::nullopt;
+  if (palm <= first) return std::nullopt;
+  double narrowest = 0;
+  for (int k = first; k < palm; ++k)
+    if (width[k] > 0 && (narrowest == 0 || width[k] < narrowest)) narrowest = width[k];
   int wrist = -1;
-  for (int k = skip; k < palm; ++k)
-    if (width[k] > 0 && (wrist < 0 || width[k] < width[wrist])) wrist = k;
+  for (int k = first; k < palm; ++k)
+    if (width[k] > 0 && width[k] <= 1.05 * narrowest) wrist = k;
   if (wrist < 0 || width[palm] < options.min_widening * width[wrist]) return std::nullopt;
   result.wrist_width = width[wrist];
   result.palm_width = width[palm];
