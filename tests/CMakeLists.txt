@@ -1,6 +1,7 @@
 add_subdirectory(core)
 add_subdirectory(capture)
 add_subdirectory(model)
+add_subdirectory(reconstruct)
 add_subdirectory(register)
 add_subdirectory(sim)
 add_subdirectory(station)
