@@ -68,3 +68,7 @@ foreach(backend aravis v4l2 libcamera)
     target_compile_definitions(hs_capture_backends PRIVATE HS_CAPTURE_HAVE_${upper}=1)
   endif()
 endforeach()
+
+# Rig calibration from ChArUco / chessboard images (issue 5): board detection,
+# per-camera initialisation, joint bundle adjustment, calibration files, drift check.
+add_subdirectory(calibration)

@@ -13,3 +13,10 @@ hs_add_library(hs_sim
     template_builder.cpp
   PUBLIC_DEPS hs_model hs_core opencv_core
   PRIVATE_DEPS opencv_imgproc opencv_imgcodecs)
+
+# The calibration board in the simulated rig (issue 5): its own target so that
+# hs_sim does not pull in the calibration library.
+hs_add_library(hs_sim_board
+  SOURCES board_renderer.cpp
+  PUBLIC_DEPS hs_capture_calibration hs_capture hs_core opencv_core
+  PRIVATE_DEPS opencv_imgproc)

@@ -1,0 +1,198 @@
+#include "capture/calibration/calibration_file.h"
+
+#include <chrono>
+#include <cmath>
+#include <ctime>
+#include <iomanip>
+#include <set>
+#include <sstream>
+
+#include "capture/capture_set.h"
+#include "core/error.h"
+#include "core/file_util.h"
+
+namespace hs::capture {
+
+namespace {
+
+std::string NowUtc() {
+  const std::time_t t = std::chrono::system_clock::to_time_t(std::chrono::system_clock::now());
+  std::tm tm{};
+  gmtime_r(&t, &tm);
+  char buf[32];
+  std::strftime(buf, sizeof(buf), "%Y-%m-%dT%H:%M:%SZ", &tm);
+  return buf;
+}
+
+nlohmann::json CameraToJson(const CalibratedCamera& c, const CameraCalibrationStats* s) {
+  const Eigen::Quaterniond& q = c.cam_from_world.rotation;
+  const Eigen::Vector3d& t = c.cam_from_world.translation;
+  const Eigen::Vector3d centre = c.Center();
+  nlohmann::json j = {{"id", c.id},
+                      {"width", c.width},
+                      {"height", c.height},
+                      {"fx", c.intrinsics.fx},
+                      {"fy", c.intrinsics.fy},
+                      {"cx", c.intrinsics.cx},
+                      {"cy", c.intrinsics.cy},
+                      {"dist", c.intrinsics.dist},
+                      {"cam_from_world",
+                       {{"rotation_wxyz", {q.w(), q.x(), q.y(), q.z()}}, {"translation_mm", {t.x(), t.y(), t.z()}}}},
+                      {"center_mm", {centre.x(), centre.y(), centre.z()}}};
+  if (s) j["stats"] = s->ToJson();
+  return j;
+}
+
+// Everything but id and created_utc, in a fixed layout.
+nlohmann::json Content(const RigCalibration& c) {
+  nlohmann::json cams = nlohmann::json::array();
+  for (size_t i = 0; i < c.cameras.size(); ++i) {
+    nlohmann::json cam = CameraToJson(c.cameras[i], i < c.stats.size() ? &c.stats[i] : nullptr);
+    cam.erase("center_mm");
+    cams.push_back(cam);
+  }
+  return {{"rig_id", c.rig_id}, {"board", c.board.ToJson()}, {"rms_px", c.rms_px},
+          {"mean_px", c.mean_px}, {"views", c.num_views},    {"cameras", cams}};
+}
+
+template <typename T>
+T Field(const nlohmann::json& j, const char* key, const std::string& what) {
+  if (!j.is_object() || !j.contains(key)) throw InputError(Concat(what, ": field '", key, "' is missing"));
+  try {
+    return j.at(key).get<T>();
+  } catch (const nlohmann::json::exception&) {
+    throw InputError(Concat(what, ": field '", key, "' has the wrong type (", j.at(key).dump(), ")"));
+  }
+}
+
+std::vector<double> Numbers(const nlohmann::json& j, const char* key, size_t n, const std::string& what) {
+  const auto v = Field<std::vector<double>>(j, key, what);
+  if (v.size() != n) throw InputError(Concat(what, ": field '", key, "' needs ", n, " numbers (got ", v.size(), ")"));
+  for (double x : v)
+    if (!std::isfinite(x)) throw InputError(Concat(what, ": field '", key, "' holds a non-finite number"));
+  return v;
+}
+
+}  // namespace
+
+const CalibratedCamera* RigCalibration::Find(const std::string& camera_id) const {
+  for (const auto& c : cameras)
+    if (c.id == camera_id) return &c;
+  return nullptr;
+}
+
+std::string CalibrationContentId(const RigCalibration& calibration) {
+  const std::string text = Content(calibration).dump();
+  std::ostringstream out;
+  out << "calib-" << std::hex << std::setw(16) << std::setfill('0')
+      << Fnv1a64(reinterpret_cast<const unsigned char*>(text.data()), text.size());
+  return out.str();
+}
+
+RigCalibration MakeRigCalibration(const RigCalibrationResult& result, const std::string& rig_id, const BoardSpec& board) {
+  RigCalibration c;
+  c.rig_id = rig_id;
+  c.created_utc = NowUtc();
+  c.board = board;
+  c.cameras = result.cameras;
+  c.stats = result.camera_stats;
+  c.rms_px = result.rms_px;
+  c.mean_px = result.mean_px;
+  c.num_views = result.num_views;
+  c.id = CalibrationContentId(c);
+  return c;
+}
+
+nlohmann::json CalibrationToJson(const RigCalibration& calibration) {
+  nlohmann::json j = Content(calibration);
+  nlohmann::json out = {{"format", kCalibrationFormat}, {"id", calibration.id}, {"created_utc", calibration.created_utc}};
+  out.update(j);
+  for (size_t i = 0; i < calibration.cameras.size(); ++i) {
+    const Eigen::Vector3d centre = calibration.cameras[i].Center();
+    out["cameras"][i]["center_mm"] = {centre.x(), centre.y(), centre.z()};
+  }
+  return out;
+}
+
+RigCalibration CalibrationFromJson(const nlohmann::json& j, const std::string& what) {
+  if (!j.is_object()) throw InputError(Concat(what, ": not a JSON object"));
+  const std::string format = Field<std::string>(j, "format", what);
+  if (format != kCalibrationFormat)
+    throw InputError(Concat(what, ": field 'format': '", format, "' is not ", kCalibrationFormat));
+  RigCalibration c;
+  c.id = Field<std::string>(j, "id", what);
+  c.rig_id = Field<std::string>(j, "rig_id", what);
+  c.created_utc = Field<std::string>(j, "created_utc", what);
+  if (!j.contains("board")) throw InputError(Concat(what, ": field 'board' is missing"));
+  c.board = BoardSpecFromJson(j.at("board"), what + ": board");
+  c.rms_px = Field<double>(j, "rms_px", what);
+  c.mean_px = Field<double>(j, "mean_px", what);
+  c.num_views = Field<int>(j, "views", what);
+  const auto cams = Field<nlohmann::json>(j, "cameras", what);
+  if (!cams.is_array() || cams.empty()) throw InputError(Concat(what, ": field 'cameras' must be a non-empty array"));
+  std::set<std::string> ids;
+  for (size_t i = 0; i < cams.size(); ++i) {
+    const nlohmann::json& cj = cams[i];
+    const std::string where = Concat(what, ": cameras[", i, "]");
+    CalibratedCamera cam;
+    cam.id = Field<std::string>(cj, "id", where);
+    const std::string cw = Concat(what, ": camera '", cam.id, "'");
+    if (cam.id.empty() || !ids.insert(cam.id).second)
+      throw InputError(Concat(where, ": field 'id': '", cam.id, "' is empty or not unique"));
+    cam.width = Field<int>(cj, "width", cw);
+    cam.height = Field<int>(cj, "height", cw);
+    if (cam.width <= 0 || cam.height <= 0)
+      throw InputError(Concat(cw, ": image size ", cam.width, "x", cam.height, " must be positive"));
+    cam.intrinsics.fx = Field<double>(cj, "fx", cw);
+    cam.intrinsics.fy = Field<double>(cj, "fy", cw);
+    cam.intrinsics.cx = Field<double>(cj, "cx", cw);
+    cam.intrinsics.cy = Field<double>(cj, "cy", cw);
+    cam.intrinsics.dist = Field<std::vector<double>>(cj, "dist", cw);
+    cam.intrinsics.Check(cw);
+    const auto pose = Field<nlohmann::json>(cj, "cam_from_world", cw);
+    const auto q = Numbers(pose, "rotation_wxyz", 4, cw + ": cam_from_world");
+    const auto t = Numbers(pose, "translation_mm", 3, cw + ": cam_from_world");
+    const Eigen::Quaterniond quat(q[0], q[1], q[2], q[3]);
+    if (std::abs(quat.norm() - 1.0) > 1e-6)
+      throw InputError(Concat(cw, ": cam_from_world: rotation_wxyz is not a unit quaternion (norm ", quat.norm(), ")"));
+    // Not through Rigid3d's constructor: renormalising would change the last
+    // bits and with them the content id.
+    cam.cam_from_world.rotation = quat;
+    cam.cam_from_world.translation = Eigen::Vector3d(t[0], t[1], t[2]);
+    if (cj.contains("stats")) {
+      const nlohmann::json& s = cj.at("stats");
+      CameraCalibrationStats st;
+      st.camera_id = cam.id;
+      st.num_views = Field<int>(s, "views", cw + ": stats");
+      st.num_points = Field<int>(s, "points", cw + ": stats");
+      st.rms_px = Field<double>(s, "rms_px", cw + ": stats");
+      st.mean_px = Field<double>(s, "mean_px", cw + ": stats");
+      st.max_px = Field<double>(s, "max_px", cw + ": stats");
+      c.stats.push_back(st);
+    }
+    c.cameras.push_back(cam);
+  }
+  if (!c.stats.empty() && c.stats.size() != c.cameras.size())
+    throw InputError(Concat(what, ": some cameras have 'stats' and some do not"));
+  const std::string expected = CalibrationContentId(c);
+  if (c.id != expected)
+    throw InputError(Concat(what, ": field 'id': '", c.id, "' does not match the content (", expected,
+                            "): the file was edited or is damaged"));
+  return c;
+}
+
+void WriteCalibration(const std::filesystem::path& path, const RigCalibration& calibration) {
+  WriteJson(path, CalibrationToJson(calibration));
+}
+
+RigCalibration ReadCalibration(const std::filesystem::path& path) {
+  nlohmann::json j;
+  try {
+    j = ReadJson(path);
+  } catch (const nlohmann::json::exception& e) {
+    throw InputError(Concat("calibration file ", path.string(), ": not valid JSON: ", e.what()));
+  }
+  return CalibrationFromJson(j, Concat("calibration file ", path.string()));
+}
+
+}  // namespace hs::capture

@@ -1,0 +1,101 @@
+#include "capture/calibration/detection.h"
+
+#include <numeric>
+#include <opencv2/aruco.hpp>
+#include <opencv2/aruco/charuco.hpp>
+#include <opencv2/calib3d.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "core/error.h"
+
+namespace hs::capture {
+
+void BoardDetectionOptions::Check() const {
+  if (min_corners < 1) throw InputError(Concat("board detection: min_corners must be >= 1 (got ", min_corners, ")"));
+  if (chessboard_subpix_half_window < 1)
+    throw InputError(Concat("board detection: chessboard_subpix_half_window must be >= 1 (got ",
+                            chessboard_subpix_half_window, ")"));
+}
+
+namespace {
+
+cv::Mat ToGray8(const cv::Mat& image) {
+  cv::Mat gray = image;
+  if (gray.channels() == 3) cv::cvtColor(gray, gray, cv::COLOR_BGR2GRAY);
+  if (gray.channels() == 4) cv::cvtColor(gray, gray, cv::COLOR_BGRA2GRAY);
+  if (gray.depth() == CV_16U) gray.convertTo(gray, CV_8U, 1.0 / 256.0);
+  return gray;
+}
+
+void DetectCharuco(const cv::Mat& gray, const BoardSpec& board, BoardDetection& d) {
+  const auto cb = MakeCharucoBoard(board);
+  std::vector<std::vector<cv::Point2f>> marker_corners, rejected;
+  std::vector<int> marker_ids;
+  auto params = cv::aruco::DetectorParameters::create();
+  cv::aruco::detectMarkers(gray, cb->dictionary, marker_corners, marker_ids, params, rejected);
+  if (!marker_ids.empty())
+    cv::aruco::refineDetectedMarkers(gray, cb, marker_corners, marker_ids, rejected);
+  d.num_markers = static_cast<int>(marker_ids.size());
+  if (marker_ids.empty()) {
+    d.failure = "no ChArUco markers found";
+    return;
+  }
+  std::vector<cv::Point2f> corners;
+  std::vector<int> ids;
+  cv::aruco::interpolateCornersCharuco(marker_corners, marker_ids, gray, cb, corners, ids);
+  std::vector<size_t> order(ids.size());
+  std::iota(order.begin(), order.end(), 0);
+  std::sort(order.begin(), order.end(), [&](size_t a, size_t b) { return ids[a] < ids[b]; });
+  for (size_t i : order) {
+    d.corner_ids.push_back(ids[i]);
+    d.corners.emplace_back(corners[i].x, corners[i].y);
+  }
+  if (d.corner_ids.empty()) d.failure = Concat(d.num_markers, " marker(s) but no chessboard corner between them");
+}
+
+void DetectChessboard(const cv::Mat& gray, const BoardSpec& board, const BoardDetectionOptions& options,
+                      BoardDetection& d) {
+  const cv::Size pattern(board.InnerCornersX(), board.InnerCornersY());
+  std::vector<cv::Point2f> corners;
+  if (!cv::findChessboardCorners(gray, pattern, corners,
+                                 cv::CALIB_CB_ADAPTIVE_THRESH | cv::CALIB_CB_NORMALIZE_IMAGE)) {
+    d.failure = Concat("no ", pattern.width, "x", pattern.height, " chessboard found (all inner corners must be visible)");
+    return;
+  }
+  const int w = options.chessboard_subpix_half_window;
+  cv::cornerSubPix(gray, corners, cv::Size(w, w), cv::Size(-1, -1),
+                   cv::TermCriteria(cv::TermCriteria::EPS + cv::TermCriteria::COUNT, 30, 0.01));
+  for (size_t i = 0; i < corners.size(); ++i) {
+    d.corner_ids.push_back(static_cast<int>(i));
+    d.corners.emplace_back(corners[i].x, corners[i].y);
+  }
+}
+
+}  // namespace
+
+BoardDetection DetectBoard(const cv::Mat& image, const BoardSpec& board, const BoardDetectionOptions& options) {
+  options.Check();
+  board.Check();
+  BoardDetection d;
+  d.image_width = image.cols;
+  d.image_height = image.rows;
+  if (image.empty()) {
+    d.failure = "empty image";
+    return d;
+  }
+  const cv::Mat gray = ToGray8(image);
+  if (board.type == BoardType::kCharuco)
+    DetectCharuco(gray, board, d);
+  else
+    DetectChessboard(gray, board, options, d);
+  if (d.failure.empty() && static_cast<int>(d.corner_ids.size()) < options.min_corners) {
+    d.failure = Concat("only ", d.corner_ids.size(), " corner(s) found, ", options.min_corners, " needed");
+  }
+  if (!d.failure.empty()) {
+    d.corner_ids.clear();
+    d.corners.clear();
+  }
+  return d;
+}
+
+}  // namespace hs::capture
