@@ -110,37 +110,62 @@ cv::Mat BoardRenderer::Render(const CalibratedCamera& camera, const Rigid3d& wor
     const int S = o.supersampling;
     const double ppm = o.texture_px_per_mm;
     const int tw = texture_.cols, th = texture_.rows;
-    const double fx = camera.intrinsics.fx, fy = camera.intrinsics.fy;
-    const double cx = camera.intrinsics.cx, cy = camera.intrinsics.cy;
     const Eigen::Vector3d normal_cam = board_from_cam.rotation.conjugate() * Eigen::Vector3d::UnitZ();
+    // Board coordinates of an image point; false where the ray misses the card.
+    const auto board_point = [&](double px, double py, double* bx, double* by) {
+      const Eigen::Vector2d n = normalized(px, py);
+      const Eigen::Vector3d d(n.x(), n.y(), 1.0);
+      const Eigen::Vector3d h = M * d;
+      if (sign * R.row(2).dot(d) <= 0) return false;
+      *bx = h.x() / h.z();
+      *by = h.y() / h.z();
+      return *bx >= -m && *by >= -m && *bx <= bw + m && *by <= bh + m;
+    };
+    const auto texel = [&](int i, int j) {
+      if (i < 0 || j < 0 || i >= tw || j >= th) return 1.0;  // the white margin
+      return static_cast<double>(texture_.at<float>(j, i));
+    };
+    // -1: off the card; else the texel value there (the texture is black or white).
+    const auto texel_class = [&](double px, double py) {
+      double bx, by;
+      if (!board_point(px, py, &bx, &by)) return -1.0;
+      if (!front) return 1.0;
+      return texel(static_cast<int>(std::floor(bx * ppm)), static_cast<int>(std::floor(by * ppm)));
+    };
+    const int nx = bx1 - bx0 + 2;
+    std::vector<double> top(nx), bottom(nx);
+    for (int i = 0; i < nx; ++i) top[i] = texel_class(bx0 + i - 0.5, by0 - 0.5);
     for (int y = by0; y <= by1; ++y) {
       float* row = image.ptr<float>(y);
+      for (int i = 0; i < nx; ++i) bottom[i] = texel_class(bx0 + i - 0.5, y + 0.5);
       for (int x = bx0; x <= bx1; ++x) {
+        const int i = x - bx0;
         double acc = 0;
         int on_card = 0;
-        for (int sy = 0; sy < S; ++sy) {
-          for (int sx = 0; sx < S; ++sx) {
-            const Eigen::Vector2d n = normalized(x - 0.5 + (sx + 0.5) / S, y - 0.5 + (sy + 0.5) / S);
-            const Eigen::Vector3d h = M * Eigen::Vector3d(n.x(), n.y(), 1.0);
-            const double dz = R.row(2).dot(Eigen::Vector3d(n.x(), n.y(), 1.0));
-            if (sign * dz <= 0) continue;
-            const double bx = h.x() / h.z(), by = h.y() / h.z();
-            if (bx < -m || by < -m || bx > bw + m || by > bh + m) continue;
-            ++on_card;
-            if (!front) {
-              acc += 1.0;
-              continue;
+        const double c = top[i];
+        if (c >= 0 && top[i + 1] == c && bottom[i] == c && bottom[i + 1] == c && texel_class(x, y) == c) {
+          // Corners and centre agree: no edge crosses this pixel (the smallest
+          // printed feature, a marker bit, spans several pixels).
+          acc = c * S * S;
+          on_card = S * S;
+        } else if (c >= 0 || top[i + 1] >= 0 || bottom[i] >= 0 || bottom[i + 1] >= 0 || texel_class(x, y) >= 0) {
+          // (all five off the card: at most a sliver of card edge, left out)
+          for (int sy = 0; sy < S; ++sy) {
+            for (int sx = 0; sx < S; ++sx) {
+              double bx, by;
+              if (!board_point(x - 0.5 + (sx + 0.5) / S, y - 0.5 + (sy + 0.5) / S, &bx, &by)) continue;
+              ++on_card;
+              if (!front) {
+                acc += 1.0;
+                continue;
+              }
+              // Bilinear texture sample; texel (i, j) centred at ((i + 0.5) / ppm, (j + 0.5) / ppm).
+              const double u = bx * ppm - 0.5, v = by * ppm - 0.5;
+              const int iu = static_cast<int>(std::floor(u)), iv = static_cast<int>(std::floor(v));
+              const double a = u - iu, b = v - iv;
+              acc += (1 - b) * ((1 - a) * texel(iu, iv) + a * texel(iu + 1, iv)) +
+                     b * ((1 - a) * texel(iu, iv + 1) + a * texel(iu + 1, iv + 1));
             }
-            // Bilinear texture sample; texel (i, j) centred at ((i + 0.5) / ppm, (j + 0.5) / ppm).
-            const double u = bx * ppm - 0.5, v = by * ppm - 0.5;
-            const int iu = static_cast<int>(std::floor(u)), iv = static_cast<int>(std::floor(v));
-            const double a = u - iu, b = v - iv;
-            const auto tex = [&](int i, int j) {
-              if (i < 0 || j < 0 || i >= tw || j >= th) return 1.0;  // the white margin
-              return static_cast<double>(texture_.at<float>(j, i));
-            };
-            acc += (1 - b) * ((1 - a) * tex(iu, iv) + a * tex(iu + 1, iv)) +
-                   b * ((1 - a) * tex(iu, iv + 1) + a * tex(iu + 1, iv + 1));
           }
         }
         if (on_card == 0) continue;
@@ -154,8 +179,8 @@ cv::Mat BoardRenderer::Render(const CalibratedCamera& camera, const Rigid3d& wor
         const double cover = static_cast<double>(on_card) / (S * S);
         row[x] = static_cast<float>(cover * level * light + (1 - cover) * row[x]);
       }
+      std::swap(top, bottom);
     }
-    (void)fx, (void)fy, (void)cx, (void)cy;
   }
   if (o.blur_sigma_px > 0) cv::GaussianBlur(image, image, cv::Size(0, 0), o.blur_sigma_px);
   if (o.noise_sigma_dn > 0) {

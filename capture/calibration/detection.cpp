@@ -1,9 +1,11 @@
 #include "capture/calibration/detection.h"
 
+#include <algorithm>
 #include <numeric>
 #include <opencv2/aruco.hpp>
 #include <opencv2/aruco/charuco.hpp>
 #include <opencv2/calib3d.hpp>
+#include <opencv2/core/version.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include "core/error.h"
@@ -43,6 +45,13 @@ void DetectCharuco(const cv::Mat& gray, const BoardSpec& board, BoardDetection& 
   std::vector<cv::Point2f> corners;
   std::vector<int> ids;
   cv::aruco::interpolateCornersCharuco(marker_corners, marker_ids, gray, cb, corners, ids);
+  // Since opencv_contrib 4.5.4 (PR 3024) the interpolation returns its
+  // cornerSubPix result shifted by +0.5 px in x and y (opencv#25539, fixed
+  // upstream only in 2026 by removing that shift): undo it. The rendered-board
+  // test checks the corners against projected truth to 0.1 px.
+#if CV_VERSION_MAJOR == 4 && (CV_VERSION_MINOR > 5 || (CV_VERSION_MINOR == 5 && CV_VERSION_REVISION >= 4))
+  for (auto& c : corners) c -= cv::Point2f(0.5f, 0.5f);
+#endif
   std::vector<size_t> order(ids.size());
   std::iota(order.begin(), order.end(), 0);
   std::sort(order.begin(), order.end(), [&](size_t a, size_t b) { return ids[a] < ids[b]; });
@@ -58,13 +67,13 @@ void DetectChessboard(const cv::Mat& gray, const BoardSpec& board, const BoardDe
   const cv::Size pattern(board.InnerCornersX(), board.InnerCornersY());
   std::vector<cv::Point2f> corners;
   if (!cv::findChessboardCorners(gray, pattern, corners,
-                                 cv::CALIB_CB_ADAPTIVE_THRESH | cv::CALIB_CB_NORMALIZE_IMAGE)) {
+                                 cv::CALIB_CB_ADAPTIVE_THRESH | cv::CALIB_CB_NORMALIZE_IMAGE | cv::CALIB_CB_FAST_CHECK)) {
     d.failure = Concat("no ", pattern.width, "x", pattern.height, " chessboard found (all inner corners must be visible)");
     return;
   }
   const int w = options.chessboard_subpix_half_window;
   cv::cornerSubPix(gray, corners, cv::Size(w, w), cv::Size(-1, -1),
-                   cv::TermCriteria(cv::TermCriteria::EPS + cv::TermCriteria::COUNT, 30, 0.01));
+                   cv::TermCriteria(cv::TermCriteria::EPS + cv::TermCriteria::COUNT, 30, 0.0001));
   for (size_t i = 0; i < corners.size(); ++i) {
     d.corner_ids.push_back(static_cast<int>(i));
     d.corners.emplace_back(corners[i].x, corners[i].y);

@@ -20,3 +20,10 @@ endif()
 if(TARGET hs_capture_libcamera)
   hs_add_test(capture_libcamera_test SOURCES libcamera_test.cpp DEPS hs_capture_libcamera)
 endif()
+
+# capture_calibration_test: boards, detection, rig calibration on the simulated
+# rig (sim board renderer), calibration files, drift check, OpenCV sample images.
+hs_add_test(capture_calibration_test
+  SOURCES calibration_test.cpp
+  DEPS hs_capture_calibration hs_sim_board opencv_imgcodecs opencv_aruco)
+target_compile_definitions(capture_calibration_test PRIVATE HS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

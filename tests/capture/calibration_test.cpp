@@ -1,0 +1,496 @@
+// Rig calibration against the simulated rig (known cameras), board detection
+// against projected truth, calibration files, drift check, and a chessboard
+// calibration on OpenCV's own sample images compared with OpenCV's result.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <mutex>
+#include <opencv2/aruco/charuco.hpp>
+#include <opencv2/core/persistence.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <random>
+#include <thread>
+
+#include "capture/calibration/board.h"
+#include "capture/calibration/calibration_file.h"
+#include "capture/calibration/detection.h"
+#include "capture/calibration/drift_check.h"
+#include "capture/calibration/rig_calibration.h"
+#include "capture/rig.h"
+#include "core/error.h"
+#include "core/file_util.h"
+#include "sim/board_renderer.h"
+#include "tests/capture/test_util.h"
+
+namespace hs::capture {
+namespace {
+
+namespace fs = std::filesystem;
+
+const BoardSpec kBoard = ParseBoardSpec("charuco:10x7:15:11:DICT_5X5_100");
+
+RigConfig SimRig() { return LoadRigConfig(fs::path(HS_SOURCE_DIR) / "config/rigs/sim-50.yaml"); }
+
+// The nominal camera and its nearest neighbours (by centre), `n` in all.
+std::vector<CalibratedCamera> Cluster(const std::vector<CalibratedCamera>& all, size_t first, size_t n) {
+  std::vector<CalibratedCamera> cams = all;
+  const Eigen::Vector3d c0 = all[first].Center();
+  std::sort(cams.begin(), cams.end(), [&](const auto& a, const auto& b) {
+    return (a.Center() - c0).norm() < (b.Center() - c0).norm();
+  });
+  cams.resize(n);
+  return cams;
+}
+
+// The "real" rig: the nominal one with every lens and mount off by a little.
+std::vector<CalibratedCamera> Perturbed(const std::vector<CalibratedCamera>& nominal, uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  std::vector<CalibratedCamera> truth = nominal;
+  for (auto& c : truth) {
+    auto& k = c.intrinsics;
+    k.fx *= 1.0 + 0.02 * u(rng);
+    k.fy = k.fx * (1.0 + 0.002 * u(rng));
+    k.cx += 8 * u(rng);
+    k.cy += 8 * u(rng);
+    k.dist = {-0.05 + 0.03 * u(rng), 0.02 + 0.02 * u(rng), 0.0005 * u(rng), 0.0005 * u(rng), 0.005 * u(rng)};
+    const Eigen::Vector3d centre = c.Center() + Eigen::Vector3d(u(rng), u(rng), u(rng)) * 3.0;
+    const Eigen::Quaterniond dq(Eigen::AngleAxisd(0.5 * M_PI / 180 * u(rng), Eigen::Vector3d(u(rng), u(rng), u(rng)).normalized()));
+    const Eigen::Quaterniond q = c.cam_from_world.rotation * dq;
+    c.cam_from_world = Rigid3d(q, -(q * centre));
+  }
+  return truth;
+}
+
+// Renders every camera at every pose and detects the board, on two threads.
+std::vector<BoardDetection> RenderAndDetect(const std::vector<CalibratedCamera>& truth, const sim::BoardRenderer& renderer,
+                                            const std::vector<Rigid3d>& poses) {
+  std::vector<BoardDetection> out(truth.size() * poses.size());
+  std::atomic<size_t> next{0};
+  const auto work = [&] {
+    for (size_t i; (i = next++) < out.size();) {
+      const size_t p = i / truth.size(), c = i % truth.size();
+      const cv::Mat img = renderer.Render(truth[c], poses[p], p);
+      out[i] = DetectBoard(img, renderer.board());
+      out[i].camera_id = truth[c].id;
+      out[i].view_id = "pose" + std::to_string(p);
+    }
+  };
+  std::thread t(work);
+  work();
+  t.join();
+  return out;
+}
+
+TEST(Board, ParsesAndChecks) {
+  const BoardSpec b = ParseBoardSpec("charuco:10x7:15:11:DICT_5X5_100");
+  EXPECT_EQ(b.NumCorners(), 9 * 6);
+  EXPECT_EQ(ParseBoardSpec(b.ToString()).ToString(), b.ToString());
+  const BoardSpec c = ParseBoardSpec("chessboard:9x6:25");
+  EXPECT_EQ(c.InnerCornersX(), 9);
+  EXPECT_EQ(c.type, BoardType::kChessboard);
+  EXPECT_DOUBLE_EQ(c.CornerPositions()[10].x(), 2 * 25.0);
+  EXPECT_THROW(ParseBoardSpec("charuco:10x7:15:16:DICT_5X5_100"), InputError);  // marker larger than square
+  EXPECT_THROW(ParseBoardSpec("charuco:10x7:15:11:DICT_9X9_1"), InputError);
+  EXPECT_THROW(ParseBoardSpec("charuco:20x20:15:11:DICT_4X4_50"), InputError);  // too many markers
+  EXPECT_THROW(ParseBoardSpec("chessboard:9:25"), InputError);
+  EXPECT_THROW(ParseBoardSpec("circles:4x11:20"), InputError);
+  // The board geometry is OpenCV's.
+  const auto cb = MakeCharucoBoard(b);
+  const auto X = b.CornerPositions();
+  ASSERT_EQ(cb->chessboardCorners.size(), X.size());
+  for (size_t i = 0; i < X.size(); ++i) {
+    EXPECT_NEAR(cb->chessboardCorners[i].x, X[i].x(), 1e-4);
+    EXPECT_NEAR(cb->chessboardCorners[i].y, X[i].y(), 1e-4);
+  }
+}
+
+TEST(Detection, RenderedBoardCornersMatchProjectedTruth) {
+  const auto cams = NominalCameras(SimRig());
+  const sim::BoardRenderer renderer(kBoard);
+  sim::BoardPoseOptions po;
+  po.num_poses = 6;
+  const auto poses = sim::GenerateBoardPoses(cams, kBoard, po);
+  const auto X = kBoard.CornerPositions();
+  double sum_sq = 0, worst = 0;
+  Eigen::Vector2d mean_d(0, 0);
+  int n = 0, views = 0;
+  for (size_t p = 0; p < poses.world_from_board.size(); ++p) {
+    for (int ci : poses.cameras_of_pose[p]) {
+      if (views >= 12) break;
+      const CalibratedCamera& cam = cams[ci];
+      const BoardDetection d = DetectBoard(renderer.Render(cam, poses.world_from_board[p], p), kBoard);
+      ASSERT_TRUE(d.Found()) << cam.id << " pose " << p << ": " << d.failure;
+      ++views;
+      for (size_t i = 0; i < d.corner_ids.size(); ++i) {
+        const auto truth = cam.Project(poses.world_from_board[p] * X[d.corner_ids[i]]);
+        ASSERT_TRUE(truth);
+        const double e = (*truth - d.corners[i]).norm();
+        EXPECT_LT(e, 1.0) << cam.id << " corner " << d.corner_ids[i] << ": wrong id or position";
+        sum_sq += e * e;
+        worst = std::max(worst, e);
+        mean_d += d.corners[i] - *truth;
+        ++n;
+      }
+    }
+  }
+  ASSERT_GT(n, 200);
+  const double rms = std::sqrt(sum_sq / n);
+  std::cout << "detected corners vs projected truth: " << n << " corners in " << views << " views, rms " << rms
+            << " px, max " << worst << " px, mean offset " << (mean_d / std::max(n, 1)).transpose() << " px\n";
+  EXPECT_LT(rms, 0.1);
+}
+
+TEST(Detection, RenderedChessboardCornersMatchProjectedTruth) {
+  const BoardSpec board = ParseBoardSpec("chessboard:9x6:15");
+  const auto cams = NominalCameras(SimRig());
+  const sim::BoardRenderer renderer(board);
+  const auto X = board.CornerPositions();
+  double sum_sq = 0;
+  Eigen::Vector2d mean_d(0, 0);
+  int n = 0;
+  for (int p = 0; p < 3; ++p) {
+    // In front of a camera, 280..320 mm away, tilted by 0, 20 and 40 degrees.
+    const CalibratedCamera& cam = cams[7 * p];
+    const Eigen::Matrix3d tilt = Eigen::AngleAxisd(p * 20 * M_PI / 180, Eigen::Vector3d(1, 1, 0).normalized()).toRotationMatrix();
+    const Rigid3d cam_from_board(tilt, Eigen::Vector3d(0, 0, 280 + 20 * p) -
+                                           tilt * Eigen::Vector3d(board.WidthMm() / 2, board.HeightMm() / 2, 0));
+    const Rigid3d world_from_board = cam.cam_from_world.Inverse() * cam_from_board;
+    const BoardDetection d = DetectBoard(renderer.Render(cam, world_from_board, p), board);
+    ASSERT_TRUE(d.Found()) << cam.id << ": " << d.failure;
+    // The chessboard's corner order may start at either end: match by position.
+    for (const auto& c : d.corners) {
+      double best = 1e9;
+      Eigen::Vector2d off;
+      for (const auto& x : X) {
+        const Eigen::Vector2d t = *cam.Project(world_from_board * x);
+        if ((c - t).norm() < best) best = (c - t).norm(), off = c - t;
+      }
+      sum_sq += best * best;
+      mean_d += off;
+      ++n;
+    }
+  }
+  const double rms = std::sqrt(sum_sq / n);
+  std::cout << "chessboard corners vs projected truth: " << n << " corners, rms " << rms << " px, mean offset "
+            << (mean_d / n).transpose() << " px\n";
+  EXPECT_LT(rms, 0.1);
+}
+
+TEST(Detection, ReportsWhyTheBoardWasNotFound) {
+  const cv::Mat grey(480, 640, CV_8UC1, cv::Scalar(90));
+  const BoardDetection d = DetectBoard(grey, kBoard);
+  EXPECT_FALSE(d.Found());
+  EXPECT_NE(d.failure.find("no ChArUco markers"), std::string::npos) << d.failure;
+  const BoardDetection c = DetectBoard(grey, ParseBoardSpec("chessboard:9x6:25"));
+  EXPECT_FALSE(c.Found());
+  EXPECT_NE(c.failure.find("9x6"), std::string::npos) << c.failure;
+  EXPECT_FALSE(DetectBoard(cv::Mat(), kBoard).Found());
+}
+
+// One calibration of a 12-camera part of sim-50 from rendered images, shared by the tests below.
+class SimRigCalibration : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    const auto nominal_all = NominalCameras(SimRig());
+    nominal_ = new std::vector<CalibratedCamera>(Cluster(nominal_all, 0, 12));
+    truth_ = new std::vector<CalibratedCamera>(Perturbed(*nominal_, 11));
+    const sim::BoardRenderer renderer(kBoard);
+    sim::BoardPoseOptions po;
+    po.num_poses = 30;
+    const auto poses = sim::GenerateBoardPoses(*truth_, kBoard, po);
+    detections_ = new std::vector<BoardDetection>(RenderAndDetect(*truth_, renderer, poses.world_from_board));
+    std::vector<CalibrationCamera> input;
+    for (const auto& c : *nominal_) input.push_back({c.id, c.width, c.height, c.intrinsics, c.cam_from_world});
+    result_ = new RigCalibrationResult(CalibrateRig(input, kBoard, *detections_));
+  }
+  static void TearDownTestSuite() {
+    delete nominal_;
+    delete truth_;
+    delete detections_;
+    delete result_;
+  }
+  static std::vector<CalibratedCamera>* nominal_;
+  static std::vector<CalibratedCamera>* truth_;
+  static std::vector<BoardDetection>* detections_;
+  static RigCalibrationResult* result_;
+};
+std::vector<CalibratedCamera>* SimRigCalibration::nominal_ = nullptr;
+std::vector<CalibratedCamera>* SimRigCalibration::truth_ = nullptr;
+std::vector<BoardDetection>* SimRigCalibration::detections_ = nullptr;
+RigCalibrationResult* SimRigCalibration::result_ = nullptr;
+
+TEST_F(SimRigCalibration, RecoversTheTrueCameras) {
+  const RigCalibrationResult& r = *result_;
+  ASSERT_EQ(r.cameras.size(), truth_->size()) << ::testing::PrintToString(r.uncalibrated);
+  EXPECT_TRUE(r.aligned_to_nominal);
+  // The calibrated frame is the nominal one up to a rigid motion; compare shapes.
+  Vertices est(r.cameras.size(), 3), tru(r.cameras.size(), 3);
+  double worst_f = 0, nominal_f = 0;
+  for (size_t i = 0; i < r.cameras.size(); ++i) {
+    const CalibratedCamera& t = (*truth_)[i];
+    ASSERT_EQ(r.cameras[i].id, t.id);
+    est.row(i) = r.cameras[i].Center().transpose();
+    tru.row(i) = t.Center().transpose();
+    worst_f = std::max({worst_f, std::abs(r.cameras[i].intrinsics.fx / t.intrinsics.fx - 1),
+                        std::abs(r.cameras[i].intrinsics.fy / t.intrinsics.fy - 1)});
+    nominal_f = std::max(nominal_f, std::abs((*nominal_)[i].intrinsics.fx / t.intrinsics.fx - 1));
+  }
+  const Rigid3d truth_from_est = FitRigid(est, tru);
+  double worst_c = 0, sum_c = 0;
+  for (size_t i = 0; i < r.cameras.size(); ++i) {
+    const double e = (truth_from_est * Eigen::Vector3d(est.row(i).transpose()) - Eigen::Vector3d(tru.row(i).transpose())).norm();
+    worst_c = std::max(worst_c, e);
+    sum_c += e;
+  }
+  std::cout << r.cameras.size() << " cameras, " << r.num_views << " views, " << r.num_observations
+            << " corners: focal error max " << 100 * worst_f << " % (nominal start " << 100 * nominal_f
+            << " %), centre error max " << worst_c << " mm (mean " << sum_c / r.cameras.size()
+            << "), reprojection rms " << r.rms_px << " px mean " << r.mean_px << " px (start " << r.initial_rms_px
+            << " px), " << r.outlier_views.size() << " outlier views, BA " << r.solve_seconds << " s\n";
+  EXPECT_GT(nominal_f, 0.01);  // the start really was off
+  EXPECT_LT(worst_f, 0.002);
+  EXPECT_LT(worst_c, 0.5);
+  EXPECT_LT(r.mean_px, 0.3);
+  for (const auto& s : r.camera_stats) {
+    EXPECT_GE(s.num_views, 3) << s.camera_id;
+    EXPECT_LT(s.rms_px, 0.3) << s.camera_id;
+  }
+}
+
+TEST_F(SimRigCalibration, FileRoundTrip) {
+  testing::TempDir dir;
+  const RigCalibration cal = MakeRigCalibration(*result_, "sim-50", kBoard);
+  EXPECT_EQ(cal.id.rfind("calib-", 0), 0u);
+  const fs::path file = dir.path() / "calibration.json";
+  WriteCalibration(file, cal);
+  const RigCalibration back = ReadCalibration(file);
+  EXPECT_EQ(back.id, cal.id);
+  EXPECT_EQ(back.rig_id, "sim-50");
+  EXPECT_EQ(back.board.ToString(), kBoard.ToString());
+  ASSERT_EQ(back.cameras.size(), cal.cameras.size());
+  for (size_t i = 0; i < cal.cameras.size(); ++i) {
+    EXPECT_EQ(back.cameras[i].id, cal.cameras[i].id);
+    EXPECT_EQ(back.cameras[i].intrinsics.fx, cal.cameras[i].intrinsics.fx);
+    EXPECT_EQ(back.cameras[i].intrinsics.dist, cal.cameras[i].intrinsics.dist);
+    EXPECT_LT((back.cameras[i].Center() - cal.cameras[i].Center()).norm(), 1e-9);
+    EXPECT_EQ(back.stats[i].num_views, cal.stats[i].num_views);
+  }
+  // Same numbers, later date: same id.
+  RigCalibration later = cal;
+  later.created_utc = "2030-01-01T00:00:00Z";
+  EXPECT_EQ(CalibrationContentId(later), cal.id);
+  later.cameras[0].intrinsics.fx += 1e-9;
+  EXPECT_NE(CalibrationContentId(later), cal.id);
+}
+
+TEST_F(SimRigCalibration, MalformedFilesAreInputErrors) {
+  testing::TempDir dir;
+  const RigCalibration cal = MakeRigCalibration(*result_, "sim-50", kBoard);
+  const nlohmann::json good = CalibrationToJson(cal);
+  const auto expect_error = [&](const nlohmann::json& j, const std::string& fragment) {
+    const fs::path file = dir.path() / "bad.json";
+    WriteJson(file, j);
+    try {
+      ReadCalibration(file);
+      ADD_FAILURE() << "no error for a file that should mention '" << fragment << "'";
+    } catch (const InputError& e) {
+      EXPECT_NE(std::string(e.what()).find(fragment), std::string::npos) << e.what();
+    }
+  };
+  nlohmann::json j = good;
+  j["format"] = "handstation.calibration/0";
+  expect_error(j, "format");
+  j = good;
+  j["cameras"][0].erase("fx");
+  expect_error(j, "'fx'");
+  j = good;
+  j["cameras"][1]["fy"] = -3.0;
+  expect_error(j, "fx and fy must be > 0");
+  j = good;
+  j["cameras"][0]["dist"] = {0.1, 0.2, 0.3};
+  expect_error(j, "distortion");
+  j = good;
+  j["cameras"][0]["cam_from_world"]["rotation_wxyz"] = {1.0, 1.0, 0.0, 0.0};
+  expect_error(j, "unit quaternion");
+  j = good;
+  j["cameras"][1]["id"] = j["cameras"][0]["id"];
+  expect_error(j, "not unique");
+  j = good;
+  j["cameras"][2]["cx"] = j["cameras"][2]["cx"].get<double>() + 1.0;
+  expect_error(j, "does not match the content");
+  j = good;
+  j["board"]["dictionary"] = "DICT_NONE";
+  expect_error(j, "dictionary");
+  j = good;
+  j["cameras"] = nlohmann::json::array();
+  expect_error(j, "cameras");
+  const fs::path text = dir.path() / "text.json";
+  std::ofstream(text) << "{\"format\": \"handstation.calibration/1\", ";
+  EXPECT_THROW(ReadCalibration(text), InputError);
+  EXPECT_THROW(ReadCalibration(dir.path() / "missing.json"), InputError);
+}
+
+TEST_F(SimRigCalibration, RejectsDetectionsOfUnknownCameras) {
+  std::vector<BoardDetection> d = {(*detections_)[0]};
+  d[0].camera_id = "cam99";
+  std::vector<CalibrationCamera> input;
+  for (const auto& c : *nominal_) input.push_back({c.id, c.width, c.height, c.intrinsics, c.cam_from_world});
+  EXPECT_THROW(CalibrateRig(input, kBoard, d), InputError);
+}
+
+// Drift check: board corners seen by the rig as it is now, against the calibration.
+class DriftCheck : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    cameras_ = Cluster(NominalCameras(SimRig()), 0, 12);
+    sim::BoardPoseOptions po;
+    po.num_poses = 6;
+    po.seed = 5;
+    poses_ = sim::GenerateBoardPoses(cameras_, kBoard, po).world_from_board;
+  }
+  // Projected corners with 0.1 px noise, as the detector finds them.
+  std::vector<BoardDetection> Observe(const std::vector<CalibratedCamera>& actual) const {
+    std::mt19937 rng(3);
+    std::normal_distribution<double> noise(0.0, 0.1);
+    std::vector<BoardDetection> out;
+    const auto X = kBoard.CornerPositions();
+    for (size_t p = 0; p < poses_.size(); ++p)
+      for (const auto& cam : actual) {
+        BoardDetection d;
+        d.camera_id = cam.id;
+        d.view_id = "pose" + std::to_string(p);
+        for (int id : sim::VisibleCorners(cam, kBoard, poses_[p])) {
+          d.corner_ids.push_back(id);
+          d.corners.push_back(*cam.Project(poses_[p] * X[id]) + Eigen::Vector2d(noise(rng), noise(rng)));
+        }
+        if (d.corner_ids.empty()) d.failure = "not visible";
+        out.push_back(d);
+      }
+    return out;
+  }
+  std::vector<CalibratedCamera> cameras_;
+  std::vector<Rigid3d> poses_;
+};
+
+TEST_F(DriftCheck, PassesAnUnmovedRig) {
+  const DriftReport r = CheckDriftWithBoard(cameras_, kBoard, Observe(cameras_));
+  EXPECT_TRUE(r.Ok()) << r.Summary();
+  EXPECT_EQ(r.NumChecked(), static_cast<int>(cameras_.size())) << r.ToJson().dump(1);
+  for (const auto& c : r.cameras) EXPECT_LT(c.rms_px, 0.3) << c.camera_id;
+}
+
+TEST_F(DriftCheck, FlagsACameraMovedByOneMillimetre) {
+  for (const Eigen::Vector3d& dir : {Eigen::Vector3d::UnitX(), Eigen::Vector3d::UnitY(), Eigen::Vector3d::UnitZ()}) {
+    std::vector<CalibratedCamera> actual = cameras_;
+    CalibratedCamera& moved = actual[4];
+    const Eigen::Vector3d centre = moved.Center() + dir;  // 1 mm along a world axis
+    moved.cam_from_world.translation = -(moved.cam_from_world.rotation * centre);
+    const DriftReport r = CheckDriftWithBoard(cameras_, kBoard, Observe(actual));
+    ASSERT_EQ(r.moved.size(), 1u) << r.Summary() << " direction " << dir.transpose();
+    EXPECT_EQ(r.moved[0], moved.id);
+    EXPECT_NE(r.Summary().find(moved.id), std::string::npos);
+  }
+}
+
+TEST_F(DriftCheck, FlagsACameraRotatedByATenthOfADegree) {
+  std::vector<CalibratedCamera> actual = cameras_;
+  CalibratedCamera& turned = actual[7];
+  const Eigen::Vector3d centre = turned.Center();
+  turned.cam_from_world.rotation =
+      Eigen::Quaterniond(Eigen::AngleAxisd(0.1 * M_PI / 180, Eigen::Vector3d::UnitY())) * turned.cam_from_world.rotation;
+  turned.cam_from_world.translation = -(turned.cam_from_world.rotation * centre);
+  const DriftReport r = CheckDriftWithBoard(cameras_, kBoard, Observe(actual));
+  ASSERT_EQ(r.moved.size(), 1u) << r.Summary();
+  EXPECT_EQ(r.moved[0], turned.id);
+}
+
+TEST_F(DriftCheck, KnownPoints) {
+  std::vector<Eigen::Vector3d> points = {{0, 0, 0}, {20, -10, 5}, {-15, 25, -10}, {30, 30, 30}, {-30, 10, 20}};
+  std::vector<CalibratedCamera> actual = cameras_;
+  actual[2].cam_from_world.translation += Eigen::Vector3d(1.0, 0, 0);
+  std::vector<PointObservation> obs;
+  for (const auto& cam : actual)
+    for (size_t i = 0; i < points.size(); ++i) obs.push_back({cam.id, static_cast<int>(i), *cam.Project(points[i])});
+  const DriftReport r = CheckDriftWithPoints(cameras_, points, obs);
+  ASSERT_EQ(r.moved.size(), 1u) << r.Summary();
+  EXPECT_EQ(r.moved[0], actual[2].id);
+  obs[0].camera_id = "nope";
+  EXPECT_THROW(CheckDriftWithPoints(cameras_, points, obs), InputError);
+}
+
+// OpenCV's sample stereo images (Debian opencv-doc): 13 left views of a 9x6
+// chessboard. Reference: left_intrinsics.yml beside them, written by OpenCV's
+// calibration sample over the same 13 images (-w=9 -h=6 -s=0.025 -a=1: fixed
+// aspect ratio, flags 2), 5 distortion coefficients.
+TEST(OpenCvSampleImages, ChessboardCalibrationMatchesOpenCvsResult) {
+  const fs::path dir = "/usr/share/doc/opencv-doc/examples/data";
+  if (!fs::exists(dir / "left01.jpg") || !fs::exists(dir / "left_intrinsics.yml"))
+    GTEST_SKIP() << "opencv-doc sample images not installed (" << dir << ")";
+  const BoardSpec board = ParseBoardSpec("chessboard:9x6:25");
+  std::vector<BoardDetection> detections;
+  int width = 0, height = 0;
+  for (int i = 1; i <= 14; ++i) {
+    char name[32];
+    std::snprintf(name, sizeof(name), "left%02d.jpg", i);
+    if (!fs::exists(dir / name)) continue;  // left10.jpg is not shipped
+    const cv::Mat img = cv::imread((dir / name).string(), cv::IMREAD_GRAYSCALE);
+    ASSERT_FALSE(img.empty()) << name;
+    BoardDetection d = DetectBoard(img, board);
+    ASSERT_TRUE(d.Found()) << name << ": " << d.failure;
+    d.camera_id = "left";
+    d.view_id = name;
+    detections.push_back(d);
+    width = img.cols;
+    height = img.rows;
+  }
+  ASSERT_EQ(detections.size(), 13u);
+  RigCalibrationOptions options;
+  options.fix_aspect_ratio = true;  // as the reference (flags 2)
+  options.drop_outlier_views = false;
+  const RigCalibrationResult r = CalibrateRig({{"left", width, height, std::nullopt, std::nullopt}}, board, detections, options);
+  ASSERT_EQ(r.cameras.size(), 1u);
+
+  cv::FileStorage fsr((dir / "left_intrinsics.yml").string(), cv::FileStorage::READ);
+  cv::Mat K, D;
+  fsr["camera_matrix"] >> K;
+  fsr["distortion_coefficients"] >> D;
+  const double ref_rms = static_cast<double>(fsr["avg_reprojection_error"]);
+  CalibratedCamera ref{"ref", width, height, {}, {}};
+  ref.intrinsics.fx = K.at<double>(0, 0);
+  ref.intrinsics.fy = K.at<double>(1, 1);
+  ref.intrinsics.cx = K.at<double>(0, 2);
+  ref.intrinsics.cy = K.at<double>(1, 2);
+  for (int i = 0; i < 5; ++i) ref.intrinsics.dist.push_back(D.at<double>(i));
+  const CameraIntrinsics& k = r.cameras[0].intrinsics;
+  // The lens models as wholes: a pixel through the reference model's ray back
+  // into ours, over the image (the coefficients trade off against each other).
+  double worst = 0, sum_sq = 0;
+  int n = 0;
+  for (int y = 0; y <= height; y += 40)
+    for (int x = 0; x <= width; x += 40) {
+      const Eigen::Vector2d px(std::min(x, width - 1), std::min(y, height - 1));
+      const Eigen::Vector2d nrm = ref.intrinsics.Normalize(px);
+      const double e = (k.Project(Eigen::Vector3d(nrm.x(), nrm.y(), 1.0)) - px).norm();
+      worst = std::max(worst, e);
+      sum_sq += e * e;
+      ++n;
+    }
+  std::cout << "opencv-doc left: ours fx " << k.fx << " fy " << k.fy << " cx " << k.cx << " cy " << k.cy << " dist ["
+            << k.dist[0] << ", " << k.dist[1] << ", " << k.dist[2] << ", " << k.dist[3] << ", " << k.dist[4]
+            << "] rms " << r.rms_px << " px\n"
+            << "  OpenCV: fx " << ref.intrinsics.fx << " fy " << ref.intrinsics.fy << " cx " << ref.intrinsics.cx
+            << " cy " << ref.intrinsics.cy << " dist [" << D.at<double>(0) << ", " << D.at<double>(1) << ", "
+            << D.at<double>(2) << ", " << D.at<double>(3) << ", " << D.at<double>(4) << "] rms " << ref_rms
+            << " px\n  model difference over the image: rms " << std::sqrt(sum_sq / n) << " px, max " << worst << " px\n";
+  EXPECT_NEAR(k.fx / ref.intrinsics.fx, 1.0, 0.005);
+  EXPECT_NEAR(k.fy / ref.intrinsics.fy, 1.0, 0.005);
+  EXPECT_NEAR(k.cx, ref.intrinsics.cx, 2.0);
+  EXPECT_NEAR(k.cy, ref.intrinsics.cy, 2.0);
+  EXPECT_LT(worst, 1.0);
+  EXPECT_NEAR(r.rms_px, ref_rms, 0.05);
+}
+
+}  // namespace
+}  // namespace hs::capture
