@@ -289,6 +289,29 @@ BoardPoseSet GenerateBoardPoses(const std::vector<CalibratedCamera>& cameras, co
   return set;
 }
 
+std::vector<CalibratedCamera> PerturbCameras(const std::vector<CalibratedCamera>& nominal,
+                                             const CameraPerturbation& p) {
+  HS_CHECK(p.dist_centre.size() == 5 && p.dist_range.size() == 5, "5 distortion coefficients");
+  std::mt19937_64 rng(p.seed);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  std::vector<CalibratedCamera> truth = nominal;
+  for (auto& c : truth) {
+    auto& k = c.intrinsics;
+    k.fx *= 1.0 + p.focal_fraction * u(rng);
+    k.fy = k.fx * (1.0 + p.aspect_fraction * u(rng));
+    k.cx += p.principal_px * u(rng);
+    k.cy += p.principal_px * u(rng);
+    k.dist.resize(5);
+    for (int i = 0; i < 5; ++i) k.dist[i] = p.dist_centre[i] + p.dist_range[i] * u(rng);
+    const Eigen::Vector3d centre = c.Center() + Eigen::Vector3d(u(rng), u(rng), u(rng)) * p.centre_mm;
+    const Eigen::Vector3d axis = Eigen::Vector3d(u(rng), u(rng), u(rng)).normalized();
+    const Eigen::Quaterniond q =
+        c.cam_from_world.rotation * Eigen::Quaterniond(Eigen::AngleAxisd(p.rotation_deg * M_PI / 180 * u(rng), axis));
+    c.cam_from_world = Rigid3d(q, -(q * centre));
+  }
+  return truth;
+}
+
 BoardFrameSource::BoardFrameSource(std::shared_ptr<const BoardRenderer> renderer, std::vector<CalibratedCamera> truth)
     : renderer_(std::move(renderer)), truth_(std::move(truth)) {
   HS_CHECK(renderer_ != nullptr, "no renderer");

@@ -93,6 +93,22 @@ struct BoardPoseSet {
 BoardPoseSet GenerateBoardPoses(const std::vector<CalibratedCamera>& cameras, const capture::BoardSpec& board,
                                 const BoardPoseOptions& options = {});
 
+// A "real" rig made from a nominal one: each lens and mount off by a little
+// (uniformly within the given ranges), seeded. For calibration tests that
+// start from the nominal model.
+struct CameraPerturbation {
+  double focal_fraction = 0.02;   // fx scaled by 1 +- this
+  double aspect_fraction = 0.002; // fy / fx = 1 +- this
+  double principal_px = 8.0;      // cx, cy +- this
+  std::vector<double> dist_centre = {-0.05, 0.02, 0.0, 0.0, 0.0};  // k1, k2, p1, p2, k3 around these
+  std::vector<double> dist_range = {0.03, 0.02, 0.0005, 0.0005, 0.005};
+  double centre_mm = 3.0;         // each centre coordinate +- this
+  double rotation_deg = 0.5;      // rotated by up to this about a random axis
+  uint64_t seed = 1;
+};
+std::vector<CalibratedCamera> PerturbCameras(const std::vector<CalibratedCamera>& nominal,
+                                             const CameraPerturbation& perturbation = {});
+
 // The simulated capture path for calibration: plug into SimBackend, set a
 // pose, capture the rig, write the capture set; next pose.
 class BoardFrameSource : public capture::FrameSource {

@@ -9,7 +9,8 @@ hs_add_library(hs_station
     commands_model_chain.cpp
     commands_capture.cpp
     commands_mesh.cpp
-  PUBLIC_DEPS hs_sim hs_model hs_capture_backends hs_core CLI11::CLI11)
+    commands_calibration.cpp
+  PUBLIC_DEPS hs_sim hs_sim_board hs_capture_calibration hs_model hs_capture_backends hs_core CLI11::CLI11)
 
 add_executable(handstation main.cpp)
 target_link_libraries(handstation PRIVATE hs_station hs_warnings)

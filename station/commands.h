@@ -9,6 +9,8 @@ namespace hs::station {
 
 void RegisterSimCommands(CLI::App& app);
 void RegisterCaptureCommands(CLI::App& app);
+// Calibration commands, added to the `sim` and `capture` groups (register those first).
+void RegisterCalibrationCommands(CLI::App& app);
 void RegisterMeshCommands(CLI::App& app);
 // The `model` group: skeleton, posture correction, shape models (added to `model_group`).
 void RegisterModelPostureCommands(CLI::App& model_group);

@@ -12,6 +12,7 @@ int main(int argc, char** argv) {
   app.set_version_flag("--version", "handstation 0.1.0");
   hs::station::RegisterSimCommands(app);
   hs::station::RegisterCaptureCommands(app);
+  hs::station::RegisterCalibrationCommands(app);
   hs::station::RegisterMeshCommands(app);
   CLI::App* model = app.add_subcommand("model", "posture correction and statistical shape models on template-topology meshes");
   model->require_subcommand(1);

@@ -1,7 +1,9 @@
 #include "capture/calibration/detection.h"
 
 #include <algorithm>
+#include <atomic>
 #include <numeric>
+#include <thread>
 #include <opencv2/aruco.hpp>
 #include <opencv2/aruco/charuco.hpp>
 #include <opencv2/calib3d.hpp>
@@ -14,6 +16,8 @@ namespace hs::capture {
 
 void BoardDetectionOptions::Check() const {
   if (min_corners < 1) throw InputError(Concat("board detection: min_corners must be >= 1 (got ", min_corners, ")"));
+  if (!(marker_search_scale > 0 && marker_search_scale <= 1))
+    throw InputError(Concat("board detection: marker_search_scale must be in (0, 1] (got ", marker_search_scale, ")"));
   if (chessboard_subpix_half_window < 1)
     throw InputError(Concat("board detection: chessboard_subpix_half_window must be >= 1 (got ",
                             chessboard_subpix_half_window, ")"));
@@ -29,14 +33,25 @@ cv::Mat ToGray8(const cv::Mat& image) {
   return gray;
 }
 
-void DetectCharuco(const cv::Mat& gray, const BoardSpec& board, BoardDetection& d) {
+void DetectCharuco(const cv::Mat& gray, const BoardSpec& board, const BoardDetectionOptions& options,
+                   BoardDetection& d) {
   const auto cb = MakeCharucoBoard(board);
   std::vector<std::vector<cv::Point2f>> marker_corners, rejected;
   std::vector<int> marker_ids;
   auto params = cv::aruco::DetectorParameters::create();
-  cv::aruco::detectMarkers(gray, cb->dictionary, marker_corners, marker_ids, params, rejected);
-  if (!marker_ids.empty())
-    cv::aruco::refineDetectedMarkers(gray, cb, marker_corners, marker_ids, rejected);
+  const double s = options.marker_search_scale;
+  if (s < 1) {
+    cv::Mat small;
+    cv::resize(gray, small, cv::Size(), s, s, cv::INTER_AREA);
+    cv::aruco::detectMarkers(small, cb->dictionary, marker_corners, marker_ids, params, rejected);
+    if (!marker_ids.empty()) cv::aruco::refineDetectedMarkers(small, cb, marker_corners, marker_ids, rejected);
+    // Pixel centres: full = (small + 0.5) / s - 0.5.
+    for (auto& quad : marker_corners)
+      for (auto& p : quad) p = (p + cv::Point2f(0.5f, 0.5f)) * static_cast<float>(1.0 / s) - cv::Point2f(0.5f, 0.5f);
+  } else {
+    cv::aruco::detectMarkers(gray, cb->dictionary, marker_corners, marker_ids, params, rejected);
+    if (!marker_ids.empty()) cv::aruco::refineDetectedMarkers(gray, cb, marker_corners, marker_ids, rejected);
+  }
   d.num_markers = static_cast<int>(marker_ids.size());
   if (marker_ids.empty()) {
     d.failure = "no ChArUco markers found";
@@ -94,7 +109,7 @@ BoardDetection DetectBoard(const cv::Mat& image, const BoardSpec& board, const B
   }
   const cv::Mat gray = ToGray8(image);
   if (board.type == BoardType::kCharuco)
-    DetectCharuco(gray, board, d);
+    DetectCharuco(gray, board, options, d);
   else
     DetectChessboard(gray, board, options, d);
   if (d.failure.empty() && static_cast<int>(d.corner_ids.size()) < options.min_corners) {
@@ -105,6 +120,46 @@ BoardDetection DetectBoard(const cv::Mat& image, const BoardSpec& board, const B
     d.corners.clear();
   }
   return d;
+}
+
+std::vector<BoardDetection> DetectBoardInCaptureSet(const CaptureSet& set, const BoardSpec& board,
+                                                    const BoardDetectionOptions& options, int num_threads) {
+  options.Check();
+  HS_CHECK(num_threads >= 1, "num_threads ", num_threads);
+  std::vector<BoardDetection> out(set.cameras.size());
+  std::vector<std::string> errors(set.cameras.size());
+  std::atomic<size_t> next{0};
+  const auto work = [&] {
+    for (size_t i; (i = next++) < out.size();) {
+      try {
+        out[i] = DetectBoard(set.LoadImage(set.cameras[i]), board, options);
+      } catch (const std::exception& e) {
+        errors[i] = e.what();
+      }
+      out[i].camera_id = set.cameras[i].id;
+      out[i].view_id = set.name;
+    }
+  };
+  std::vector<std::thread> threads;
+  for (int t = 1; t < num_threads; ++t) threads.emplace_back(work);
+  work();
+  for (auto& t : threads) t.join();
+  for (const auto& e : errors)
+    if (!e.empty()) throw InputError(e);
+  return out;
+}
+
+std::vector<std::filesystem::path> FindCaptureSets(const std::filesystem::path& dir) {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  if (!fs::is_directory(dir, ec)) throw InputError(Concat(dir.string(), ": not a folder"));
+  std::vector<fs::path> sets;
+  for (const auto& entry : fs::directory_iterator(dir)) {
+    if (!entry.is_directory() || entry.path().extension() == ".partial") continue;
+    if (fs::exists(entry.path() / "metadata.json")) sets.push_back(entry.path());
+  }
+  std::sort(sets.begin(), sets.end());
+  return sets;
 }
 
 }  // namespace hs::capture

@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "capture/calibration/board.h"
+#include "capture/capture_set.h"
 
 namespace hs::capture {
 
@@ -30,11 +31,24 @@ struct BoardDetectionOptions {
   // cornerSubPix half window for chessboard corners, px (11 as in OpenCV's
   // calibration sample; ChArUco corners are refined by aruco itself).
   int chessboard_subpix_half_window = 11;
+  // ArUco markers are searched in an image scaled by this (<= 1; 0.5 is about
+  // 3x faster on 1640x1232 images); ChArUco corners are always refined at full resolution.
+  double marker_search_scale = 1.0;
   void Check() const;
 };
 
 // Accepts 8-bit or 16-bit, mono or BGR images. Never throws for an image
 // without a board: the result says why instead.
 BoardDetection DetectBoard(const cv::Mat& image, const BoardSpec& board, const BoardDetectionOptions& options = {});
+
+// Every image of a capture set; view_id = the set's name, camera_id = the
+// camera's id. Images are decoded and searched on `num_threads` threads.
+// InputError when an image cannot be read.
+std::vector<BoardDetection> DetectBoardInCaptureSet(const CaptureSet& set, const BoardSpec& board,
+                                                    const BoardDetectionOptions& options = {}, int num_threads = 2);
+
+// The complete capture sets directly under `dir` (folders holding a
+// metadata.json, not *.partial), sorted by name. InputError if `dir` is not a folder.
+std::vector<std::filesystem::path> FindCaptureSets(const std::filesystem::path& dir);
 
 }  // namespace hs::capture

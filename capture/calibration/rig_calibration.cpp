@@ -115,6 +115,7 @@ double Rms(const Problem& P) {
 struct SolveOutcome {
   int iterations = 0;
   double seconds = 0;
+  std::string report;
 };
 
 SolveOutcome Adjust(Problem& P, const RigCalibrationOptions& options) {
@@ -148,7 +149,7 @@ SolveOutcome Adjust(Problem& P, const RigCalibrationOptions& options) {
   so.gradient_tolerance = 1e-12;
   ceres::Solver::Summary summary;
   ceres::Solve(so, &problem, &summary);
-  return {static_cast<int>(summary.iterations.size()), summary.total_time_in_seconds};
+  return {static_cast<int>(summary.iterations.size()), summary.total_time_in_seconds, summary.BriefReport()};
 }
 
 // Grid rows and columns the corners cover: a view on one line fixes no pose.
@@ -254,6 +255,7 @@ void RigCalibrationOptions::Check() const {
   if (!(loss_scale_px > 0)) fail("loss_scale_px", loss_scale_px, "> 0");
   if (max_iterations < 1) fail("max_iterations", max_iterations, ">= 1");
   if (!(outlier_view_rms_px > 0)) fail("outlier_view_rms_px", outlier_view_rms_px, "> 0");
+  if (!(outlier_corner_px > 0)) fail("outlier_corner_px", outlier_corner_px, "> 0");
   if (num_threads < 1) fail("num_threads", num_threads, ">= 1");
 }
 
@@ -276,13 +278,15 @@ const CameraCalibrationStats* RigCalibrationResult::Stats(const std::string& id)
 nlohmann::json RigCalibrationResult::SummaryJson() const {
   nlohmann::json outliers = nlohmann::json::array();
   for (const auto& v : outlier_views)
-    outliers.push_back({{"camera", v.camera_id}, {"view", v.view_id}, {"points", v.num_points}, {"rms_px", v.rms_px}});
+    outliers.push_back({{"camera", v.camera_id}, {"view", v.view_id}, {"points", v.num_points}, {"rms_px", v.rms_px},
+                        {"final_rms_px", v.final_rms_px}});
   return {{"cameras", cameras.size()},          {"uncalibrated", uncalibrated},
           {"views", num_views},                 {"observations", num_observations},
           {"initial_rms_px", initial_rms_px},   {"rms_px", rms_px},
           {"mean_px", mean_px},                 {"iterations", iterations},
-          {"solve_seconds", solve_seconds},     {"aligned_to_nominal", aligned_to_nominal},
-          {"alignment_rms_mm", alignment_rms_mm}, {"outlier_views", outliers}};
+          {"solve_seconds", solve_seconds},     {"solver", solver_report},     {"aligned_to_nominal", aligned_to_nominal},
+          {"alignment_rms_mm", alignment_rms_mm}, {"outlier_views", outliers},
+          {"outlier_corners", num_outlier_corners}};
 }
 
 RigCalibrationResult CalibrateRig(const std::vector<CalibrationCamera>& cameras, const BoardSpec& board,
@@ -411,6 +415,7 @@ RigCalibrationResult CalibrateRig(const std::vector<CalibrationCamera>& cameras,
   SolveOutcome outcome = Adjust(P, options);
   result.iterations = outcome.iterations;
   result.solve_seconds = outcome.seconds;
+  result.solver_report = outcome.report;
 
   // Outlier views: reproject worse than the threshold after the first adjustment.
   std::map<std::pair<int, int>, std::pair<double, int>> per_view;  // (camera, view) -> (sum sq, n)
@@ -427,11 +432,32 @@ RigCalibrationResult CalibrateRig(const std::vector<CalibrationCamera>& cameras,
       result.outlier_views.push_back({cameras[key.first].id, view_ids[key.second], acc.second, rms});
     }
   }
-  if (options.drop_outlier_views && !outliers.empty()) {
-    std::erase_if(P.observations, [&](const Observation& o) { return outliers.count({o.camera, o.view}) > 0; });
+  std::vector<bool> bad_corner(P.observations.size(), false);
+  for (size_t i = 0; i < P.observations.size(); ++i) {
+    const Observation& o = P.observations[i];
+    if (!outliers.count({o.camera, o.view}) && ResidualNorm(P, o) > options.outlier_corner_px) {
+      bad_corner[i] = true;
+      ++result.num_outlier_corners;
+    }
+  }
+  if (options.drop_outliers && (!outliers.empty() || result.num_outlier_corners > 0)) {
+    std::vector<Observation> kept;
+    for (size_t i = 0; i < P.observations.size(); ++i)
+      if (!bad_corner[i] && !outliers.count({P.observations[i].camera, P.observations[i].view}))
+        kept.push_back(P.observations[i]);
+    const std::vector<Observation> all = P.observations;
+    P.observations = std::move(kept);
     outcome = Adjust(P, options);
     result.iterations += outcome.iterations;
     result.solve_seconds += outcome.seconds;
+    result.solver_report += "; " + outcome.report;
+    for (auto& v : result.outlier_views) {
+      double ss = 0;
+      int n = 0;
+      for (const auto& o : all)
+        if (cameras[o.camera].id == v.camera_id && view_ids[o.view] == v.view_id) ss += std::pow(ResidualNorm(P, o), 2), ++n;
+      v.final_rms_px = n ? std::sqrt(ss / n) : 0;
+    }
   }
 
   // Statistics.

@@ -12,7 +12,7 @@
 // adjustment (Ceres, Huber loss) over every camera's fx, fy, cx, cy, k1, k2,
 // p1, p2, k3, every camera pose and every board pose, with the first camera's
 // pose held fixed; views that still reproject badly are reported and dropped
-// for a final adjustment; finally a rigid transform (the scale is the
+// with single outlier corners for a final adjustment; finally a rigid transform (the scale is the
 // board's) maps the result onto the nominal camera centres when the rig has them.
 #include <map>
 #include <nlohmann/json.hpp>
@@ -46,7 +46,8 @@ struct RigCalibrationOptions {
   double loss_scale_px = 1.0;     // Huber loss scale (> 0)
   int max_iterations = 200;       // per bundle adjustment (> 0)
   double outlier_view_rms_px = 1.0;  // a view reprojecting worse than this is an outlier (> 0)
-  bool drop_outlier_views = true;    // remove outlier views and adjust again
+  double outlier_corner_px = 1.5;    // a single corner reprojecting worse than this is an outlier (> 0)
+  bool drop_outliers = true;         // remove outlier views and corners, then adjust again
   bool fix_aspect_ratio = false;     // fy / fx kept at its initial value (OpenCV CALIB_FIX_ASPECT_RATIO)
   bool fix_principal_point = false;
   bool zero_tangential = false;      // p1 = p2 = 0
@@ -66,7 +67,8 @@ struct CameraCalibrationStats {
 struct CalibrationViewStats {
   std::string camera_id, view_id;
   int num_points = 0;
-  double rms_px = 0;
+  double rms_px = 0;        // after the first adjustment (what made it an outlier)
+  double final_rms_px = 0;  // the same corners against the final model
 };
 
 struct RigCalibrationResult {
@@ -75,11 +77,13 @@ struct RigCalibrationResult {
   std::vector<std::string> uncalibrated;              // "<camera>: <why>" for cameras left out
   std::map<std::string, Rigid3d> world_from_board;    // per view id
   std::vector<CalibrationViewStats> outlier_views;    // above outlier_view_rms_px after the first adjustment
+  int num_outlier_corners = 0;                        // above outlier_corner_px (outside outlier views)
   int num_views = 0, num_observations = 0;            // views and corners in the final adjustment
   double initial_rms_px = 0;                          // before the adjustment (spanning-tree start)
   double rms_px = 0, mean_px = 0;                     // after, over every corner
   int iterations = 0;
   double solve_seconds = 0;
+  std::string solver_report;                          // Ceres' one-line report of each adjustment
   bool aligned_to_nominal = false;
   double alignment_rms_mm = 0;                        // centres vs nominal after the rigid fit
 

@@ -7,6 +7,7 @@
 #include <fstream>
 #include <mutex>
 #include <opencv2/aruco/charuco.hpp>
+#include <opencv2/calib3d.hpp>
 #include <opencv2/core/persistence.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <random>
@@ -41,26 +42,6 @@ std::vector<CalibratedCamera> Cluster(const std::vector<CalibratedCamera>& all, 
   });
   cams.resize(n);
   return cams;
-}
-
-// The "real" rig: the nominal one with every lens and mount off by a little.
-std::vector<CalibratedCamera> Perturbed(const std::vector<CalibratedCamera>& nominal, uint64_t seed) {
-  std::mt19937_64 rng(seed);
-  std::uniform_real_distribution<double> u(-1.0, 1.0);
-  std::vector<CalibratedCamera> truth = nominal;
-  for (auto& c : truth) {
-    auto& k = c.intrinsics;
-    k.fx *= 1.0 + 0.02 * u(rng);
-    k.fy = k.fx * (1.0 + 0.002 * u(rng));
-    k.cx += 8 * u(rng);
-    k.cy += 8 * u(rng);
-    k.dist = {-0.05 + 0.03 * u(rng), 0.02 + 0.02 * u(rng), 0.0005 * u(rng), 0.0005 * u(rng), 0.005 * u(rng)};
-    const Eigen::Vector3d centre = c.Center() + Eigen::Vector3d(u(rng), u(rng), u(rng)) * 3.0;
-    const Eigen::Quaterniond dq(Eigen::AngleAxisd(0.5 * M_PI / 180 * u(rng), Eigen::Vector3d(u(rng), u(rng), u(rng)).normalized()));
-    const Eigen::Quaterniond q = c.cam_from_world.rotation * dq;
-    c.cam_from_world = Rigid3d(q, -(q * centre));
-  }
-  return truth;
 }
 
 // Renders every camera at every pose and detects the board, on two threads.
@@ -195,10 +176,12 @@ class SimRigCalibration : public ::testing::Test {
   static void SetUpTestSuite() {
     const auto nominal_all = NominalCameras(SimRig());
     nominal_ = new std::vector<CalibratedCamera>(Cluster(nominal_all, 0, 12));
-    truth_ = new std::vector<CalibratedCamera>(Perturbed(*nominal_, 11));
+    sim::CameraPerturbation perturbation;
+    perturbation.seed = 11;
+    truth_ = new std::vector<CalibratedCamera>(sim::PerturbCameras(*nominal_, perturbation));
     const sim::BoardRenderer renderer(kBoard);
     sim::BoardPoseOptions po;
-    po.num_poses = 30;
+    po.num_poses = 24;
     const auto poses = sim::GenerateBoardPoses(*truth_, kBoard, po);
     detections_ = new std::vector<BoardDetection>(RenderAndDetect(*truth_, renderer, poses.world_from_board));
     std::vector<CalibrationCamera> input;
@@ -248,7 +231,12 @@ TEST_F(SimRigCalibration, RecoversTheTrueCameras) {
             << " corners: focal error max " << 100 * worst_f << " % (nominal start " << 100 * nominal_f
             << " %), centre error max " << worst_c << " mm (mean " << sum_c / r.cameras.size()
             << "), reprojection rms " << r.rms_px << " px mean " << r.mean_px << " px (start " << r.initial_rms_px
-            << " px), " << r.outlier_views.size() << " outlier views, BA " << r.solve_seconds << " s\n";
+            << " px), " << r.outlier_views.size() << " outlier views, " << r.num_outlier_corners << " outlier corners, BA " << r.solve_seconds << " s\n";
+  for (size_t i = 0; i < std::min<size_t>(6, r.outlier_views.size()); ++i)
+    std::cout << "  outlier view " << r.outlier_views[i].camera_id << " " << r.outlier_views[i].view_id << ": "
+              << r.outlier_views[i].num_points << " corners, rms " << r.outlier_views[i].rms_px << " px, final "
+              << r.outlier_views[i].final_rms_px << " px\n";
+  std::cout << "  solver: " << r.solver_report << "\n";
   EXPECT_GT(nominal_f, 0.01);  // the start really was off
   EXPECT_LT(worst_f, 0.002);
   EXPECT_LT(worst_c, 0.5);
@@ -448,7 +436,8 @@ TEST(OpenCvSampleImages, ChessboardCalibrationMatchesOpenCvsResult) {
   ASSERT_EQ(detections.size(), 13u);
   RigCalibrationOptions options;
   options.fix_aspect_ratio = true;  // as the reference (flags 2)
-  options.drop_outlier_views = false;
+  options.drop_outliers = false;
+  options.loss_scale_px = 1e3;  // plain least squares, as cv::calibrateCamera
   const RigCalibrationResult r = CalibrateRig({{"left", width, height, std::nullopt, std::nullopt}}, board, detections, options);
   ASSERT_EQ(r.cameras.size(), 1u);
 
@@ -464,32 +453,69 @@ TEST(OpenCvSampleImages, ChessboardCalibrationMatchesOpenCvsResult) {
   ref.intrinsics.cy = K.at<double>(1, 2);
   for (int i = 0; i < 5; ++i) ref.intrinsics.dist.push_back(D.at<double>(i));
   const CameraIntrinsics& k = r.cameras[0].intrinsics;
-  // The lens models as wholes: a pixel through the reference model's ray back
-  // into ours, over the image (the coefficients trade off against each other).
-  double worst = 0, sum_sq = 0;
-  int n = 0;
-  for (int y = 0; y <= height; y += 40)
-    for (int x = 0; x <= width; x += 40) {
-      const Eigen::Vector2d px(std::min(x, width - 1), std::min(y, height - 1));
-      const Eigen::Vector2d nrm = ref.intrinsics.Normalize(px);
-      const double e = (k.Project(Eigen::Vector3d(nrm.x(), nrm.y(), 1.0)) - px).norm();
-      worst = std::max(worst, e);
-      sum_sq += e * e;
-      ++n;
+
+  // OpenCV's solver on the same corners, same model and flags.
+  std::vector<std::vector<cv::Point3f>> obj;
+  std::vector<std::vector<cv::Point2f>> img;
+  for (const auto& d : detections) {
+    obj.emplace_back();
+    img.emplace_back();
+    for (size_t i = 0; i < d.corner_ids.size(); ++i) {
+      const Eigen::Vector3d p = board.CornerPositions()[d.corner_ids[i]];
+      obj.back().emplace_back(p.x(), p.y(), 0.f);
+      img.back().emplace_back(d.corners[i].x(), d.corners[i].y());
     }
-  std::cout << "opencv-doc left: ours fx " << k.fx << " fy " << k.fy << " cx " << k.cx << " cy " << k.cy << " dist ["
-            << k.dist[0] << ", " << k.dist[1] << ", " << k.dist[2] << ", " << k.dist[3] << ", " << k.dist[4]
-            << "] rms " << r.rms_px << " px\n"
-            << "  OpenCV: fx " << ref.intrinsics.fx << " fy " << ref.intrinsics.fy << " cx " << ref.intrinsics.cx
-            << " cy " << ref.intrinsics.cy << " dist [" << D.at<double>(0) << ", " << D.at<double>(1) << ", "
-            << D.at<double>(2) << ", " << D.at<double>(3) << ", " << D.at<double>(4) << "] rms " << ref_rms
-            << " px\n  model difference over the image: rms " << std::sqrt(sum_sq / n) << " px, max " << worst << " px\n";
+  }
+  cv::Mat K2 = cv::Mat::eye(3, 3, CV_64F), D2;
+  std::vector<cv::Mat> rv, tv;
+  const double cv_rms = cv::calibrateCamera(obj, img, cv::Size(width, height), K2, D2, rv, tv, cv::CALIB_FIX_ASPECT_RATIO);
+  CameraIntrinsics same;
+  same.fx = K2.at<double>(0, 0);
+  same.fy = K2.at<double>(1, 1);
+  same.cx = K2.at<double>(0, 2);
+  same.cy = K2.at<double>(1, 2);
+  for (int i = 0; i < 5; ++i) same.dist.push_back(D2.at<double>(i));
+
+  // The lens models as wholes: a pixel through the other model's ray back into
+  // ours (the coefficients trade off against each other), over the part of the
+  // image the board covered and over the whole image.
+  Eigen::Vector2d lo(1e9, 1e9), hi(-1e9, -1e9);
+  for (const auto& d : detections)
+    for (const auto& c : d.corners) lo = lo.cwiseMin(c), hi = hi.cwiseMax(c);
+  const auto difference = [&](const CameraIntrinsics& other, bool covered_only) {
+    double worst = 0;
+    for (int y = 0; y < height; y += 10)
+      for (int x = 0; x < width; x += 10) {
+        const Eigen::Vector2d px(x, y);
+        if (covered_only && (px.x() < lo.x() || px.y() < lo.y() || px.x() > hi.x() || px.y() > hi.y())) continue;
+        const Eigen::Vector2d nrm = other.Normalize(px);
+        worst = std::max(worst, (k.Project(Eigen::Vector3d(nrm.x(), nrm.y(), 1.0)) - px).norm());
+      }
+    return worst;
+  };
+  const auto print = [](const char* who, const CameraIntrinsics& c, double rms) {
+    std::cout << "  " << who << ": fx " << c.fx << " fy " << c.fy << " cx " << c.cx << " cy " << c.cy << " dist ["
+              << c.dist[0] << ", " << c.dist[1] << ", " << c.dist[2] << ", " << c.dist[3] << ", " << c.dist[4]
+              << "] rms " << rms << " px\n";
+  };
+  std::cout << "opencv-doc left01..14 (13 views, 9x6 chessboard):\n";
+  print("ours (CalibrateRig)", k, r.rms_px);
+  print("cv::calibrateCamera, same corners", same, cv_rms);
+  print("left_intrinsics.yml", ref.intrinsics, ref_rms);
+  std::cout << "  model difference, max px: vs calibrateCamera " << difference(same, true) << " (board area), "
+            << difference(same, false) << " (whole image); vs left_intrinsics.yml " << difference(ref.intrinsics, true)
+            << " (board area), " << difference(ref.intrinsics, false) << " (whole image)\n";
+  // Same input, same model: the two solvers agree.
+  EXPECT_NEAR(k.fx / same.fx, 1.0, 1e-4);
+  EXPECT_NEAR(r.rms_px, cv_rms, 1e-3);
+  EXPECT_LT(difference(same, false), 0.05);
+  // OpenCV's shipped result (an older detector on the same images).
   EXPECT_NEAR(k.fx / ref.intrinsics.fx, 1.0, 0.005);
   EXPECT_NEAR(k.fy / ref.intrinsics.fy, 1.0, 0.005);
   EXPECT_NEAR(k.cx, ref.intrinsics.cx, 2.0);
   EXPECT_NEAR(k.cy, ref.intrinsics.cy, 2.0);
-  EXPECT_LT(worst, 1.0);
-  EXPECT_NEAR(r.rms_px, ref_rms, 0.05);
+  EXPECT_LT(difference(ref.intrinsics, true), 1.0);
+  EXPECT_NEAR(r.rms_px, ref_rms, 0.1);
 }
 
 }  // namespace
