@@ -31,6 +31,7 @@ endif()
 add_subdirectory(core)
 add_subdirectory(capture)
 add_subdirectory(model)
+add_subdirectory(register)
 # reconstruct/ arrives with the reconstruction issue.
 add_subdirectory(sim)
 add_subdirectory(station)

@@ -14,5 +14,7 @@ void RegisterMeshCommands(CLI::App& app);
 void RegisterModelPostureCommands(CLI::App& model_group);
 void RegisterModelSsmCommands(CLI::App& model_group);
 void RegisterModelChainCommands(CLI::App& model_group);
+// `model register`: dense registration of the template to a scan (register/).
+void RegisterModelRegisterCommands(CLI::App& model_group);
 
 }  // namespace hs::station

@@ -18,6 +18,7 @@ int main(int argc, char** argv) {
   hs::station::RegisterModelPostureCommands(*model);
   hs::station::RegisterModelSsmCommands(*model);
   hs::station::RegisterModelChainCommands(*model);
+  hs::station::RegisterModelRegisterCommands(*model);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

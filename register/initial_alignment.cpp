@@ -1,0 +1,324 @@
+#include "register/initial_alignment.h"
+
+#include <Eigen/Eigenvalues>
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include "core/error.h"
+#include "core/mesh_measures.h"
+#include "core/surface_distance.h"
+
+namespace hs::reg {
+
+namespace {
+
+const Eigen::Matrix3d kMirror = Eigen::Vector3d(-1, 1, 1).asDiagonal();
+
+struct Axes {
+  Eigen::Vector3d mean;
+  Eigen::Matrix3d axes;  // columns, by decreasing variance
+};
+
+Axes PrincipalAxes(const Vertices& V) {
+  Axes a;
+  a.mean = V.colwise().mean().transpose();
+  const Vertices C = V.rowwise() - a.mean.transpose();
+  const Eigen::Matrix3d cov = C.transpose() * C / std::max<double>(1.0, V.rows());
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(cov);
+  for (int k = 0; k < 3; ++k) a.axes.col(k) = es.eigenvectors().col(2 - k);
+  return a;
+}
+
+Vertices FaceNormals(const TriangleMesh& m) {
+  Vertices N(m.NumFaces(), 3);
+  for (int f = 0; f < m.NumFaces(); ++f) {
+    const Eigen::Vector3d a = m.V.row(m.F(f, 0)), b = m.V.row(m.F(f, 1)), c = m.V.row(m.F(f, 2));
+    const Eigen::Vector3d n = (b - a).cross(c - a);
+    const double len = n.norm();
+    N.row(f) = len > 0 ? (n / len).transpose() : Eigen::RowVector3d::Zero();
+  }
+  return N;
+}
+
+// The template's samples (hand frame) with their normals, the wrist cap left out.
+struct Samples {
+  Vertices P, N;
+};
+
+Samples TemplateSamples(const model::HandTemplate& t, int count) {
+  const std::vector<bool> cap = WristCapVertices(t);
+  const Vertices normals = t.mesh.HasNormals() ? t.mesh.normals : VertexNormals(t.mesh);
+  std::vector<int> keep;
+  for (int i = 0; i < t.mesh.NumVertices(); ++i)
+    if (!cap[i]) keep.push_back(i);
+  const int n = std::min<int>(count, static_cast<int>(keep.size()));
+  Samples s;
+  s.P.resize(n, 3);
+  s.N.resize(n, 3);
+  for (int k = 0; k < n; ++k) {
+    const int i = keep[static_cast<size_t>(static_cast<double>(k) * keep.size() / n)];
+    s.P.row(k) = t.mesh.V.row(i);
+    s.N.row(k) = normals.row(i);
+  }
+  return s;
+}
+
+struct Candidate {
+  Sim3d scan_from_model;  // model = template samples (mirrored when left)
+  double score = std::numeric_limits<double>::infinity();
+  double fitness = 0, rmse = 0;
+};
+
+// Trimmed ICP of the samples (P, N) onto the scan, from scan_from_model.
+Candidate RunIcp(const SurfaceQuery& query, const Vertices& face_normals, const Vertices& P, const Vertices& N,
+                 Sim3d scan_from_model, int iterations, bool estimate_scale, const InitialAlignmentOptions& o) {
+  const double cos_max = std::cos(o.max_normal_angle_deg * M_PI / 180.0);
+  const double cap = 2.0 * o.inlier_distance_mm;
+  const int n = static_cast<int>(P.rows());
+  Vertices hits(n, 3);
+  Eigen::VectorXd dist(n), weight(n);
+  Candidate c;
+  for (int it = 0; it <= iterations; ++it) {
+    const double threshold = std::max(o.inlier_distance_mm, 40.0 * std::pow(0.75, it));
+    const Eigen::Matrix3d R = scan_from_model.rotation.toRotationMatrix();
+    for (int k = 0; k < n; ++k) {
+      const Eigen::Vector3d p = scan_from_model * Eigen::Vector3d(P.row(k).transpose());
+      const SurfaceQuery::Hit h = query.Closest(p);
+      hits.row(k) = h.point.transpose();
+      const bool compatible = (R * N.row(k).transpose()).dot(face_normals.row(h.face).transpose()) >= cos_max;
+      dist(k) = compatible ? h.distance : std::numeric_limits<double>::infinity();
+      weight(k) = compatible && h.distance < threshold ? 1.0 : 0.0;
+    }
+    // Score the pose the matches were found for.
+    double score = 0, sq = 0;
+    int inliers = 0;
+    for (int k = 0; k < n; ++k) {
+      const double d = std::min(dist(k), cap);
+      score += d * d;
+      if (dist(k) < o.inlier_distance_mm) {
+        ++inliers;
+        sq += dist(k) * dist(k);
+      }
+    }
+    c.scan_from_model = scan_from_model;
+    c.score = score / std::max(1, n);
+    c.fitness = static_cast<double>(inliers) / std::max(1, n);
+    c.rmse = inliers > 0 ? std::sqrt(sq / inliers) : 0.0;
+    if (it == iterations || weight.sum() < 3) break;
+    const Vertices model = P;
+    if (estimate_scale) {
+      scan_from_model = FitSimilarity(model, hits, weight);
+    } else {
+      const Rigid3d r = FitRigid(model, hits, weight);
+      scan_from_model.scale = 1.0;
+      scan_from_model.rotation = r.rotation;
+      scan_from_model.translation = r.translation;
+    }
+  }
+  return c;
+}
+
+}  // namespace
+
+const char* ChiralityName(Chirality c) { return c == Chirality::kLeft ? "left" : "right"; }
+
+void ScanPreparationOptions::Check() const {
+  HS_CHECK(std::isfinite(scale) && scale > 0, "scale ", scale);
+  HS_CHECK(min_diagonal_mm > 0 && max_diagonal_mm > min_diagonal_mm, "diagonal range ", min_diagonal_mm, " ",
+           max_diagonal_mm);
+  HS_CHECK(max_second_component_fraction > 0 && max_second_component_fraction <= 1, "max_second_component_fraction ",
+           max_second_component_fraction);
+}
+
+void InitialAlignmentOptions::Check() const {
+  HS_CHECK(num_samples >= 50, "num_samples ", num_samples);
+  HS_CHECK(candidate_iterations >= 1 && refine_iterations >= 1, "iterations ", candidate_iterations, " ",
+           refine_iterations);
+  HS_CHECK(inlier_distance_mm > 0, "inlier_distance_mm ", inlier_distance_mm);
+  HS_CHECK(max_normal_angle_deg > 0 && max_normal_angle_deg <= 180, "max_normal_angle_deg ", max_normal_angle_deg);
+}
+
+PreparedScan PrepareScan(const TriangleMesh& scan, const ScanPreparationOptions& options) {
+  options.Check();
+  if (scan.NumVertices() == 0 || scan.NumFaces() == 0)
+    throw InputError(Concat("scan is empty (", scan.NumVertices(), " vertices, ", scan.NumFaces(),
+                            " faces): registration needs a triangle mesh"));
+  if (!scan.V.allFinite()) throw InputError("scan has non-finite vertex coordinates");
+  if (scan.F.minCoeff() < 0 || scan.F.maxCoeff() >= scan.NumVertices())
+    throw InputError(Concat("scan has face indices outside 0..", scan.NumVertices() - 1));
+
+  PreparedScan out;
+  int num_components = 0;
+  const std::vector<int> component = FaceComponents(scan, &num_components);
+  out.num_components = num_components;
+  std::vector<int> faces_per_component(num_components, 0);
+  for (int c : component) ++faces_per_component[c];
+  // FaceComponents orders components by size, largest first.
+  if (num_components > 1) {
+    const double fraction = static_cast<double>(faces_per_component[1]) / faces_per_component[0];
+    if (fraction >= options.max_second_component_fraction)
+      throw InputError(Concat("scan has ", num_components, " components and the second has ", faces_per_component[1],
+                              " faces, ", fraction, " of the largest (", faces_per_component[0],
+                              "): more than one object? Registration takes one hand"));
+  }
+  std::vector<int> remap(scan.NumVertices(), -1);
+  int nv = 0, nf = 0;
+  for (int f = 0; f < scan.NumFaces(); ++f) {
+    if (component[f] != 0) continue;
+    ++nf;
+    for (int k = 0; k < 3; ++k)
+      if (remap[scan.F(f, k)] < 0) remap[scan.F(f, k)] = nv++;
+  }
+  out.mesh.V.resize(nv, 3);
+  for (int i = 0; i < scan.NumVertices(); ++i)
+    if (remap[i] >= 0) out.mesh.V.row(remap[i]) = options.scale * scan.V.row(i);
+  out.mesh.F.resize(nf, 3);
+  for (int f = 0, r = 0; f < scan.NumFaces(); ++f)
+    if (component[f] == 0) {
+      for (int k = 0; k < 3; ++k) out.mesh.F(r, k) = remap[scan.F(f, k)];
+      ++r;
+    }
+  out.dropped_faces = scan.NumFaces() - nf;
+  if (num_components > 1)
+    out.warnings.push_back(Concat("scan has ", num_components, " components: kept the largest (", nf,
+                                  " faces), dropped ", out.dropped_faces, " faces"));
+
+  out.diagonal_mm = BoundingBox(out.mesh.V).diagonal().norm();
+  const double d = out.diagonal_mm;
+  if (!(d >= options.min_diagonal_mm) || d > options.max_diagonal_mm) {
+    std::string hint;
+    if (d > 0.08 * options.min_diagonal_mm && d < 1.0) hint = " (it looks like metres: pass --scale 1000)";
+    else if (d >= 1.0 && d < options.min_diagonal_mm && d * 10 >= options.min_diagonal_mm)
+      hint = " (it looks like centimetres: pass --scale 10)";
+    else if (d > options.max_diagonal_mm && d / 1000 <= options.max_diagonal_mm && d / 1000 >= options.min_diagonal_mm)
+      hint = " (it looks like micrometres: pass --scale 0.001)";
+    throw InputError(Concat("scan size ", d, " (bounding-box diagonal after scale ", options.scale,
+                            ") is outside the ", options.min_diagonal_mm, "..", options.max_diagonal_mm,
+                            " mm expected for a hand in millimetres", hint));
+  }
+  return out;
+}
+
+std::vector<bool> WristCapVertices(const model::HandTemplate& t) {
+  const Vertices normals = t.mesh.HasNormals() ? t.mesh.normals : VertexNormals(t.mesh);
+  std::vector<bool> cap(t.mesh.NumVertices(), false);
+  for (int i = 0; i < t.mesh.NumVertices(); ++i)
+    cap[i] = t.mesh.V(i, 1) < 1.5 && normals(i, 1) < -0.7;
+  return cap;
+}
+
+InitialAlignment AlignTemplateToScan(const model::HandTemplate& hand_template, const TriangleMesh& scan,
+                                     const InitialAlignmentOptions& options) {
+  options.Check();
+  HS_CHECK(scan.NumFaces() > 0, "scan without faces");
+  TriangleMesh oriented = scan;
+  // Normal tests assume outward faces; a scan with holes still has a clear volume sign.
+  if (SignedVolume(oriented) < 0) oriented.F = FlipFaces(oriented.F);
+  const SurfaceQuery query(oriented);
+  const Vertices face_normals = FaceNormals(oriented);
+  const Axes scan_axes = PrincipalAxes(oriented.V);
+
+  const Samples samples = TemplateSamples(hand_template, options.num_samples);
+  const int num_chiralities = options.detect_chirality ? 2 : 1;
+  struct Job {
+    int chirality;
+    Eigen::Matrix3d R;
+  };
+  std::vector<Job> jobs;
+  std::array<Samples, 2> models;
+  for (int ch = 0; ch < num_chiralities; ++ch) {
+    Samples m = samples;
+    if (ch == 1) {
+      m.P = MirrorX(samples.P);
+      m.N = MirrorX(samples.N);
+    }
+    const Axes model_axes = PrincipalAxes(m.P);
+    for (const std::array<int, 3>& perm : {std::array<int, 3>{0, 1, 2}, std::array<int, 3>{0, 2, 1}})
+      for (int signs = 0; signs < 8; ++signs) {
+        Eigen::Matrix3d R = Eigen::Matrix3d::Zero();
+        for (int k = 0; k < 3; ++k) {
+          const double s = (signs >> k) & 1 ? -1.0 : 1.0;
+          R += s * scan_axes.axes.col(perm[k]) * model_axes.axes.col(k).transpose();
+        }
+        if (R.determinant() > 0) jobs.push_back({ch, R});
+      }
+    models[ch] = std::move(m);
+  }
+  std::vector<Candidate> results(jobs.size());
+  // Candidates start with the centroids matched (the forearm stub shifts the scan's a little).
+#pragma omp parallel for schedule(dynamic)
+  for (int j = 0; j < static_cast<int>(jobs.size()); ++j) {
+    const Samples& m = models[jobs[j].chirality];
+    Sim3d start;
+    start.rotation = Eigen::Quaterniond(jobs[j].R);
+    start.translation = scan_axes.mean - jobs[j].R * Eigen::Vector3d(m.P.colwise().mean().transpose());
+    results[j] = RunIcp(query, face_normals, m.P, m.N, start, options.candidate_iterations, false, options);
+  }
+  std::array<double, 2> best_score = {std::numeric_limits<double>::infinity(),
+                                      std::numeric_limits<double>::infinity()};
+  int best = 0;
+  for (int j = 0; j < static_cast<int>(jobs.size()); ++j) {
+    best_score[jobs[j].chirality] = std::min(best_score[jobs[j].chirality], results[j].score);
+    if (results[j].score < results[best].score) best = j;
+  }
+  const int ch = jobs[best].chirality;
+  const Candidate refined = RunIcp(query, face_normals, models[ch].P, models[ch].N, results[best].scan_from_model,
+                                   options.refine_iterations, options.estimate_scale, options);
+
+  InitialAlignment a;
+  a.chirality = ch == 1 ? Chirality::kLeft : Chirality::kRight;
+  a.num_candidates = static_cast<int>(jobs.size());
+  a.fitness = refined.fitness;
+  a.inlier_rmse = refined.rmse;
+  a.score = refined.score;
+  a.chirality_margin = options.detect_chirality ? best_score[1 - ch] - best_score[ch] : 0.0;
+  // refined maps the (mirrored) model into the scan: p_scan = S * (M^ch p_hand). For a left
+  // hand, the mirrored scan M p_scan = (M S M) p_hand, so hand_from_scan = (M S M)^-1.
+  Sim3d s = refined.scan_from_model;
+  if (ch == 1) {
+    const Eigen::Matrix3d R = kMirror * s.rotation.toRotationMatrix() * kMirror;
+    s.rotation = Eigen::Quaterniond(R).normalized();
+    s.translation = kMirror * s.translation;
+  }
+  a.hand_from_scan = s.Inverse();
+  return a;
+}
+
+nlohmann::json InitialAlignment::ToJson() const {
+  const Eigen::Matrix4d m = hand_from_scan.ToMatrix();
+  nlohmann::json rows = nlohmann::json::array();
+  for (int r = 0; r < 4; ++r) rows.push_back({m(r, 0), m(r, 1), m(r, 2), m(r, 3)});
+  return {{"chirality", ChiralityName(chirality)}, {"chirality_margin_mm2", chirality_margin},
+          {"fitness", fitness}, {"inlier_rmse_mm", inlier_rmse}, {"score_mm2", score},
+          {"num_candidates", num_candidates}, {"scale", hand_from_scan.scale},
+          {"hand_from_scan", rows}};
+}
+
+Vertices MirrorX(const Vertices& V) {
+  Vertices out = V;
+  out.col(0) = -out.col(0);
+  return out;
+}
+
+Faces FlipFaces(const Faces& F) {
+  Faces out = F;
+  out.col(1) = F.col(2);
+  out.col(2) = F.col(1);
+  return out;
+}
+
+TriangleMesh ToHandFrame(const InitialAlignment& a, const TriangleMesh& scan) {
+  TriangleMesh out;
+  out.V = a.chirality == Chirality::kLeft ? MirrorX(scan.V) : scan.V;
+  out.F = a.chirality == Chirality::kLeft ? FlipFaces(scan.F) : scan.F;
+  out.V = Transform(a.hand_from_scan, out.V);
+  return out;
+}
+
+Vertices FromHandFrame(const InitialAlignment& a, const Vertices& P_hand) {
+  Vertices out = Transform(a.hand_from_scan.Inverse(), P_hand);
+  return a.chirality == Chirality::kLeft ? MirrorX(out) : out;
+}
+
+}  // namespace hs::reg

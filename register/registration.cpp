@@ -1,0 +1,278 @@
+#include "register/registration.h"
+
+#include <chrono>
+#include <cmath>
+#include <optional>
+
+#include "core/error.h"
+#include "core/mesh_measures.h"
+#include "model/hand_topology.h"
+
+namespace hs::reg {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double Since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+
+Vertices FaceNormalsOf(const TriangleMesh& m) {
+  Vertices N(m.NumFaces(), 3);
+  for (int f = 0; f < m.NumFaces(); ++f) {
+    const Eigen::Vector3d a = m.V.row(m.F(f, 0)), b = m.V.row(m.F(f, 1)), c = m.V.row(m.F(f, 2));
+    const Eigen::Vector3d n = (b - a).cross(c - a);
+    N.row(f) = n.norm() > 0 ? n.normalized().transpose() : Eigen::RowVector3d::Zero();
+  }
+  return N;
+}
+
+// Digit of a part: 0 thumb .. 4 little, -1 palm.
+int DigitOfPart(int part) { return part == model::kPalm ? -1 : (part - 1) / 3; }
+
+// The alignment implied by an initial template-topology map (from another method):
+// the rigid fit of the template, or of its mirror image, whichever fits better.
+InitialAlignment AlignmentFromMap(const model::HandTemplate& t, const Vertices& V_scan) {
+  const Eigen::Matrix3d M = Eigen::Vector3d(-1, 1, 1).asDiagonal();
+  InitialAlignment best;
+  double best_rms = std::numeric_limits<double>::infinity(), other_rms = best_rms;
+  for (int ch = 0; ch < 2; ++ch) {
+    const Vertices model = ch == 1 ? MirrorX(t.mesh.V) : t.mesh.V;
+    const Rigid3d s = FitRigid(model, V_scan);
+    const double rms = std::sqrt((Transform(s, model) - V_scan).rowwise().squaredNorm().mean());
+    if (rms < best_rms) {
+      other_rms = best_rms;
+      best_rms = rms;
+      Sim3d sim;
+      sim.rotation = s.rotation;
+      sim.translation = s.translation;
+      if (ch == 1) {
+        sim.rotation = Eigen::Quaterniond(Eigen::Matrix3d(M * s.rotation.toRotationMatrix() * M)).normalized();
+        sim.translation = M * s.translation;
+      }
+      best.hand_from_scan = sim.Inverse();
+      best.chirality = ch == 1 ? Chirality::kLeft : Chirality::kRight;
+      best.inlier_rmse = rms;
+      best.fitness = 1.0;
+    } else {
+      other_rms = std::min(other_rms, rms);
+    }
+  }
+  best.score = best_rms * best_rms;
+  best.chirality_margin = other_rms * other_rms - best.score;
+  best.num_candidates = 2;
+  return best;
+}
+
+}  // namespace
+
+const char* MethodName(RegistrationMethod m) {
+  switch (m) {
+    case RegistrationMethod::kNicp: return "nicp";
+    case RegistrationMethod::kSpherical: return "spherical";
+    case RegistrationMethod::kAuto: return "auto";
+  }
+  return "?";
+}
+
+RegistrationMethod ParseMethod(const std::string& name) {
+  if (name == "nicp") return RegistrationMethod::kNicp;
+  if (name == "spherical") return RegistrationMethod::kSpherical;
+  if (name == "auto") return RegistrationMethod::kAuto;
+  throw InputError(Concat("registration method '", name, "' is not one of nicp, spherical, auto"));
+}
+
+void RegistrationOptions::Check() const {
+  preparation.Check();
+  alignment.Check();
+  pose.Check();
+  nicp.Check();
+  HS_CHECK(min_fitness >= 0 && min_fitness <= 1, "min_fitness ", min_fitness);
+  HS_CHECK(unexplained_mm > 0 && bridge_mm > 0 && min_bridge_vertices >= 1, "fused finger parameters ",
+           unexplained_mm, " ", bridge_mm, " ", min_bridge_vertices);
+  HS_CHECK(min_part_coverage >= 0 && min_part_coverage <= 1, "min_part_coverage ", min_part_coverage);
+  HS_CHECK(max_residual_p95_mm > 0, "max_residual_p95_mm ", max_residual_p95_mm);
+}
+
+RegistrationResult RegisterScan(const model::HandTemplate& t, const model::SkinningWeights& weights,
+                                const TriangleMesh& scan, const RegistrationOptions& options,
+                                const InitialCorrespondence* initial) {
+  options.Check();
+  const auto start = Clock::now();
+  const int nv = t.mesh.NumVertices();
+  HS_CHECK(t.mesh.HasLabels(), "template without part labels");
+  if (weights.NumVertices() != nv)
+    throw InputError(Concat("skinning weights have ", weights.NumVertices(), " vertices, the template ", nv));
+  RegistrationMethod method = options.method;
+  if (method == RegistrationMethod::kAuto)
+    method = initial ? RegistrationMethod::kSpherical : RegistrationMethod::kNicp;
+  if (method == RegistrationMethod::kSpherical && !initial)
+    throw InputError("registration method 'spherical' needs the spherical map's initial correspondence "
+                     "(template-topology vertices on the scan); none was given");
+  if (initial) {
+    if (initial->V.rows() != nv || !initial->V.allFinite())
+      throw InputError(Concat("initial correspondence from ", initial->method, " has ", initial->V.rows(),
+                              " rows (template: ", nv, ") or non-finite values"));
+  }
+
+  RegistrationResult r;
+  r.method = initial ? Concat(initial->method, "+nicp") : std::string("nicp");
+  r.scan_scale = options.preparation.scale;
+  auto t0 = Clock::now();
+  const PreparedScan prep = PrepareScan(scan, options.preparation);
+  r.scan_components = prep.num_components;
+  r.warnings = prep.warnings;
+  r.seconds.prepare = Since(t0);
+
+  t0 = Clock::now();
+  const std::vector<bool> cap = WristCapVertices(t);
+  Vertices V_init;
+  if (initial) {
+    r.alignment = AlignmentFromMap(t, options.preparation.scale * initial->V);
+  } else {
+    r.alignment = AlignTemplateToScan(t, prep.mesh, options.alignment);
+  }
+  r.chirality = r.alignment.chirality;
+  TriangleMesh scan_hand = ToHandFrame(r.alignment, prep.mesh);
+  if (SignedVolume(scan_hand) < 0) scan_hand.F = FlipFaces(scan_hand.F);
+  const SurfaceQuery query(scan_hand);
+  const Vertices scan_normals = FaceNormalsOf(scan_hand);
+  r.seconds.align = Since(t0);
+
+  t0 = Clock::now();
+  double fitness = r.alignment.fitness;
+  if (initial) {
+    TriangleMesh m;
+    m.V = options.preparation.scale * initial->V;
+    m.F = t.mesh.F;
+    V_init = ToHandFrame(r.alignment, m).V;
+  } else if (options.skeleton_pose) {
+    r.pose = FitArticulatedPose(t, weights, query, scan_normals, cap, options.pose);
+    V_init = r.pose.V;
+    fitness = r.pose.fitness;
+  } else {
+    V_init = t.mesh.V;
+  }
+  r.seconds.pose = Since(t0);
+  if (fitness < options.min_fitness) {
+    const std::string what = Concat("scan does not look like a hand: only ", fitness,
+                                    " of the template matched it (minimum ", options.min_fitness,
+                                    "; inlier rmse ", initial ? r.alignment.inlier_rmse : r.pose.inlier_rmse, " mm)");
+    if (!options.allow_low_confidence) throw InputError(what);
+    r.low_confidence = true;
+    r.warnings.push_back(what);
+  }
+
+  t0 = Clock::now();
+  r.nicp = NonRigidIcp(V_init, t.mesh.F, scan_hand, query, options.nicp, cap);
+  r.seconds.nicp = Since(t0);
+
+  t0 = Clock::now();
+  const double scale = r.alignment.hand_from_scan.scale;
+  r.registered.V = FromHandFrame(r.alignment, r.nicp.V);
+  r.registered.F = r.chirality == Chirality::kLeft ? FlipFaces(t.mesh.F) : t.mesh.F;
+  r.registered.labels = t.mesh.labels;
+  r.residual = r.nicp.residual / scale;
+  r.confidence.resize(nv);
+  std::vector<double> matched_residuals;
+  for (int i = 0; i < nv; ++i) {
+    r.confidence(i) = r.nicp.matched[i] ? 1.0 : 0.0;
+    if (r.nicp.matched[i]) matched_residuals.push_back(r.residual(i));
+  }
+  r.residual_matched = Summarize(Eigen::Map<const Eigen::VectorXd>(matched_residuals.data(), matched_residuals.size()));
+  r.residual_all = Summarize(r.residual);
+  r.joints = model::EstimateKeyPoints(t, r.registered.V);
+
+  // Coverage per part (the wrist cap never matches: left out).
+  std::array<int, model::kNumParts> total{}, hit{};
+  for (int i = 0; i < nv; ++i) {
+    if (cap[i]) continue;
+    ++total[t.mesh.labels[i]];
+    if (r.nicp.matched[i]) ++hit[t.mesh.labels[i]];
+  }
+  for (int p = 0; p < model::kNumParts; ++p)
+    if (total[p] > 0 && hit[p] < options.min_part_coverage * total[p]) {
+      r.low_confidence_parts.emplace_back(model::kPartNames[p]);
+      r.warnings.push_back(Concat("low confidence: part ", model::kPartNames[p], " has only ", hit[p], " of ",
+                                  total[p], " vertices matched to the scan (holes or unexplained surface)"));
+    }
+  if (r.residual_matched.p95 > options.max_residual_p95_mm)
+    r.warnings.push_back(Concat("large residuals: 95th percentile ", r.residual_matched.p95, " mm over matched vertices"));
+  if (!initial && options.alignment.detect_chirality && r.alignment.chirality_margin < 1.0)
+    r.warnings.push_back(Concat("left/right detection is uncertain (score margin ", r.alignment.chirality_margin,
+                                " mm^2)"));
+
+  // Fused fingers: scan surface the registered hand does not explain, close to two
+  // neighbouring fingers at once (hand frame; the forearm, y < 0, is left out).
+  {
+    TriangleMesh reg;
+    reg.V = r.nicp.V;
+    reg.F = t.mesh.F;
+    const SurfaceQuery reg_query(reg);
+    std::array<std::optional<SurfaceQuery>, model::kNumDigits> digit_query;
+    for (int d = 0; d < model::kNumDigits; ++d) {
+      std::vector<int> faces;
+      for (int f = 0; f < reg.NumFaces(); ++f) {
+        bool all = true;
+        for (int k = 0; k < 3; ++k) all = all && DigitOfPart(t.mesh.labels[reg.F(f, k)]) == d;
+        if (all) faces.push_back(f);
+      }
+      if (faces.empty()) continue;
+      TriangleMesh m;
+      m.V = reg.V;
+      m.F.resize(static_cast<int>(faces.size()), 3);
+      for (size_t k = 0; k < faces.size(); ++k) m.F.row(static_cast<int>(k)) = reg.F.row(faces[k]);
+      digit_query[d].emplace(m);
+    }
+    std::array<int, model::kNumDigits - 1> bridge{};
+    const int ns = scan_hand.NumVertices();
+#pragma omp parallel for schedule(static)
+    for (int s = 0; s < ns; ++s) {
+      const Eigen::Vector3d p = scan_hand.V.row(s).transpose();
+      if (p.y() < 0) continue;
+      if (reg_query.Closest(p).distance < options.unexplained_mm) continue;
+      for (int d = 0; d + 1 < model::kNumDigits; ++d) {
+        if (!digit_query[d] || !digit_query[d + 1]) continue;
+        if (digit_query[d]->Closest(p).distance < options.bridge_mm &&
+            digit_query[d + 1]->Closest(p).distance < options.bridge_mm) {
+#pragma omp atomic
+          ++bridge[d];
+        }
+      }
+    }
+    for (int d = 0; d + 1 < model::kNumDigits; ++d)
+      if (bridge[d] >= options.min_bridge_vertices) {
+        r.fused_pairs.emplace_back(d, d + 1);
+        r.warnings.push_back(Concat("fingers fused suspected: ", d, "-", d + 1, " (", bridge[d],
+                                    " scan vertices bridge them)"));
+      }
+  }
+  r.seconds.report = Since(t0);
+  r.seconds.total = Since(start);
+  return r;
+}
+
+nlohmann::json RegistrationResult::ToJson() const {
+  nlohmann::json fused = nlohmann::json::array();
+  for (const auto& [a, b] : fused_pairs) fused.push_back({a, b});
+  int matched = 0;
+  for (int i = 0; i < confidence.size(); ++i) matched += confidence(i) > 0 ? 1 : 0;
+  return {{"stage", "registration"},
+          {"method", method},
+          {"chirality", ChiralityName(chirality)},
+          {"num_vertices", registered.NumVertices()},
+          {"matched_vertices", matched},
+          {"scan_scale", scan_scale},
+          {"scan_components", scan_components},
+          {"alignment", alignment.ToJson()},
+          {"pose", pose.bone_transforms.empty() ? nlohmann::json(nullptr) : pose.ToJson()},
+          {"nicp", nicp.ToJson()},
+          {"residual_matched_mm", hs::ToJson(residual_matched)},
+          {"residual_all_mm", hs::ToJson(residual_all)},
+          {"fused_pairs", fused},
+          {"low_confidence_parts", low_confidence_parts},
+          {"low_confidence", low_confidence},
+          {"warnings", warnings},
+          {"seconds", {{"prepare", seconds.prepare}, {"align", seconds.align}, {"pose", seconds.pose},
+                       {"nicp", seconds.nicp}, {"report", seconds.report}, {"total", seconds.total}}}};
+}
+
+}  // namespace hs::reg

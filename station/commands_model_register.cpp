@@ -1,0 +1,118 @@
+// handstation model register: dense registration of the template to a scan.
+#include <CLI/CLI.hpp>
+#include <iostream>
+#include <memory>
+#include <optional>
+#include <sstream>
+
+#include "core/error.h"
+#include "core/file_util.h"
+#include "core/mesh_io.h"
+#include "model/bbw.h"
+#include "model/hand_template.h"
+#include "model/hand_topology.h"
+#include "register/registration.h"
+#include "station/commands.h"
+#include "station/data_paths.h"
+
+namespace hs::station {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+namespace {
+
+struct RegisterArgs {
+  std::string scan, template_dir, weights, out, method = "nicp", preset = "standard", initial;
+  double scale = 1.0;
+  bool allow_low_confidence = false;
+};
+
+// Presets: "standard" (the scanning posture), "wide" (flexed fingers: more articulated
+// sweeps from a wider match radius).
+reg::RegistrationOptions OptionsFor(const RegisterArgs& a) {
+  reg::RegistrationOptions o;
+  o.method = reg::ParseMethod(a.method);
+  if (a.preset == "wide") {
+    o.pose.sweeps = 12;
+    o.pose.start_distance_mm = 30.0;
+  } else if (a.preset != "standard") {
+    throw InputError(Concat("--preset '", a.preset, "' is not one of standard, wide"));
+  }
+  if (!(a.scale > 0)) throw InputError(Concat("--scale ", a.scale, " must be positive"));
+  o.preparation.scale = a.scale;
+  o.allow_low_confidence = a.allow_low_confidence;
+  return o;
+}
+
+void RunRegister(const RegisterArgs& a) {
+  const reg::RegistrationOptions options = OptionsFor(a);
+  const model::HandTemplate t = LoadTemplateOrBuild(a.template_dir);
+  model::SkinningWeights weights;
+  if (!a.weights.empty()) {
+    weights = model::ReadSkinningWeights(a.weights);
+    if (weights.template_id != t.id)
+      throw InputError(Concat(a.weights, ": weights were computed for template ", weights.template_id, ", not ", t.id));
+  } else {
+    weights = model::ComputeSkinningWeights(t);
+  }
+  const TriangleMesh scan = ReadMesh(a.scan);
+  std::optional<reg::InitialCorrespondence> initial;
+  if (!a.initial.empty()) {
+    initial.emplace();
+    initial->V = ReadMesh(a.initial).V;
+    initial->method = a.method == "nicp" ? "initial" : "spherical";
+  }
+  const reg::RegistrationResult r = reg::RegisterScan(t, weights, scan, options, initial ? &*initial : nullptr);
+
+  const fs::path out(a.out);
+  EnsureDirectory(out);
+  WriteMesh(out / "registered.ply", r.registered);
+  std::ostringstream csv;
+  csv << "vertex,residual_mm,confidence\n";
+  for (int i = 0; i < r.residual.size(); ++i) csv << i << ',' << r.residual(i) << ',' << r.confidence(i) << '\n';
+  WriteTextAtomically(out / "residuals.csv", csv.str());
+  json joints = json::object();
+  for (int j = 0; j < model::kNumJoints; ++j)
+    joints[std::string(model::kJointNames[j])] = {r.joints(j, 0), r.joints(j, 1), r.joints(j, 2)};
+  for (int d = 0; d < model::kNumFingertips; ++d) {
+    const int row = model::kNumJoints + d;
+    joints[std::string(model::kFingertipNames[d])] = {r.joints(row, 0), r.joints(row, 1), r.joints(row, 2)};
+  }
+  WriteJson(out / "joints.json", {{"frame", "scan"}, {"units", "mm"}, {"chirality", reg::ChiralityName(r.chirality)},
+                                  {"definition", "centroids of the template's joint vertex sets"}, {"joints", joints}});
+  json report = r.ToJson();
+  report["command"] = "model register";
+  report["scan"] = a.scan;
+  report["template_id"] = t.id;
+  report["preset"] = a.preset;
+  WriteJson(out / "report.json", report);
+  std::cout << "registered " << a.scan << " (" << reg::ChiralityName(r.chirality) << " hand): residual mean "
+            << r.residual_matched.mean << " mm over matched vertices, " << r.seconds.total << " s, "
+            << r.warnings.size() << " warnings -> " << a.out << "\n";
+  for (const std::string& w : r.warnings) std::cout << "  warning: " << w << "\n";
+}
+
+}  // namespace
+
+void RegisterModelRegisterCommands(CLI::App& model_group) {
+  auto args = std::make_shared<RegisterArgs>();
+  CLI::App* cmd = model_group.add_subcommand(
+      "register", "register the template to a scan (own topology): template-topology mesh, residuals, joints");
+  cmd->add_option("--scan", args->scan, "scan mesh (PLY/OBJ/STL, mm)")->required();
+  cmd->add_option("--template", args->template_dir, "template folder (default: the built-in template)");
+  cmd->add_option("--weights", args->weights, "skinning weights of the template (.bbw; default: computed, 0.3 s)");
+  cmd->add_option("--out", args->out, "output folder: registered.ply, residuals.csv, joints.json, report.json")
+      ->required();
+  cmd->add_option("--method", args->method, "nicp | spherical | auto (spherical needs --initial)")->capture_default_str();
+  cmd->add_option("--initial", args->initial,
+                  "template-topology vertices on the scan from another method (e.g. the spherical map), refined by NICP");
+  cmd->add_option("--preset", args->preset, "standard | wide (flexed fingers)")->capture_default_str();
+  cmd->add_option("--scale", args->scale, "multiply scan coordinates first (1000 for a scan in metres)")
+      ->capture_default_str();
+  cmd->add_flag("--allow-low-confidence", args->allow_low_confidence,
+                "register a scan that does not look like a hand anyway (the report says low_confidence)");
+  cmd->callback([args] { RunRegister(*args); });
+}
+
+}  // namespace hs::station
