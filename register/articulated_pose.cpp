@@ -2,6 +2,7 @@
 
 #include <Eigen/SVD>
 #include <chrono>
+#include <algorithm>
 #include <cmath>
 
 #include "core/error.h"
@@ -23,11 +24,12 @@ void ArticulatedPoseOptions::Check() const {
 }
 
 nlohmann::json ArticulatedPose::ToJson() const {
-  return {{"root_scale", root_scale}, {"inlier_rmse_mm", inlier_rmse}, {"fitness", fitness}, {"seconds", seconds}};
+  return {{"root_axis_scale", {root_axis_scale.x(), root_axis_scale.y(), root_axis_scale.z()}}, {"inlier_rmse_mm", inlier_rmse}, {"fitness", fitness}, {"seconds", seconds}};
 }
 
 ArticulatedPose FitArticulatedPose(const model::HandTemplate& t, const model::SkinningWeights& weights,
                                    const SurfaceQuery& query, const Vertices& face_normals,
+                                   const Vertices& scan_vertices, const Vertices& scan_vertex_normals,
                                    const std::vector<bool>& wrist_cap, const ArticulatedPoseOptions& o) {
   o.Check();
   const auto start = std::chrono::steady_clock::now();
@@ -63,39 +65,105 @@ ArticulatedPose FitArticulatedPose(const model::HandTemplate& t, const model::Sk
     for (int i = 0, k = 0; i < nv; ++i) {
       if (wrist_cap[i] || !in[bone_of_vertex[i]]) continue;
       if (b == 0 && bone_of_vertex[i] != 0) continue;  // the root fits the palm alone
+      // ... without its proximal band: the scan goes on into the forearm there, so that
+      // band would let the palm slide or stretch along the forearm.
+      if (b == 0 && t.mesh.V(i, 1) < o.root_proximal_band_mm) continue;
       if (k++ % o.vertex_stride == 0) samples[b].push_back(i);
     }
   }
 
-  std::vector<Rigid3d> T(kNumBones);
-  double scale = 1.0;
+  // Per-bone similarity x = s R v + t (rest -> posed).
+  // Per-bone affine x = A v + t (rest -> posed): rotations, the root's scale along the
+  // hand's axes (palm length and breadth differ between hands independently) and the
+  // digit bones' uniform scales.
+  struct Motion {
+    Eigen::Matrix3d A = Eigen::Matrix3d::Identity();
+    Eigen::Vector3d t = Eigen::Vector3d::Zero();
+    Eigen::Vector3d operator*(const Eigen::Vector3d& v) const { return A * v + t; }
+  };
+  std::vector<Motion> T(kNumBones);
+  std::vector<double> relative_scale(kNumBones, 1.0);
+  Eigen::Vector3d root_axis_scale = Eigen::Vector3d::Ones();
   const double cos_max = std::cos(o.max_normal_angle_deg * M_PI / 180.0);
   double last_sq = 0;
   int last_inliers = 0, last_total = 0;
+  const SurfaceQuery* scan = &query;
+  auto Posed = [&](int i) { return T[bone_of_vertex[i]] * Eigen::Vector3d(t.mesh.V.row(i).transpose()); };
+  // Scan vertices for the reverse matches, and the wrist plane rest positions.
+  const Vertices& SV = scan_vertices;
+  const int stride = o.reverse_samples > 0 ? std::max<int>(1, static_cast<int>(SV.rows()) / o.reverse_samples) : 0;
+  std::vector<bool> in_subtree_vertex(nv);
   for (int sweep = 0; sweep < o.sweeps; ++sweep) {
     const double f = o.sweeps > 1 ? static_cast<double>(sweep) / (o.sweeps - 1) : 1.0;
     const double threshold = o.start_distance_mm * std::pow(o.end_distance_mm / o.start_distance_mm, f);
     last_sq = 0;
     last_inliers = last_total = 0;
+    // Reverse matches for this sweep: (template vertex, scan point).
+    std::vector<std::pair<int, int>> reverse;  // (vertex, scan vertex)
+    if (stride > 0) {
+      TriangleMesh current;
+      current.V.resize(nv, 3);
+      for (int i = 0; i < nv; ++i) current.V.row(i) = Posed(i).transpose();
+      current.F = t.mesh.F;
+      const SurfaceQuery tq(current);
+      const Vertices cn = VertexNormals(current);
+      Eigen::Vector3d wrist = Eigen::Vector3d::Zero(), palm = Eigen::Vector3d::Zero();
+      for (int v : t.joint_vertices[model::kWrist]) wrist += current.V.row(v).transpose();
+      for (int v : t.joint_vertices[model::kPalmCentre]) palm += current.V.row(v).transpose();
+      wrist /= std::max<size_t>(1, t.joint_vertices[model::kWrist].size());
+      palm /= std::max<size_t>(1, t.joint_vertices[model::kPalmCentre].size());
+      const Eigen::Vector3d axis = (palm - wrist).normalized();
+      const int count = static_cast<int>(SV.rows()) / stride;
+      std::vector<int> pulled(count, -1);
+#pragma omp parallel for schedule(static)
+      for (int k = 0; k < count; ++k) {
+        const Eigen::Vector3d p = SV.row(k * stride).transpose();
+        if ((p - wrist).dot(axis) < 0) continue;
+        const SurfaceQuery::Hit h = tq.Closest(p);
+        if (h.distance > threshold) continue;
+        int corner;
+        h.barycentric.maxCoeff(&corner);
+        const int v = t.mesh.F(h.face, corner);
+        if (wrist_cap[v] || cn.row(v).dot(scan_vertex_normals.row(k * stride)) < cos_max) continue;
+        pulled[k] = v;
+      }
+      for (int k = 0; k < count; ++k)
+        if (pulled[k] >= 0) reverse.emplace_back(pulled[k], k * stride);
+    }
     for (int b = 0; b < kNumBones; ++b) {
       if (samples[b].size() < 10) continue;
       const std::vector<int>& S = samples[b];
+      std::fill(in_subtree_vertex.begin(), in_subtree_vertex.end(), false);
+      for (int i : S) in_subtree_vertex[i] = true;
+      std::vector<std::pair<int, int>> rev;
+      for (const auto& pr : reverse) {
+        const int v = pr.first;
+        const bool mine = b == 0 ? bone_of_vertex[v] == 0
+                                 : std::find(subtree[b].begin(), subtree[b].end(), bone_of_vertex[v]) != subtree[b].end();
+        if (mine) rev.push_back(pr);
+      }
       const int n = static_cast<int>(S.size());
+      const int nr = static_cast<int>(rev.size());
       for (int it = 0; it < o.iterations_per_bone; ++it) {
-        Vertices X(n, 3), C(n, 3);
-        Eigen::VectorXd w(n);
+        Vertices X(n + nr, 3), C(n + nr, 3);
+        Eigen::VectorXd w(n + nr);
 #pragma omp parallel for
         for (int k = 0; k < n; ++k) {
           const int i = S[k];
-          const Rigid3d& Tb = T[bone_of_vertex[i]];
-          const Eigen::Vector3d x = Tb * Eigen::Vector3d(scale * t.mesh.V.row(i).transpose());
-          const SurfaceQuery::Hit h = query.Closest(x);
-          const Eigen::Vector3d nx = Tb.rotation * Eigen::Vector3d(normals.row(i).transpose());
+          const Motion& Tb = T[bone_of_vertex[i]];
+          const Eigen::Vector3d x = Posed(i);
+          const SurfaceQuery::Hit h = scan->Closest(x);
+          const Eigen::Vector3d nx = (Tb.A * Eigen::Vector3d(normals.row(i).transpose())).normalized();
           X.row(k) = x.transpose();
           C.row(k) = h.point.transpose();
           w(k) = h.distance < threshold && nx.dot(face_normals.row(h.face).transpose()) >= cos_max ? 1.0 : 0.0;
         }
-        const double inliers = w.sum();
+        for (int k = 0; k < nr; ++k) {
+          X.row(n + k) = Posed(rev[k].first).transpose();
+          C.row(n + k) = SV.row(rev[k].second);
+          w(n + k) = (X.row(n + k) - C.row(n + k)).norm() < threshold ? 1.0 : 0.0;
+        }
+        const double inliers = w.head(n).sum();
         if (it == o.iterations_per_bone - 1) {
           last_inliers += static_cast<int>(inliers);
           last_total += n;
@@ -103,50 +171,108 @@ ArticulatedPose FitArticulatedPose(const model::HandTemplate& t, const model::Sk
             if (w(k) > 0) last_sq += (X.row(k) - C.row(k)).squaredNorm();
         }
         if (inliers < 10) break;
-        // The delta motion D (x -> D x) of this bone's subtree.
+        // The delta motion x -> sigma R (x - p) + p (root: sigma R x + tr) of this bone's subtree.
         Eigen::Matrix3d R;
         Eigen::Vector3d tr;
-        double s = 1.0;
+        double sigma = 1.0;
+        Eigen::Matrix3d S = Eigen::Matrix3d::Identity();  // root only: scale along the hand's axes
         if (b == 0) {
+          const Rigid3d d = FitRigid(X, C, w);
+          R = d.rotation.toRotationMatrix();
+          tr = d.translation;
           if (o.root_scale) {
-            const Sim3d d = FitSimilarity(X, C, w);
-            s = d.scale;
-            R = d.rotation.toRotationMatrix();
-            tr = d.translation;
-          } else {
-            const Rigid3d d = FitRigid(X, C, w);
-            R = d.rotation.toRotationMatrix();
-            tr = d.translation;
+            // Axis scales in the template's frame: x = R (S A0 v + t0) + tr with the current
+            // root A0 = R0 S0; alternate the rigid part and the per-axis scales.
+            const Eigen::Matrix3d R0 = T[0].A * root_axis_scale.cwiseInverse().asDiagonal();
+            for (int round = 0; round < 3; ++round) {
+              // Points in the root's own axes (rest orientation): y_k = R0^T (x_k - t0).
+              Eigen::Vector3d num = Eigen::Vector3d::Zero(), den = Eigen::Vector3d::Zero();
+              Eigen::Vector3d my = Eigen::Vector3d::Zero(), mz = Eigen::Vector3d::Zero();
+              double ws = 0;
+              for (int k = 0; k < n + nr; ++k)
+                if (w(k) > 0) {
+                  my += R0.transpose() * (X.row(k).transpose() - T[0].t);
+                  mz += R0.transpose() * R.transpose() * (C.row(k).transpose() - tr);
+                  ws += 1;
+                }
+              my /= ws;
+              mz /= ws;
+              for (int k = 0; k < n + nr; ++k)
+                if (w(k) > 0) {
+                  const Eigen::Vector3d y = R0.transpose() * (X.row(k).transpose() - T[0].t) - my;
+                  const Eigen::Vector3d z = R0.transpose() * R.transpose() * (C.row(k).transpose() - tr) - mz;
+                  num += y.cwiseProduct(z);
+                  den += y.cwiseProduct(y);
+                }
+              Eigen::Vector3d sc = num.cwiseQuotient(den.cwiseMax(1e-9));
+              if (!o.root_length_scale) sc.y() = 0.5 * (sc.x() + sc.z());
+              for (int a = 0; a < 3; ++a)
+                sc(a) = std::clamp(root_axis_scale(a) * sc(a), 1.0 / o.max_bone_scale, o.max_bone_scale) /
+                        root_axis_scale(a);
+              // The scale about the root's centroid, in world axes.
+              S = R0 * sc.asDiagonal() * R0.transpose();
+              const Eigen::Vector3d centroid = T[0].t + R0 * my;
+              Vertices XS(n + nr, 3);
+              for (int k = 0; k < n + nr; ++k)
+                XS.row(k) = (S * (X.row(k).transpose() - centroid) + centroid).transpose();
+              const Rigid3d d2 = FitRigid(XS, C, w);
+              R = d2.rotation.toRotationMatrix();
+              tr = d2.translation + R * (centroid - S * centroid);
+              if (round == 2) root_axis_scale = root_axis_scale.cwiseProduct(sc);
+            }
           }
+          // The delta is x -> R S x + tr: apply as A = R S, below.
+          R = R * S;
         } else {
-          // Rotation about the pivot p: Kabsch on vectors from p.
+          // Rotation (and scale) about the pivot p: Kabsch on vectors from p.
           const int from = kBones[b].from;
           Eigen::Vector3d p0 = J0.row(from).transpose();
           if (b == 1 && t.thumb_cmc) p0 = *t.thumb_cmc;
-          const Eigen::Vector3d p = T[kBones[b].parent_bone] * Eigen::Vector3d(scale * p0);
+          const Eigen::Vector3d p = T[kBones[b].parent_bone] * p0;
           Eigen::Matrix3d H = Eigen::Matrix3d::Zero();
-          for (int k = 0; k < n; ++k)
-            if (w(k) > 0) H += (X.row(k).transpose() - p) * (C.row(k).transpose() - p).transpose();
+          double xx = 0;
+          for (int k = 0; k < n + nr; ++k)
+            if (w(k) > 0) {
+              H += (X.row(k).transpose() - p) * (C.row(k).transpose() - p).transpose();
+              xx += (X.row(k).transpose() - p).squaredNorm();
+            }
           Eigen::JacobiSVD<Eigen::Matrix3d> svd(H, Eigen::ComputeFullU | Eigen::ComputeFullV);
           Eigen::Matrix3d D = Eigen::Matrix3d::Identity();
           D(2, 2) = (svd.matrixV() * svd.matrixU().transpose()).determinant() < 0 ? -1.0 : 1.0;
           R = svd.matrixV() * D * svd.matrixU().transpose();
-          tr = p - R * p;
+          if (o.bone_scale && xx > 0) {
+            sigma = (svd.singularValues().asDiagonal() * D).trace() / xx;
+            const double lo = 1.0 / o.max_bone_scale, hi = o.max_bone_scale;
+            sigma = std::clamp(relative_scale[b] * sigma, lo, hi) / relative_scale[b];
+            relative_scale[b] *= sigma;
+          }
+          tr = p - sigma * (R * p);
         }
-        // Applied to every bone of the subtree: x = R_c (scale v) + t_c becomes
-        // s R (R_c scale v + t_c) + tr = (R R_c)(s scale v) + s R t_c + tr.
+        // Applied to every bone of the subtree: x = s_c R_c v + t_c becomes
+        // sigma R x + tr = (sigma s_c)(R R_c) v + sigma R t_c + tr.
         for (int c : subtree[b]) {
-          T[c] = Rigid3d(Eigen::Matrix3d(R * T[c].rotation.toRotationMatrix()), s * (R * T[c].translation) + tr);
+          T[c].A = sigma * R * T[c].A;
+          T[c].t = sigma * (R * T[c].t) + tr;
         }
-        scale *= s;
       }
     }
   }
 
   ArticulatedPose pose;
-  pose.root_scale = scale;
-  pose.bone_transforms = T;
-  pose.V = model::LinearBlendSkinning(weights.W, T, scale * t.mesh.V);
+  pose.root_axis_scale = root_axis_scale;
+  pose.bone_transforms.resize(kNumBones);
+  for (int b = 0; b < kNumBones; ++b) {
+    pose.bone_transforms[b].linear() = T[b].A;
+    pose.bone_transforms[b].translation() = T[b].t;
+  }
+  pose.V.resize(nv, 3);
+  for (int i = 0; i < nv; ++i) {
+    const Eigen::Vector3d v = t.mesh.V.row(i).transpose();
+    Eigen::Vector3d x = Eigen::Vector3d::Zero();
+    for (Eigen::SparseMatrix<double, Eigen::RowMajor>::InnerIterator it(weights.W, i); it; ++it)
+      x += it.value() * (T[it.col()] * v);
+    pose.V.row(i) = x.transpose();
+  }
   pose.fitness = last_total > 0 ? static_cast<double>(last_inliers) / last_total : 0.0;
   pose.inlier_rmse = last_inliers > 0 ? std::sqrt(last_sq / last_inliers) : 0.0;
   pose.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();

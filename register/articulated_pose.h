@@ -2,13 +2,16 @@
 // Skeleton-driven initial pose of the template: articulated ICP over the skeleton's
 // bones, so that flexed hands start close enough for non-rigid ICP.
 //
-// In hierarchy order (root first, then proximal to distal), each bone gets a rigid
-// motion: the root a free rigid (or similarity) fit of the palm; every digit bone a
-// rotation about its parent joint, fitted to the vertices of its part and of all parts
-// below it (the whole rest of the finger), so a finger first swings as a whole at the
-// MCP, then at the PIP, then at the DIP. Matches are template vertex -> closest scan
-// point with compatible normals, under a threshold that shrinks over the sweeps. The
-// skin follows by linear blend skinning with the template's weights.
+// In hierarchy order (root first, then proximal to distal), each bone gets a motion:
+// the root a free rigid (or similarity) fit of the palm; every digit bone a rotation
+// (and, with bone_scale, a uniform scale) about its parent joint, fitted to the
+// vertices of its part and of all parts below it (the whole rest of the finger), so a
+// finger first swings as a whole at the MCP, then at the PIP, then at the DIP. The
+// scale lets a finger longer or shorter than the template's reach the scan's tip.
+// Matches both ways: template vertex -> closest scan point, and scan vertex (distal of
+// the wrist plane) -> nearest template vertex, with compatible normals, under a
+// threshold that shrinks over the sweeps. The skin follows by linear blend skinning
+// with the template's weights (of the per-bone similarity transforms).
 #include <nlohmann/json.hpp>
 #include <vector>
 
@@ -26,14 +29,24 @@ struct ArticulatedPoseOptions {
   double start_distance_mm = 20.0;       // match threshold of the first sweep
   double end_distance_mm = 4.0;          // ... and of the last
   double max_normal_angle_deg = 60.0;
-  bool root_scale = true;                // the root fit may scale the whole template
+  bool root_scale = true;                // the root fit may scale the palm along each hand axis
+  // true: the palm's scale along y (its length) is fitted like its breadth and thickness;
+  // false: it is their mean (the forearm hides the palm's proximal end, but tying the
+  // length to the breadth misplaces the MCP joints: 3.3 vs 2.3 mm mean error measured).
+  bool root_length_scale = true;
+  double root_proximal_band_mm = 0.0;    // palm vertices this close to the wrist plane are left out of the root fit
+  bool bone_scale = true;                // digit bones may scale their subtree about their joint
+  double max_bone_scale = 1.25;          // bound on a bone's scale relative to its parent's (and the root's)
+  int reverse_samples = 6000;            // scan vertices matched to the template per sweep (0: none)
   int vertex_stride = 3;                 // every n-th vertex of a part is matched
   void Check() const;
 };
 
 struct ArticulatedPose {
-  std::vector<Rigid3d> bone_transforms;  // kNumBones, posed_from_template (scale in root_scale)
-  double root_scale = 1.0;               // applied about the template's origin before the bones
+  // kNumBones affine maps posed_from_template: rotation, the root's per-axis scale, the
+  // digit bones' uniform scales.
+  std::vector<Eigen::Affine3d> bone_transforms;
+  Eigen::Vector3d root_axis_scale = Eigen::Vector3d::Ones();  // palm scale along x, y, z of the hand frame
   Vertices V;                            // #V x 3: the posed template (hand frame)
   double inlier_rmse = 0.0;              // mm, last sweep's matches
   double fitness = 0.0;                  // fraction of matched samples in the last sweep
@@ -41,10 +54,12 @@ struct ArticulatedPose {
   nlohmann::json ToJson() const;
 };
 
-// scan_query, scan_face_normals: the scan in the hand frame (outward faces), #F x 3 normals.
+// scan_query, scan_face_normals: the scan in the hand frame (outward faces), #F x 3 normals;
+// scan_vertices, scan_vertex_normals: its vertices and their normals (#V(scan) x 3).
 // wrist_cap: WristCapVertices(template). Weights: the template's skinning weights.
 ArticulatedPose FitArticulatedPose(const model::HandTemplate& hand_template, const model::SkinningWeights& weights,
                                    const SurfaceQuery& scan_query, const Vertices& scan_face_normals,
+                                   const Vertices& scan_vertices, const Vertices& scan_vertex_normals,
                                    const std::vector<bool>& wrist_cap, const ArticulatedPoseOptions& options = {});
 
 }  // namespace hs::reg

@@ -36,7 +36,7 @@ Vertices FaceNormals(const TriangleMesh& m) {
     const Eigen::Vector3d a = m.V.row(m.F(f, 0)), b = m.V.row(m.F(f, 1)), c = m.V.row(m.F(f, 2));
     const Eigen::Vector3d n = (b - a).cross(c - a);
     const double len = n.norm();
-    N.row(f) = len > 0 ? (n / len).transpose() : Eigen::RowVector3d::Zero();
+    N.row(f) = len > 0 ? Eigen::RowVector3d((n / len).transpose()) : Eigen::RowVector3d::Zero();
   }
   return N;
 }
@@ -132,7 +132,7 @@ void ScanPreparationOptions::Check() const {
 }
 
 void InitialAlignmentOptions::Check() const {
-  HS_CHECK(num_samples >= 50, "num_samples ", num_samples);
+  HS_CHECK(num_samples >= 50 && candidate_samples >= 50, "samples ", num_samples, " ", candidate_samples);
   HS_CHECK(candidate_iterations >= 1 && refine_iterations >= 1, "iterations ", candidate_iterations, " ",
            refine_iterations);
   HS_CHECK(inlier_distance_mm > 0, "inlier_distance_mm ", inlier_distance_mm);
@@ -219,6 +219,7 @@ InitialAlignment AlignTemplateToScan(const model::HandTemplate& hand_template, c
   const Vertices face_normals = FaceNormals(oriented);
   const Axes scan_axes = PrincipalAxes(oriented.V);
 
+  const Samples coarse = TemplateSamples(hand_template, options.candidate_samples);
   const Samples samples = TemplateSamples(hand_template, options.num_samples);
   const int num_chiralities = options.detect_chirality ? 2 : 1;
   struct Job {
@@ -226,13 +227,16 @@ InitialAlignment AlignTemplateToScan(const model::HandTemplate& hand_template, c
     Eigen::Matrix3d R;
   };
   std::vector<Job> jobs;
-  std::array<Samples, 2> models;
+  std::array<Samples, 2> models, fine_models;
   for (int ch = 0; ch < num_chiralities; ++ch) {
-    Samples m = samples;
+    Samples m = coarse, fine = samples;
     if (ch == 1) {
-      m.P = MirrorX(samples.P);
-      m.N = MirrorX(samples.N);
+      m.P = MirrorX(coarse.P);
+      m.N = MirrorX(coarse.N);
+      fine.P = MirrorX(samples.P);
+      fine.N = MirrorX(samples.N);
     }
+    fine_models[ch] = std::move(fine);
     const Axes model_axes = PrincipalAxes(m.P);
     for (const std::array<int, 3>& perm : {std::array<int, 3>{0, 1, 2}, std::array<int, 3>{0, 2, 1}})
       for (int signs = 0; signs < 8; ++signs) {
@@ -263,7 +267,7 @@ InitialAlignment AlignTemplateToScan(const model::HandTemplate& hand_template, c
     if (results[j].score < results[best].score) best = j;
   }
   const int ch = jobs[best].chirality;
-  const Candidate refined = RunIcp(query, face_normals, models[ch].P, models[ch].N, results[best].scan_from_model,
+  const Candidate refined = RunIcp(query, face_normals, fine_models[ch].P, fine_models[ch].N, results[best].scan_from_model,
                                    options.refine_iterations, options.estimate_scale, options);
 
   InitialAlignment a;

@@ -15,6 +15,7 @@
 // Template vertices on the wrist cap are left out (the scan goes on into the
 // forearm there), and scan points beyond the template's wrist plane (y < 0 in the hand
 // frame) are the forearm.
+#include <array>
 #include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
@@ -58,9 +59,10 @@ PreparedScan PrepareScan(const TriangleMesh& scan, const ScanPreparationOptions&
 struct InitialAlignmentOptions {
   bool detect_chirality = true;         // false: the scan is taken as a right hand
   bool estimate_scale = false;          // true: a similarity (template size fitted to the scan)
-  int num_samples = 1500;               // template vertices used per candidate
-  int candidate_iterations = 12;        // trimmed ICP iterations per candidate
-  int refine_iterations = 30;           // for the best candidate, with all samples
+  int candidate_samples = 300;          // template vertices used per candidate
+  int num_samples = 1000;               // ... and to refine the best
+  int candidate_iterations = 8;         // trimmed ICP iterations per candidate
+  int refine_iterations = 15;           // for the best candidate, with all samples
   double inlier_distance_mm = 5.0;      // a match closer than this counts for fitness / rmse
   double max_normal_angle_deg = 60.0;   // between template and scan normals for a match
   void Check() const;

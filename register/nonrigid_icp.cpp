@@ -5,6 +5,10 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdint>
+#include <limits>
+#include <queue>
+#include <unordered_map>
 
 #include "core/error.h"
 #include "core/mesh_measures.h"
@@ -37,13 +41,16 @@ void NicpOptions::Check() const {
   HS_CHECK(max_iterations_per_stiffness >= 1, "max_iterations_per_stiffness ", max_iterations_per_stiffness);
   HS_CHECK(convergence_mm >= 0, "convergence_mm ", convergence_mm);
   HS_CHECK(gamma > 0, "gamma ", gamma);
+  HS_CHECK(node_spacing_mm >= 0, "node_spacing_mm ", node_spacing_mm);
+  HS_CHECK(fine_iterations >= 0 && fine_stiffness > 0, "fine stage ", fine_iterations, " ", fine_stiffness);
   HS_CHECK(max_distance_mm > 0, "max_distance_mm ", max_distance_mm);
   HS_CHECK(max_normal_angle_deg > 0 && max_normal_angle_deg <= 180, "max_normal_angle_deg ", max_normal_angle_deg);
+  HS_CHECK(reverse_weight >= 0, "reverse_weight ", reverse_weight);
   HS_CHECK(landmark_weight >= 0, "landmark_weight ", landmark_weight);
 }
 
 nlohmann::json NicpResult::ToJson() const {
-  return {{"iterations", iterations}, {"fitness", fitness}, {"inlier_rmse_mm", inlier_rmse},
+  return {{"iterations", iterations}, {"num_nodes", num_nodes}, {"fitness", fitness}, {"inlier_rmse_mm", inlier_rmse},
           {"seconds", seconds}, {"solve_seconds", solve_seconds}};
 }
 
@@ -87,129 +94,340 @@ bool BoundaryTest::OnBoundary(int face, const Eigen::Vector3d& bary) const {
   return false;
 }
 
+namespace {
+
+// The deformation graph: nodes, their edges and every vertex's blend weights.
+struct DeformationGraph {
+  int num_nodes = 0;
+  std::vector<std::pair<int, int>> edges;                   // node pairs
+  std::vector<std::vector<std::pair<int, double>>> blend;   // per vertex: (node, weight), weights sum 1
+};
+
+DeformationGraph BuildGraph(const Vertices& V, const Faces& F, double spacing) {
+  const int n = static_cast<int>(V.rows());
+  DeformationGraph g;
+  if (spacing <= 0) {
+    g.num_nodes = n;
+    g.edges = UniqueEdges(F);
+    g.blend.resize(n);
+    for (int i = 0; i < n; ++i) g.blend[i] = {{i, 1.0}};
+    return g;
+  }
+  // Poisson-disk nodes over a hash grid of cell size `spacing`.
+  std::unordered_map<std::int64_t, std::vector<int>> grid;
+  auto key = [&](int x, int y, int z) {
+    return (static_cast<std::int64_t>(x) * 73856093) ^ (static_cast<std::int64_t>(y) * 19349663) ^
+           (static_cast<std::int64_t>(z) * 83492791);
+  };
+  std::vector<int> node_vertex;
+  for (int i = 0; i < n; ++i) {
+    const Eigen::Vector3d p = V.row(i).transpose();
+    const int cx = static_cast<int>(std::floor(p.x() / spacing)), cy = static_cast<int>(std::floor(p.y() / spacing)),
+              cz = static_cast<int>(std::floor(p.z() / spacing));
+    bool near = false;
+    for (int dx = -1; dx <= 1 && !near; ++dx)
+      for (int dy = -1; dy <= 1 && !near; ++dy)
+        for (int dz = -1; dz <= 1 && !near; ++dz) {
+          auto it = grid.find(key(cx + dx, cy + dy, cz + dz));
+          if (it == grid.end()) continue;
+          for (int k : it->second)
+            if ((V.row(node_vertex[k]) - V.row(i)).squaredNorm() < spacing * spacing) {
+              near = true;
+              break;
+            }
+        }
+    if (near) continue;
+    grid[key(cx, cy, cz)].push_back(static_cast<int>(node_vertex.size()));
+    node_vertex.push_back(i);
+  }
+  g.num_nodes = static_cast<int>(node_vertex.size());
+  // Nearest node along the surface (multi-source Dijkstra over the edges).
+  std::vector<std::vector<std::pair<int, double>>> adj(n);
+  for (const auto& [a, b] : UniqueEdges(F)) {
+    const double len = (V.row(a) - V.row(b)).norm();
+    adj[a].push_back({b, len});
+    adj[b].push_back({a, len});
+  }
+  std::vector<double> dist(n, std::numeric_limits<double>::infinity());
+  std::vector<int> owner(n, -1);
+  using Item = std::pair<double, int>;
+  std::priority_queue<Item, std::vector<Item>, std::greater<Item>> queue;
+  for (int k = 0; k < g.num_nodes; ++k) {
+    dist[node_vertex[k]] = 0;
+    owner[node_vertex[k]] = k;
+    queue.push({0.0, node_vertex[k]});
+  }
+  while (!queue.empty()) {
+    const auto [d, v] = queue.top();
+    queue.pop();
+    if (d > dist[v]) continue;
+    for (const auto& [u, len] : adj[v])
+      if (d + len < dist[u]) {
+        dist[u] = d + len;
+        owner[u] = owner[v];
+        queue.push({dist[u], u});
+      }
+  }
+  std::vector<std::vector<int>> node_neighbours(g.num_nodes);
+  for (int v = 0; v < n; ++v)
+    for (const auto& [u, len] : adj[v])
+      if (owner[u] >= 0 && owner[v] >= 0 && owner[u] != owner[v]) node_neighbours[owner[v]].push_back(owner[u]);
+  for (int k = 0; k < g.num_nodes; ++k) {
+    auto& nb = node_neighbours[k];
+    std::sort(nb.begin(), nb.end());
+    nb.erase(std::unique(nb.begin(), nb.end()), nb.end());
+    for (int l : nb)
+      if (k < l) g.edges.emplace_back(k, l);
+  }
+  // Blend weights: own node and its graph neighbours, (1 - d / R)^2 with R = 2 spacing.
+  const double R = 2.0 * spacing;
+  g.blend.resize(n);
+  for (int v = 0; v < n; ++v) {
+    const int k = owner[v];
+    HS_CHECK(k >= 0, "vertex ", v, " is not connected to any deformation node");
+    auto weight = [&](int node) {
+      const double d = (V.row(node_vertex[node]) - V.row(v)).norm() / R;
+      return d < 1 ? (1 - d) * (1 - d) : 0.0;
+    };
+    std::vector<std::pair<int, double>> b = {{k, std::max(weight(k), 1e-3)}};
+    for (int l : node_neighbours[k]) {
+      const double w = weight(l);
+      if (w > 0) b.push_back({l, w});
+    }
+    double sum = 0;
+    for (const auto& e : b) sum += e.second;
+    for (auto& e : b) e.second /= sum;
+    g.blend[v] = std::move(b);
+  }
+  return g;
+}
+
+Vertices FaceNormalsOfMesh(const Vertices& V, const Faces& F) {
+  Vertices N(F.rows(), 3);
+  for (int f = 0; f < F.rows(); ++f) {
+    const Eigen::Vector3d a = V.row(F(f, 0)), b = V.row(F(f, 1)), c = V.row(F(f, 2));
+    const Eigen::Vector3d nn = (b - a).cross(c - a);
+    N.row(f) = nn.norm() > 0 ? Eigen::RowVector3d(nn.normalized().transpose()) : Eigen::RowVector3d::Zero();
+  }
+  return N;
+}
+
+}  // namespace
+
 NicpResult NonRigidIcp(const Vertices& V0_mm, const Faces& F, const TriangleMesh& scan, const SurfaceQuery& query,
-                       const NicpOptions& o, const std::vector<bool>& excluded,
+                       const NicpOptions& o, const NicpTemplateRegions& regions,
                        const std::vector<NicpLandmark>& landmarks) {
   o.Check();
   const auto start = Clock::now();
   const int n = static_cast<int>(V0_mm.rows());
   HS_CHECK(n > 0 && F.rows() > 0, "empty template");
+  const std::vector<bool>& excluded = regions.excluded;
   HS_CHECK(excluded.empty() || static_cast<int>(excluded.size()) == n, "excluded size ", excluded.size());
   for (const NicpLandmark& l : landmarks) HS_CHECK(l.vertex >= 0 && l.vertex < n, "landmark vertex ", l.vertex);
+  for (int v : regions.wrist_ring) HS_CHECK(v >= 0 && v < n, "wrist ring vertex ", v);
+  for (int v : regions.palm_centre) HS_CHECK(v >= 0 && v < n, "palm centre vertex ", v);
 
-  // Normalised coordinates: centred, unit RMS radius.
+  NicpResult result;
+  const Vertices scan_face_normals = FaceNormalsOfMesh(scan.V, scan.F);
+  TriangleMesh scan_copy;
+  scan_copy.V = scan.V;
+  scan_copy.F = scan.F;
+  const Vertices scan_vertex_normals = VertexNormals(scan_copy);
+  const BoundaryTest boundary(scan);
+  std::vector<bool> excluded_face(F.rows(), false);
+  if (!excluded.empty())
+    for (int f = 0; f < F.rows(); ++f)
+      excluded_face[f] = excluded[F(f, 0)] || excluded[F(f, 1)] || excluded[F(f, 2)];
+  const double cos_max = std::cos(o.max_normal_angle_deg * M_PI / 180.0);
+
+  // Data weights and targets (mm) of every vertex for the current surface V (mm):
+  // template -> scan closest points, plus the mean of the scan vertices that pull it.
+  Eigen::VectorXd weight(n);
+  Vertices target(n, 3);
+  std::vector<bool> forward_match(n, false);
+  auto Correspond = [&](const Vertices& V) {
+    TriangleMesh current;
+    current.V = V;
+    current.F = F;
+    const Vertices normals = VertexNormals(current);
+#pragma omp parallel for schedule(static)
+    for (int i = 0; i < n; ++i) {
+      weight(i) = 0.0;
+      forward_match[i] = false;
+      target.row(i).setZero();
+      if (!excluded.empty() && excluded[i]) continue;
+      const SurfaceQuery::Hit h = query.Closest(V.row(i).transpose());
+      if (h.distance > o.max_distance_mm) continue;
+      if (normals.row(i).dot(scan_face_normals.row(h.face)) < cos_max) continue;
+      if (o.reject_boundary && boundary.OnBoundary(h.face, h.barycentric)) continue;
+      weight(i) = 1.0;
+      target.row(i) = h.point.transpose();
+      forward_match[i] = true;
+    }
+    if (o.reverse_weight <= 0) return;
+    const SurfaceQuery template_query(current);
+    const Vertices template_face_normals = FaceNormalsOfMesh(V, F);
+    bool has_plane = !regions.wrist_ring.empty() && !regions.palm_centre.empty();
+    Eigen::Vector3d wrist = Eigen::Vector3d::Zero(), axis = Eigen::Vector3d::UnitY();
+    if (has_plane) {
+      for (int v : regions.wrist_ring) wrist += V.row(v).transpose();
+      wrist /= regions.wrist_ring.size();
+      Eigen::Vector3d palm = Eigen::Vector3d::Zero();
+      for (int v : regions.palm_centre) palm += V.row(v).transpose();
+      palm /= regions.palm_centre.size();
+      axis = (palm - wrist).normalized();
+    }
+    const int ns = scan.NumVertices();
+    const int stride = o.reverse_samples > 0 ? std::max(1, ns / o.reverse_samples) : 1;
+    std::vector<int> pulled(ns, -1);
+#pragma omp parallel for schedule(static)
+    for (int s = 0; s < ns; s += stride) {
+      const Eigen::Vector3d p = scan.V.row(s).transpose();
+      if (has_plane && (p - wrist).dot(axis) < 0) continue;
+      const SurfaceQuery::Hit h = template_query.Closest(p);
+      if (h.distance > o.max_distance_mm || excluded_face[h.face]) continue;
+      if (scan_vertex_normals.row(s).dot(template_face_normals.row(h.face)) < cos_max) continue;
+      int corner;
+      h.barycentric.maxCoeff(&corner);
+      pulled[s] = F(h.face, corner);
+    }
+    for (int s = 0; s < ns; ++s) {
+      const int i = pulled[s];
+      if (i < 0) continue;
+      weight(i) += o.reverse_weight * stride;
+      target.row(i) += o.reverse_weight * stride * scan.V.row(s);
+    }
+    for (int i = 0; i < n; ++i)
+      if (weight(i) > 0) target.row(i) /= weight(i);
+  };
+
+  // Coarse stage: affine maps on the deformation graph, in normalised coordinates
+  // (centred, unit RMS radius) so that alpha does not depend on the hand's size.
   const Eigen::RowVector3d centre = V0_mm.colwise().mean();
   const double unit = std::sqrt((V0_mm.rowwise() - centre).rowwise().squaredNorm().mean());
   HS_CHECK(unit > 0, "degenerate template");
   const Vertices V0 = (V0_mm.rowwise() - centre) / unit;
-
-  Vertices scan_normals(scan.NumFaces(), 3);
-  for (int f = 0; f < scan.NumFaces(); ++f) {
-    const Eigen::Vector3d a = scan.V.row(scan.F(f, 0)), b = scan.V.row(scan.F(f, 1)), c = scan.V.row(scan.F(f, 2));
-    const Eigen::Vector3d nn = (b - a).cross(c - a);
-    scan_normals.row(f) = nn.norm() > 0 ? (nn.normalized()).transpose() : Eigen::RowVector3d::Zero();
+  const DeformationGraph graph = BuildGraph(V0_mm, F, o.node_spacing_mm);
+  const int m = graph.num_nodes;
+  result.num_nodes = m;
+  // C (#V x 4m): x_i = sum_k b_ik [v_i 1] X_k.
+  Eigen::SparseMatrix<double, Eigen::RowMajor> C(n, 4 * m);
+  {
+    std::vector<Eigen::Triplet<double>> t;
+    for (int i = 0; i < n; ++i) {
+      const Eigen::Vector4d v(V0(i, 0), V0(i, 1), V0(i, 2), 1.0);
+      for (const auto& [k, b] : graph.blend[i])
+        for (int r = 0; r < 4; ++r) t.emplace_back(i, 4 * k + r, b * v(r));
+    }
+    C.setFromTriplets(t.begin(), t.end());
   }
-  const BoundaryTest boundary(scan);
-
-  const auto edges = UniqueEdges(F);
-  std::vector<int> degree(n, 0);
-  for (const auto& [a, b] : edges) ++degree[a], ++degree[b];
-  const Eigen::Vector4d G2(1, 1, 1, o.gamma * o.gamma);
-
-  std::vector<double> landmark_weight(n, 0.0);
-  Eigen::MatrixXd landmark_rhs = Eigen::MatrixXd::Zero(4 * n, 3);
+  // Stiffness: node-graph Laplacian (x) G^2.
+  Eigen::SparseMatrix<double> S(4 * m, 4 * m);
+  {
+    const Eigen::Vector4d G2(1, 1, 1, o.gamma * o.gamma);
+    std::vector<Eigen::Triplet<double>> t;
+    for (const auto& [a, b] : graph.edges)
+      for (int r = 0; r < 4; ++r) {
+        t.emplace_back(4 * a + r, 4 * a + r, G2(r));
+        t.emplace_back(4 * b + r, 4 * b + r, G2(r));
+        t.emplace_back(4 * a + r, 4 * b + r, -G2(r));
+        t.emplace_back(4 * b + r, 4 * a + r, -G2(r));
+      }
+    S.setFromTriplets(t.begin(), t.end());
+  }
+  Eigen::VectorXd landmark_w = Eigen::VectorXd::Zero(n);
+  Vertices landmark_p = Vertices::Zero(n, 3);
   for (const NicpLandmark& l : landmarks) {
     const double b2 = o.landmark_weight * o.landmark_weight;
-    landmark_weight[l.vertex] += b2;
-    const Eigen::Vector4d v(V0(l.vertex, 0), V0(l.vertex, 1), V0(l.vertex, 2), 1.0);
-    const Eigen::RowVector3d p = (l.point.transpose() - centre) / unit;
-    landmark_rhs.middleRows<4>(4 * l.vertex) += b2 * v * p;
+    landmark_w(l.vertex) += b2;
+    landmark_p.row(l.vertex) += b2 * l.point.transpose();
   }
 
-  Eigen::MatrixXd X = Eigen::MatrixXd::Zero(4 * n, 3);
-  for (int i = 0; i < n; ++i) X.block<3, 3>(4 * i, 0).setIdentity();
-  auto Apply = [&](const Eigen::MatrixXd& Xm) {
-    Vertices V(n, 3);
-    for (int i = 0; i < n; ++i) {
-      const Eigen::RowVector4d v(V0(i, 0), V0(i, 1), V0(i, 2), 1.0);
-      V.row(i) = v * Xm.middleRows<4>(4 * i);
-    }
-    return V;
-  };
-
-  Eigen::CholmodSupernodalLLT<Eigen::SparseMatrix<double>, Eigen::Lower> solver;
+  Eigen::CholmodSupernodalLLT<Eigen::SparseMatrix<double>, Eigen::Lower> coarse_solver;
   bool analysed = false;
-  std::vector<Eigen::Triplet<double>> triplets;
-  triplets.reserve(16 * n + 8 * edges.size());
-
-  NicpResult result;
-  Vertices V = V0;
-  Eigen::VectorXd w(n);
-  Vertices U(n, 3);
-  const double max_distance = o.max_distance_mm / unit;
-  const double cos_max = std::cos(o.max_normal_angle_deg * M_PI / 180.0);
-  TriangleMesh current;
-  current.F = F;
+  Vertices V = V0_mm;
   for (double alpha : o.stiffness) {
     for (int it = 0; it < o.max_iterations_per_stiffness; ++it) {
-      // Correspondences for the current surface.
-      current.V = V;
-      const Vertices normals = VertexNormals(current);
-#pragma omp parallel for schedule(static)
-      for (int i = 0; i < n; ++i) {
-        w(i) = 0.0;
-        if (!excluded.empty() && excluded[i]) continue;
-        const Eigen::Vector3d p = V.row(i).transpose() * unit + centre.transpose();
-        const SurfaceQuery::Hit h = query.Closest(p);
-        U.row(i) = (h.point.transpose() - centre) / unit;
-        if (h.distance / unit > max_distance) continue;
-        if (normals.row(i).dot(scan_normals.row(h.face)) < cos_max) continue;
-        if (o.reject_boundary && boundary.OnBoundary(h.face, h.barycentric)) continue;
-        w(i) = 1.0;
-      }
-      // Normal equations A X = B.
+      Correspond(V);
       const auto solve_start = Clock::now();
-      triplets.clear();
-      const double a2 = alpha * alpha;
-      Eigen::MatrixXd B = landmark_rhs;
+      // Tiny weights keep the sparsity pattern of C^T W C fixed for the one analysis.
+      Eigen::VectorXd w = (weight + landmark_w).cwiseMax(1e-9);
+      Vertices T(n, 3);
       for (int i = 0; i < n; ++i) {
-        const Eigen::Vector4d v(V0(i, 0), V0(i, 1), V0(i, 2), 1.0);
-        const double wd = w(i) + landmark_weight[i];
-        const Eigen::Matrix4d block = wd * v * v.transpose();
-        for (int r = 0; r < 4; ++r)
-          for (int c = 0; c <= r; ++c)
-            triplets.emplace_back(4 * i + r, 4 * i + c, block(r, c) + (r == c ? a2 * degree[i] * G2(r) : 0.0));
-        if (w(i) > 0) B.middleRows<4>(4 * i) += w(i) * v * U.row(i);
+        const Eigen::RowVector3d p = weight(i) * target.row(i) + landmark_p.row(i);
+        T.row(i) = (p / w(i) - centre) / unit;
       }
-      for (const auto& [a, b] : edges)
-        for (int r = 0; r < 4; ++r) triplets.emplace_back(4 * b + r, 4 * a + r, -a2 * G2(r));
-      Eigen::SparseMatrix<double> A(4 * n, 4 * n);
-      A.setFromTriplets(triplets.begin(), triplets.end());
+      const Eigen::SparseMatrix<double, Eigen::RowMajor> WC = w.asDiagonal() * C;
+      Eigen::SparseMatrix<double> A = Eigen::SparseMatrix<double>(C.transpose() * WC) + alpha * alpha * S;
+      const Eigen::MatrixXd B = Eigen::MatrixXd(WC.transpose() * T);
       if (!analysed) {
-        solver.analyzePattern(A);
+        coarse_solver.analyzePattern(A);
         analysed = true;
       }
-      solver.factorize(A);
-      HS_CHECK(solver.info() == Eigen::Success, "NICP normal equations not positive definite (alpha ", alpha, ")");
-      const Eigen::MatrixXd X_new = solver.solve(B);
+      coarse_solver.factorize(A);
+      HS_CHECK(coarse_solver.info() == Eigen::Success, "NICP normal equations not positive definite (alpha ", alpha, ")");
+      const Eigen::MatrixXd X = coarse_solver.solve(B);
       result.solve_seconds += Since(solve_start);
       ++result.iterations;
-      const Vertices V_new = Apply(X_new);
-      const double moved = (V_new - V).rowwise().norm().maxCoeff() * unit;
-      X = X_new;
+      const Vertices V_new = (Vertices(C * X) * unit).rowwise() + centre;
+      const double moved = (V_new - V).rowwise().norm().maxCoeff();
       V = V_new;
       if (moved < o.convergence_mm) break;
     }
   }
 
-  result.V = (V * unit).rowwise() + centre;
-  result.matched.assign(n, false);
+  // Fine stage: per-vertex displacements with a membrane term (mm).
+  if (o.fine_iterations > 0) {
+    const auto edges = UniqueEdges(F);
+    Eigen::SparseMatrix<double> L(n, n);
+    {
+      std::vector<Eigen::Triplet<double>> t;
+      for (const auto& [a, b] : edges) {
+        t.emplace_back(a, a, 1.0);
+        t.emplace_back(b, b, 1.0);
+        t.emplace_back(a, b, -1.0);
+        t.emplace_back(b, a, -1.0);
+      }
+      for (int i = 0; i < n; ++i) t.emplace_back(i, i, 0.0);
+      L.setFromTriplets(t.begin(), t.end());
+    }
+    const double l2 = o.fine_stiffness * o.fine_stiffness;
+    Eigen::CholmodSupernodalLLT<Eigen::SparseMatrix<double>, Eigen::Lower> fine_solver;
+    bool fine_analysed = false;
+    for (int it = 0; it < o.fine_iterations; ++it) {
+      Correspond(V);
+      const auto solve_start = Clock::now();
+      const Eigen::VectorXd w = weight + landmark_w;
+      Vertices R(n, 3);
+      for (int i = 0; i < n; ++i) {
+        const Eigen::RowVector3d p = weight(i) * target.row(i) + landmark_p.row(i);
+        R.row(i) = p - w(i) * V.row(i);
+      }
+      Eigen::SparseMatrix<double> A = l2 * L;
+      A += Eigen::SparseMatrix<double>(w.asDiagonal());
+      // A vertex set without any data (a whole part in a hole) would be singular.
+      for (int i = 0; i < n; ++i) A.coeffRef(i, i) += 1e-8;
+      if (!fine_analysed) {
+        fine_solver.analyzePattern(A);
+        fine_analysed = true;
+      }
+      fine_solver.factorize(A);
+      HS_CHECK(fine_solver.info() == Eigen::Success, "NICP fine stage not positive definite");
+      const Eigen::MatrixXd D = fine_solver.solve(Eigen::MatrixXd(R));
+      result.solve_seconds += Since(solve_start);
+      ++result.iterations;
+      V += Vertices(D);
+    }
+  }
+
+  Correspond(V);
+  result.V = V;
+  result.matched = forward_match;
   result.residual = query.Distances(result.V);
   double sq = 0;
   int matched = 0;
   for (int i = 0; i < n; ++i)
-    if (w(i) > 0) {
-      result.matched[i] = true;
+    if (forward_match[i]) {
       ++matched;
       sq += result.residual(i) * result.residual(i);
     }

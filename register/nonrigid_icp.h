@@ -31,16 +31,40 @@ struct NicpLandmark {
 
 struct NicpOptions {
   // Stiffness schedule (dimensionless, see above), from stiff to soft.
-  std::vector<double> stiffness = {50, 20, 10, 5, 2, 1, 0.5};
-  int max_iterations_per_stiffness = 3;
+  std::vector<double> stiffness = {50, 20, 10, 5, 2, 1};
+  int max_iterations_per_stiffness = 2;
   // Stop an alpha's iterations when no vertex moved more than this (mm).
-  double convergence_mm = 0.02;
+  double convergence_mm = 0.05;
   double gamma = 1.0;                   // weight of the translation column in the stiffness term
+  // Coarse to fine. > 0: the affine maps live on a deformation graph of nodes about this
+  // far apart (template vertices picked by Poisson-disk sampling; a vertex blends the maps
+  // of its nearest node along the surface and that node's graph neighbours), which makes
+  // the 4#nodes system small. 0: one map per template vertex (Amberg's original).
+  double node_spacing_mm = 3.5;
+  // Fine stage after the schedule: per-vertex displacements d_i (no affine maps) with a
+  // membrane term fine_stiffness^2 sum_edges |d_i - d_j|^2, for this many iterations.
+  int fine_iterations = 2;
+  double fine_stiffness = 1.0;
   double max_distance_mm = 5.0;         // matches farther than this get no weight
   double max_normal_angle_deg = 60.0;
   bool reject_boundary = true;          // matches on scan boundary edges get no weight
+  // Scan -> template matches (every scan vertex distal of the template's wrist plane pulls
+  // the nearest template vertex), weight per scan vertex relative to a template match.
+  // They cover what template -> scan matches miss: a scan finger longer than the
+  // template's, whose tip no template vertex is near.
+  double reverse_weight = 0.5;
+  int reverse_samples = 15000;          // at most about this many scan vertices (every k-th)
   double landmark_weight = 1.0;         // beta, relative to a data match
   void Check() const;
+};
+
+// What NICP needs to know about the template besides its mesh.
+struct NicpTemplateRegions {
+  std::vector<bool> excluded;   // empty or #V: vertices that never get a data match (the wrist cap)
+  // Wrist plane for the scan -> template matches: the centroid of wrist_ring on the
+  // current template, normal towards the centroid of palm_centre. Empty: no plane (every
+  // scan vertex may match).
+  std::vector<int> wrist_ring, palm_centre;
 };
 
 struct NicpResult {
@@ -48,6 +72,7 @@ struct NicpResult {
   std::vector<bool> matched;       // #V: had a data match in the last iteration
   Eigen::VectorXd residual;        // #V: distance to the scan surface (mm)
   int iterations = 0;              // solves in all
+  int num_nodes = 0;               // of the deformation graph (#V when node_spacing_mm == 0)
   double fitness = 0.0;            // fraction of vertices matched in the last iteration
   double inlier_rmse = 0.0;        // mm, over matched vertices
   double seconds = 0.0;
@@ -56,10 +81,9 @@ struct NicpResult {
 };
 
 // Deforms the template mesh (V0 #V x 3, F #F x 3) onto the scan. scan: outward faces
-// (the scan's SurfaceQuery `scan_query` is built on it). excluded: empty or #V flags of
-// vertices that never get a data match.
+// (the scan's SurfaceQuery `scan_query` is built on it).
 NicpResult NonRigidIcp(const Vertices& V0, const Faces& F, const TriangleMesh& scan, const SurfaceQuery& scan_query,
-                       const NicpOptions& options = {}, const std::vector<bool>& excluded = {},
+                       const NicpOptions& options = {}, const NicpTemplateRegions& regions = {},
                        const std::vector<NicpLandmark>& landmarks = {});
 
 // Per face: is the closest-point position (face, barycentric) on a boundary edge or

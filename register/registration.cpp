@@ -2,6 +2,7 @@
 
 #include <chrono>
 #include <cmath>
+#include <limits>
 #include <optional>
 
 #include "core/error.h"
@@ -20,7 +21,7 @@ Vertices FaceNormalsOf(const TriangleMesh& m) {
   for (int f = 0; f < m.NumFaces(); ++f) {
     const Eigen::Vector3d a = m.V.row(m.F(f, 0)), b = m.V.row(m.F(f, 1)), c = m.V.row(m.F(f, 2));
     const Eigen::Vector3d n = (b - a).cross(c - a);
-    N.row(f) = n.norm() > 0 ? n.normalized().transpose() : Eigen::RowVector3d::Zero();
+    N.row(f) = n.norm() > 0 ? Eigen::RowVector3d(n.normalized().transpose()) : Eigen::RowVector3d::Zero();
   }
   return N;
 }
@@ -145,7 +146,8 @@ RegistrationResult RegisterScan(const model::HandTemplate& t, const model::Skinn
     m.F = t.mesh.F;
     V_init = ToHandFrame(r.alignment, m).V;
   } else if (options.skeleton_pose) {
-    r.pose = FitArticulatedPose(t, weights, query, scan_normals, cap, options.pose);
+    r.pose = FitArticulatedPose(t, weights, query, scan_normals, scan_hand.V, VertexNormals(scan_hand), cap,
+                                options.pose);
     V_init = r.pose.V;
     fitness = r.pose.fitness;
   } else {
@@ -162,7 +164,11 @@ RegistrationResult RegisterScan(const model::HandTemplate& t, const model::Skinn
   }
 
   t0 = Clock::now();
-  r.nicp = NonRigidIcp(V_init, t.mesh.F, scan_hand, query, options.nicp, cap);
+  NicpTemplateRegions regions;
+  regions.excluded = cap;
+  regions.wrist_ring = t.joint_vertices[model::kWrist];
+  regions.palm_centre = t.joint_vertices[model::kPalmCentre];
+  r.nicp = NonRigidIcp(V_init, t.mesh.F, scan_hand, query, options.nicp, regions);
   r.seconds.nicp = Since(t0);
 
   t0 = Clock::now();

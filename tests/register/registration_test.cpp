@@ -4,6 +4,8 @@
 #include <cstdio>
 
 #include "core/error.h"
+#include "core/mesh_measures.h"
+#include "core/transform.h"
 #include "core/surface_distance.h"
 #include "model/bbw.h"
 #include "register/registration.h"
@@ -58,6 +60,181 @@ TEST(Registration, StandardPresetMeetsAcceptance) {
     EXPECT_LT(f.surface_matched, 0.2) << "seed " << seed;
     EXPECT_LT(f.joints, 2.0) << "seed " << seed;
   }
+}
+
+
+TEST(Registration, LeftHandIsDetectedAndRegistered) {
+  const sim::Subject s = MakeSubject(21, sim::PosturePreset::kStandard, /*left=*/true);
+  ASSERT_TRUE(s.left);
+  const RegistrationResult r = RegisterScan(SharedTemplate(), SharedWeights(), s.scan);
+  std::printf("left hand (margin %.2f mm^2):", r.alignment.chirality_margin);
+  const Figures f = Measure(r, s.posed.V, s.joints);
+  EXPECT_EQ(r.chirality, Chirality::kLeft);
+  EXPECT_GT(r.alignment.chirality_margin, 0.0);
+  EXPECT_LT(f.corr_mean, 1.0);
+  EXPECT_LT(f.corr_p95, 2.5);
+  EXPECT_LT(f.joints, 2.0);
+  // Outward faces on the mirrored result too.
+  EXPECT_GT(SignedVolume(r.registered), 0.0);
+}
+
+TEST(Registration, ArbitraryOrientationIsHandled) {
+  const sim::Subject s = MakeSubject(31);
+  const Rigid3d turn(Eigen::Quaterniond(Eigen::AngleAxisd(M_PI, Eigen::Vector3d(1, 1, 0).normalized()) *
+                                        Eigen::AngleAxisd(0.7, Eigen::Vector3d::UnitZ())),
+                     Eigen::Vector3d(300, -120, 45));
+  TriangleMesh scan = s.scan;
+  scan.V = Transform(turn, scan.V);
+  const RegistrationResult r = RegisterScan(SharedTemplate(), SharedWeights(), scan);
+  std::printf("turned 180 deg:");
+  const sim::JointMatrix joints = Transform(turn, Vertices(s.joints));
+  const Figures f = Measure(r, Transform(turn, s.posed.V), joints);
+  EXPECT_EQ(r.chirality, Chirality::kRight);
+  EXPECT_LT(f.corr_mean, 1.0);
+  EXPECT_LT(f.joints, 2.0);
+}
+
+
+// A closed box of the given size (mm), 12 triangles, split finer so it has enough vertices.
+TriangleMesh Box(const Eigen::Vector3d& size, int splits) {
+  TriangleMesh m;
+  std::vector<Eigen::Vector3d> V;
+  std::vector<Eigen::Vector3i> F;
+  // Six faces, each a (splits x splits) grid.
+  for (int axis = 0; axis < 3; ++axis)
+    for (int side = 0; side < 2; ++side) {
+      const int u = (axis + 1) % 3, v = (axis + 2) % 3;
+      const int base = static_cast<int>(V.size());
+      for (int i = 0; i <= splits; ++i)
+        for (int j = 0; j <= splits; ++j) {
+          Eigen::Vector3d p;
+          p(axis) = side ? size(axis) / 2 : -size(axis) / 2;
+          p(u) = (static_cast<double>(i) / splits - 0.5) * size(u);
+          p(v) = (static_cast<double>(j) / splits - 0.5) * size(v);
+          V.push_back(p);
+        }
+      for (int i = 0; i < splits; ++i)
+        for (int j = 0; j < splits; ++j) {
+          const int a = base + i * (splits + 1) + j, b = a + splits + 1, c = b + 1, d = a + 1;
+          if (side) {
+            F.emplace_back(a, b, c);
+            F.emplace_back(a, c, d);
+          } else {
+            F.emplace_back(a, c, b);
+            F.emplace_back(a, d, c);
+          }
+        }
+    }
+  m.V.resize(static_cast<int>(V.size()), 3);
+  for (size_t i = 0; i < V.size(); ++i) m.V.row(static_cast<int>(i)) = V[i].transpose();
+  m.F.resize(static_cast<int>(F.size()), 3);
+  for (size_t i = 0; i < F.size(); ++i) m.F.row(static_cast<int>(i)) = F[i].transpose();
+  return m;
+}
+
+// A sphere from a subdivided box, projected.
+TriangleMesh Sphere(double radius) {
+  TriangleMesh m = Box(Eigen::Vector3d(1, 1, 1), 30);
+  for (int i = 0; i < m.NumVertices(); ++i) m.V.row(i) = radius * m.V.row(i).normalized();
+  return m;
+}
+
+template <typename F>
+std::string InputErrorMessage(F&& f) {
+  try {
+    f();
+  } catch (const InputError& e) {
+    return e.what();
+  }
+  return "";
+}
+
+TEST(Registration, BadScansGiveClearErrors) {
+  const auto& t = SharedTemplate();
+  const auto& w = SharedWeights();
+  EXPECT_NE(InputErrorMessage([&] { RegisterScan(t, w, TriangleMesh{}); }).find("empty"), std::string::npos);
+
+  const sim::Subject s = MakeSubject(41);
+  TriangleMesh metres = s.scan;
+  metres.V /= 1000.0;
+  const std::string m = InputErrorMessage([&] { RegisterScan(t, w, metres); });
+  EXPECT_NE(m.find("metres"), std::string::npos) << m;
+  EXPECT_NE(m.find("--scale 1000"), std::string::npos) << m;
+  // ... and with the documented scale option it registers.
+  RegistrationOptions scaled;
+  scaled.preparation.scale = 1000.0;
+  const RegistrationResult r = RegisterScan(t, w, metres, scaled);
+  EXPECT_LT(Summarize(VertexErrors(r.registered.V, s.posed.V)).mean, 1.0);
+
+  TriangleMesh huge = s.scan;
+  huge.V *= 50.0;
+  EXPECT_NE(InputErrorMessage([&] { RegisterScan(t, w, huge); }).find("outside"), std::string::npos);
+
+  // Not a hand: a hand-sized sphere and box.
+  const std::string sphere = InputErrorMessage([&] { RegisterScan(t, w, Sphere(80)); });
+  EXPECT_NE(sphere.find("does not look like a hand"), std::string::npos) << sphere;
+  const std::string box = InputErrorMessage([&] { RegisterScan(t, w, Box(Eigen::Vector3d(180, 90, 30), 40)); });
+  EXPECT_NE(box.find("does not look like a hand"), std::string::npos) << box;
+  // With allow_low_confidence the verdict is a flag instead of an error.
+  RegistrationOptions lenient;
+  lenient.allow_low_confidence = true;
+  EXPECT_TRUE(RegisterScan(t, w, Sphere(80), lenient).low_confidence);
+}
+
+TEST(Registration, SeveralComponents) {
+  const auto& t = SharedTemplate();
+  const auto& w = SharedWeights();
+  const sim::Subject s = MakeSubject(51);
+  auto with_blob = [&](const TriangleMesh& blob) {
+    TriangleMesh m = s.scan;
+    const int nv = m.NumVertices(), nf = m.NumFaces();
+    m.V.conservativeResize(nv + blob.NumVertices(), 3);
+    m.V.bottomRows(blob.NumVertices()) = blob.V.rowwise() + Eigen::RowVector3d(0, 0, 400);
+    m.F.conservativeResize(nf + blob.NumFaces(), 3);
+    m.F.bottomRows(blob.NumFaces()) = blob.F.array() + nv;
+    return m;
+  };
+  // A small far blob (dust, a marker) is dropped with a warning; the hand registers.
+  const RegistrationResult r = RegisterScan(t, w, with_blob(Sphere(5)));
+  EXPECT_EQ(r.scan_components, 2);
+  ASSERT_FALSE(r.warnings.empty());
+  EXPECT_NE(r.warnings[0].find("components"), std::string::npos);
+  EXPECT_LT(Summarize(VertexErrors(r.registered.V, s.posed.V)).mean, 1.0);
+  // A second large object is ambiguous: an error naming it.
+  TriangleMesh big = s.scan;
+  const std::string m = InputErrorMessage([&] { RegisterScan(t, w, with_blob(big)); });
+  EXPECT_NE(m.find("components"), std::string::npos) << m;
+}
+
+TEST(Registration, InitialMapHookIsRefinedByNicp) {
+  const auto& t = SharedTemplate();
+  const auto& w = SharedWeights();
+  const sim::Subject s = MakeSubject(61);
+  EXPECT_NE(InputErrorMessage([&] {
+              RegistrationOptions o;
+              o.method = RegistrationMethod::kSpherical;
+              RegisterScan(t, w, s.scan, o);
+            }).find("spherical"),
+            std::string::npos);
+  // A rough map: the ground truth displaced by a smooth 2 mm field along the surface.
+  InitialCorrespondence initial;
+  initial.V = s.posed.V;
+  for (int i = 0; i < initial.V.rows(); ++i)
+    initial.V.row(i) += 2.0 * Eigen::RowVector3d(std::sin(0.05 * s.posed.V(i, 1)), std::cos(0.05 * s.posed.V(i, 0)), 0);
+  RegistrationOptions o;
+  o.method = RegistrationMethod::kAuto;
+  const RegistrationResult r = RegisterScan(t, w, s.scan, o, &initial);
+  std::printf("from an initial map:");
+  const Figures f = Measure(r, s.posed.V, s.joints);
+  EXPECT_EQ(r.method, "spherical+nicp");
+  EXPECT_LT(f.corr_mean, Summarize(VertexErrors(initial.V, s.posed.V)).mean);
+  EXPECT_LT(f.surface_matched, 0.2);
+}
+
+TEST(Registration, MethodNames) {
+  EXPECT_EQ(ParseMethod("nicp"), RegistrationMethod::kNicp);
+  EXPECT_EQ(ParseMethod("auto"), RegistrationMethod::kAuto);
+  EXPECT_THROW(ParseMethod("wrap"), InputError);
 }
 
 }  // namespace

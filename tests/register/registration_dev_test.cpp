@@ -1,0 +1,94 @@
+// Stage-by-stage figures for development (disabled: run with --gtest_also_run_disabled_tests).
+#include <gtest/gtest.h>
+
+#include <cstdio>
+#include <cstdlib>
+
+#include "core/surface_distance.h"
+#include "core/transform.h"
+#include "model/bbw.h"
+#include "register/registration.h"
+#include "sim/subject_generator.h"
+#include "tests/sim/sim_test_fixture.h"
+
+namespace hs::reg {
+namespace {
+
+TEST(RegistrationDev, DISABLED_Stages) {
+  const auto& t = sim::testing::SharedTemplate();
+  static const model::SkinningWeights w = model::ComputeSkinningWeights(t);
+  sim::SubjectOptions so;
+  so.preset = std::getenv("WIDE") ? sim::PosturePreset::kWide : sim::PosturePreset::kStandard;
+  const int seed = std::getenv("SEED") ? std::atoi(std::getenv("SEED")) : 12;
+  const sim::Subject s = sim::SubjectGenerator(t, so).Generate(seed, 0);
+  RegistrationOptions o;
+  if (std::getenv("NOPOSE")) o.skeleton_pose = false;
+  const RegistrationResult r = RegisterScan(t, w, s.scan, o);
+  auto corr = [&](const Vertices& V_hand) {
+    const DistanceStats c = Summarize(VertexErrors(FromHandFrame(r.alignment, V_hand), s.posed.V));
+    return c;
+  };
+  const DistanceStats rigid = corr(t.mesh.V);
+  std::printf("align: %s fitness %.3f rmse %.3f margin %.2f | corr mean %.3f p95 %.3f | %.2f s\n",
+              ChiralityName(r.chirality), r.alignment.fitness, r.alignment.inlier_rmse, r.alignment.chirality_margin,
+              rigid.mean, rigid.p95, r.seconds.align);
+  if (r.pose.V.rows() > 0) {
+    const DistanceStats p = corr(r.pose.V);
+    std::printf("pose: scale %.3f fitness %.3f rmse %.3f | corr mean %.3f p95 %.3f | %.2f s\n", r.pose.root_axis_scale.y(),
+                r.pose.fitness, r.pose.inlier_rmse, p.mean, p.p95, r.seconds.pose);
+  }
+  std::printf("root axis scale %.3f %.3f %.3f\n", r.pose.root_axis_scale.x(), r.pose.root_axis_scale.y(), r.pose.root_axis_scale.z());
+  const DistanceStats n = Summarize(VertexErrors(r.registered.V, s.posed.V));
+  std::printf("nicp: corr mean %.3f p95 %.3f | surface %.3f | %d solves, %.2f s (solve %.2f)\n", n.mean, n.p95,
+              r.residual_matched.mean, r.nicp.iterations, r.seconds.nicp, r.nicp.solve_seconds);
+  // Per part correspondence error.
+  Eigen::VectorXd e = VertexErrors(r.registered.V, s.posed.V);
+  std::array<double, 16> sum{};
+  std::array<int, 16> cnt{};
+  for (int i = 0; i < e.size(); ++i) {
+    sum[t.mesh.labels[i]] += e(i);
+    ++cnt[t.mesh.labels[i]];
+  }
+  for (int p = 0; p < 16; ++p) std::printf("  part %2d: %.2f\n", p, sum[p] / std::max(1, cnt[p]));
+  {
+    const SurfaceQuery q(s.scan);
+    std::printf("registered to scan (scan frame): %.3f\n", Summarize(q.Distances(r.registered.V)).mean);
+    const Rigid3d fit = FitRigid(r.registered.V, s.posed.V);
+    std::printf("after best rigid fit to truth: %.3f; posed-to-scan %.3f\n",
+                Summarize(VertexErrors(Transform(fit, r.registered.V), s.posed.V)).mean,
+                Summarize(q.Distances(s.posed.V)).mean);
+  }
+  {
+    const Rigid3d best_rigid = FitRigid(t.mesh.V, s.posed.V);
+    const Sim3d best_sim = FitSimilarity(t.mesh.V, s.posed.V);
+    std::printf("template best rigid to truth %.3f, best similarity %.3f (scale %.3f)\n",
+                Summarize(VertexErrors(Transform(best_rigid, t.mesh.V), s.posed.V)).mean,
+                Summarize(VertexErrors(Transform(best_sim, t.mesh.V), s.posed.V)).mean, best_sim.scale);
+    {
+      const std::vector<bool> cap = WristCapVertices(t);
+      std::vector<int> idx;
+      for (int i = 0; i < t.mesh.NumVertices(); ++i)
+        if (t.mesh.labels[i] == 0 && !cap[i]) idx.push_back(i);
+      Vertices a(idx.size(), 3), b(idx.size(), 3);
+      for (size_t k = 0; k < idx.size(); ++k) { a.row(k) = t.mesh.V.row(idx[k]); b.row(k) = s.posed.V.row(idx[k]); }
+      std::printf("true palm-only similarity scale %.3f\n", FitSimilarity(a, b).scale);
+    }
+    const Eigen::RowVector3d d = r.registered.V.colwise().mean() - s.posed.V.colwise().mean();
+    std::printf("centroid offset registered - truth: %.2f %.2f %.2f\n", d(0), d(1), d(2));
+    // in hand frame
+    TriangleMesh tm; tm.V = s.posed.V; tm.F = t.mesh.F;
+    const Vertices truth_hand = ToHandFrame(r.alignment, tm).V;
+    const Vertices reg_hand = r.nicp.V;
+    const Eigen::RowVector3d dh = reg_hand.colwise().mean() - truth_hand.colwise().mean();
+    std::printf("centroid offset in hand frame: %.2f %.2f %.2f\n", dh(0), dh(1), dh(2));
+    for (int j : {0, 1, 4, 7, 16, 17, 18}) {
+      const Eigen::RowVector3d a = model::EstimateKeyPoints(t, truth_hand).row(j), b = model::EstimateKeyPoints(t, reg_hand).row(j);
+      std::printf("  joint %d truth %.1f %.1f %.1f reg %.1f %.1f %.1f\n", j, a(0), a(1), a(2), b(0), b(1), b(2));
+    }
+  }
+  std::printf("joints %.3f\n", (r.joints - s.joints).rowwise().norm().mean());
+  for (const auto& wmsg : r.warnings) std::printf("  warning: %s\n", wmsg.c_str());
+}
+
+}  // namespace
+}  // namespace hs::reg
