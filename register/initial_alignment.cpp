@@ -135,6 +135,7 @@ void InitialAlignmentOptions::Check() const {
   HS_CHECK(num_samples >= 50 && candidate_samples >= 50, "samples ", num_samples, " ", candidate_samples);
   HS_CHECK(candidate_iterations >= 1 && refine_iterations >= 1, "iterations ", candidate_iterations, " ",
            refine_iterations);
+  HS_CHECK(num_refined >= 1, "num_refined ", num_refined);
   HS_CHECK(inlier_distance_mm > 0, "inlier_distance_mm ", inlier_distance_mm);
   HS_CHECK(max_normal_angle_deg > 0 && max_normal_angle_deg <= 180, "max_normal_angle_deg ", max_normal_angle_deg);
 }
@@ -259,16 +260,33 @@ InitialAlignment AlignTemplateToScan(const model::HandTemplate& hand_template, c
     start.translation = scan_axes.mean - jobs[j].R * Eigen::Vector3d(m.P.colwise().mean().transpose());
     results[j] = RunIcp(query, face_normals, m.P, m.N, start, options.candidate_iterations, false, options);
   }
+  // The few best candidates are refined with all samples: a wrong candidate can score
+  // well on few samples (e.g. palm and back swapped on a flat hand).
+  std::vector<int> order(jobs.size());
+  for (size_t j = 0; j < order.size(); ++j) order[j] = static_cast<int>(j);
+  std::sort(order.begin(), order.end(), [&](int x, int y) { return results[x].score < results[y].score; });
+  const int num_refined = std::min<int>(options.num_refined, static_cast<int>(order.size()));
+  std::vector<Candidate> refined_results(num_refined);
+#pragma omp parallel for schedule(dynamic)
+  for (int k = 0; k < num_refined; ++k) {
+    const int j = order[k];
+    const Samples& m = fine_models[jobs[j].chirality];
+    refined_results[k] = RunIcp(query, face_normals, m.P, m.N, results[j].scan_from_model, options.refine_iterations,
+                                options.estimate_scale, options);
+  }
   std::array<double, 2> best_score = {std::numeric_limits<double>::infinity(),
                                       std::numeric_limits<double>::infinity()};
-  int best = 0;
-  for (int j = 0; j < static_cast<int>(jobs.size()); ++j) {
-    best_score[jobs[j].chirality] = std::min(best_score[jobs[j].chirality], results[j].score);
-    if (results[j].score < results[best].score) best = j;
+  int best_k = 0;
+  for (int k = 0; k < num_refined; ++k) {
+    const int ch_k = jobs[order[k]].chirality;
+    best_score[ch_k] = std::min(best_score[ch_k], refined_results[k].score);
+    if (refined_results[k].score < refined_results[best_k].score) best_k = k;
   }
-  const int ch = jobs[best].chirality;
-  const Candidate refined = RunIcp(query, face_normals, fine_models[ch].P, fine_models[ch].N, results[best].scan_from_model,
-                                   options.refine_iterations, options.estimate_scale, options);
+  // A chirality none of whose candidates was refined: its best coarse score (an upper bound).
+  for (size_t j = 0; j < jobs.size(); ++j)
+    if (!std::isfinite(best_score[jobs[j].chirality])) best_score[jobs[j].chirality] = results[j].score;
+  const int ch = jobs[order[best_k]].chirality;
+  const Candidate refined = refined_results[best_k];
 
   InitialAlignment a;
   a.chirality = ch == 1 ? Chirality::kLeft : Chirality::kRight;

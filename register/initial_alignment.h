@@ -59,10 +59,11 @@ PreparedScan PrepareScan(const TriangleMesh& scan, const ScanPreparationOptions&
 struct InitialAlignmentOptions {
   bool detect_chirality = true;         // false: the scan is taken as a right hand
   bool estimate_scale = false;          // true: a similarity (template size fitted to the scan)
-  int candidate_samples = 300;          // template vertices used per candidate
-  int num_samples = 1000;               // ... and to refine the best
-  int candidate_iterations = 8;         // trimmed ICP iterations per candidate
-  int refine_iterations = 15;           // for the best candidate, with all samples
+  int candidate_samples = 400;          // template vertices used per candidate
+  int num_samples = 1500;               // ... and to refine the best
+  int candidate_iterations = 12;        // trimmed ICP iterations per candidate
+  int refine_iterations = 30;           // for the best candidates, with all samples
+  int num_refined = 4;                  // how many of the best candidates are refined
   double inlier_distance_mm = 5.0;      // a match closer than this counts for fitness / rmse
   double max_normal_angle_deg = 60.0;   // between template and scan normals for a match
   void Check() const;

@@ -87,6 +87,7 @@ void RegistrationOptions::Check() const {
   pose.Check();
   nicp.Check();
   HS_CHECK(min_fitness >= 0 && min_fitness <= 1, "min_fitness ", min_fitness);
+  HS_CHECK(min_alignment_fitness >= 0 && min_alignment_fitness <= 1, "min_alignment_fitness ", min_alignment_fitness);
   HS_CHECK(unexplained_mm > 0 && bridge_mm > 0 && min_bridge_vertices >= 1, "fused finger parameters ",
            unexplained_mm, " ", bridge_mm, " ", min_bridge_vertices);
   HS_CHECK(min_part_coverage >= 0 && min_part_coverage <= 1, "min_part_coverage ", min_part_coverage);
@@ -132,6 +133,11 @@ RegistrationResult RegisterScan(const model::HandTemplate& t, const model::Skinn
     r.alignment = AlignTemplateToScan(t, prep.mesh, options.alignment);
   }
   r.chirality = r.alignment.chirality;
+  // A shape that the rigid template barely touches is no hand: stop before the costly stages.
+  if (!initial && r.alignment.fitness < options.min_alignment_fitness && !options.allow_low_confidence)
+    throw InputError(Concat("scan does not look like a hand: the rigidly aligned template matched only ",
+                            r.alignment.fitness, " of its samples (minimum ", options.min_alignment_fitness,
+                            "; inlier rmse ", r.alignment.inlier_rmse, " mm)"));
   TriangleMesh scan_hand = ToHandFrame(r.alignment, prep.mesh);
   if (SignedVolume(scan_hand) < 0) scan_hand.F = FlipFaces(scan_hand.F);
   const SurfaceQuery query(scan_hand);

@@ -49,6 +49,7 @@ struct RegistrationOptions {
   // its last threshold) the scan does not look like a hand: InputError, unless
   // allow_low_confidence (then the result carries a warning and low_confidence).
   double min_fitness = 0.6;
+  double min_alignment_fitness = 0.3;  // the same test right after the rigid alignment
   bool allow_low_confidence = false;
   // Fused fingers: scan vertices farther than unexplained_mm from the registered surface
   // and within bridge_mm of both of two neighbouring fingers; at least
