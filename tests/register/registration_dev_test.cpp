@@ -1,4 +1,5 @@
-// Stage-by-stage figures for development (disabled: run with --gtest_also_run_disabled_tests).
+// Stage-by-stage figures (disabled, slow: run with --gtest_also_run_disabled_tests; SEED=n,
+// WIDE=1, NOPOSE=1 pick the subject and the path). Checks that every stage improves on the last.
 #include <gtest/gtest.h>
 
 #include <cstdio>
@@ -88,6 +89,8 @@ TEST(RegistrationDev, DISABLED_Stages) {
   }
   std::printf("joints %.3f\n", (r.joints - s.joints).rowwise().norm().mean());
   for (const auto& wmsg : r.warnings) std::printf("  warning: %s\n", wmsg.c_str());
+  if (r.pose.V.rows() > 0) EXPECT_LT(corr(r.pose.V).mean, rigid.mean);
+  EXPECT_LT(n.mean, r.pose.V.rows() > 0 ? corr(r.pose.V).mean : rigid.mean);
 }
 
 }  // namespace
