@@ -189,11 +189,10 @@ PreparedScan PrepareScan(const TriangleMesh& scan, const ScanPreparationOptions&
   const double d = out.diagonal_mm;
   if (!(d >= options.min_diagonal_mm) || d > options.max_diagonal_mm) {
     std::string hint;
-    if (d > 0.08 * options.min_diagonal_mm && d < 1.0) hint = " (it looks like metres: pass --scale 1000)";
-    else if (d >= 1.0 && d < options.min_diagonal_mm && d * 10 >= options.min_diagonal_mm)
-      hint = " (it looks like centimetres: pass --scale 10)";
-    else if (d > options.max_diagonal_mm && d / 1000 <= options.max_diagonal_mm && d / 1000 >= options.min_diagonal_mm)
-      hint = " (it looks like micrometres: pass --scale 0.001)";
+    auto fits = [&](double factor) { return d * factor >= options.min_diagonal_mm && d * factor <= options.max_diagonal_mm; };
+    if (fits(1000.0)) hint = " (it looks like metres: pass --scale 1000)";
+    else if (fits(10.0)) hint = " (it looks like centimetres: pass --scale 10)";
+    else if (fits(0.001)) hint = " (it looks like micrometres: pass --scale 0.001)";
     throw InputError(Concat("scan size ", d, " (bounding-box diagonal after scale ", options.scale,
                             ") is outside the ", options.min_diagonal_mm, "..", options.max_diagonal_mm,
                             " mm expected for a hand in millimetres", hint));
