@@ -14,10 +14,8 @@ hs_add_benchmark(model_ssm_bench SOURCES model_ssm_bench.cpp DEPS hs_model)
 hs_add_benchmark(core_bench SOURCES core_bench.cpp DEPS hs_core)
 hs_add_benchmark(capture_bench SOURCES capture_bench.cpp DEPS hs_capture)
 target_compile_definitions(capture_bench PRIVATE HS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-<<<<<<< HEAD
 hs_add_benchmark(rig_render_bench SOURCES rig_render_bench.cpp DEPS hs_sim hs_capture)
 target_compile_definitions(rig_render_bench PRIVATE HS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-=======
 hs_add_benchmark(calibration_bench SOURCES calibration_bench.cpp DEPS hs_capture_calibration hs_sim_board)
 target_compile_definitions(calibration_bench PRIVATE HS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
->>>>>>> calib
+hs_add_benchmark(register_bench SOURCES register_bench.cpp DEPS hs_register hs_sim)

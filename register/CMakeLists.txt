@@ -1,12 +1,22 @@
-# Spherical correspondence (issue 4): CHOLMOD for the flow's repeated solves, Spectra for the
-# Laplace-Beltrami eigenpairs of the heat kernel signatures.
-find_path(HS_CHOLMOD_INCLUDE_DIR cholmod.h PATH_SUFFIXES suitesparse REQUIRED)
-find_library(HS_CHOLMOD_LIBRARY cholmod REQUIRED)
-find_path(HS_SPECTRA_INCLUDE_DIR Spectra/SymGEigsShiftSolver.h REQUIRED)
-hs_add_library(hs_register_spherical
+# Registration (issue 4): the template onto a scan. Non-rigid ICP family
+# (initial alignment, articulated pose, optimal-step NICP) and the spherical
+# (Lee & Kazhdan) family. CHOLMOD for the repeated sparse solves (no CMake
+# package ships with SuiteSparse here), Spectra for the Laplace-Beltrami
+# eigenpairs of the heat kernel signatures.
+find_path(CHOLMOD_INCLUDE_DIR cholmod.h PATH_SUFFIXES suitesparse REQUIRED)
+find_library(CHOLMOD_LIBRARY cholmod REQUIRED)
+find_library(SUITESPARSE_CONFIG_LIBRARY suitesparseconfig REQUIRED)
+find_path(SPECTRA_INCLUDE_DIR Spectra/SymGEigsShiftSolver.h REQUIRED)
+find_package(OpenMP REQUIRED)
+
+hs_add_library(hs_register
   SOURCES
+    initial_alignment.cpp
+    articulated_pose.cpp
+    nonrigid_icp.cpp
+    registration.cpp
     spherical_parameterization.cpp
     spherical_correspondence.cpp
   PUBLIC_DEPS hs_model hs_core
-  PRIVATE_DEPS ${HS_CHOLMOD_LIBRARY})
-target_include_directories(hs_register_spherical SYSTEM PRIVATE ${HS_CHOLMOD_INCLUDE_DIR} ${HS_SPECTRA_INCLUDE_DIR})
+  PRIVATE_DEPS ${CHOLMOD_LIBRARY} ${SUITESPARSE_CONFIG_LIBRARY} OpenMP::OpenMP_CXX)
+target_include_directories(hs_register SYSTEM PRIVATE ${CHOLMOD_INCLUDE_DIR} ${SPECTRA_INCLUDE_DIR})
