@@ -1,0 +1,247 @@
+#pragma once
+// The station's catalogue: one SQLite database (WAL, foreign keys on) in the
+// data folder, plus the files it points at (always relative to the data folder).
+//
+//   <data>/catalogue.sqlite        subjects, consent history, scan sessions, scans,
+//                                  models and lineage, accounts, login sessions, jobs, audit log
+//   <data>/captures/...            scan files (written atomically by the stages)
+//   <data>/models/v<N>/...         one folder per model version
+//   <data>/exports/...             training-set exports (no patient identifiers)
+//
+// Every write is one transaction, so a process killed at any point leaves either
+// the whole change or none of it. Jobs that were queued or running when the
+// process died are marked "interrupted" by MarkInterruptedWork() and can be
+// queued again (stage work is written to be re-run from the start).
+//
+// Thread-safe: one connection guarded by a mutex (calls are short; stage work
+// never runs while the catalogue is locked).
+#include <sqlite3.h>
+
+#include <chrono>
+#include <cstdint>
+#include <filesystem>
+#include <mutex>
+#include <nlohmann/json.hpp>
+#include <optional>
+#include <string>
+#include <vector>
+
+namespace hs::catalogue {
+
+enum class Role { kTechnician, kCurator, kAdmin };
+std::string RoleName(Role role);               // "technician", "curator", "admin"
+Role ParseRole(const std::string& name);       // InputError naming the value
+enum class Consent { kPending, kGiven, kWithdrawn };
+std::string ConsentName(Consent consent);      // "pending", "given", "withdrawn"
+Consent ParseConsent(const std::string& name); // InputError naming the value
+
+struct CatalogueOptions {
+  // Argon2id cost for account passwords. false: libsodium's INTERACTIVE limits
+  // (2 passes, 64 MiB, about 0.1 s here); true: MODERATE (3 passes, 256 MiB, about
+  // 0.7 s). INTERACTIVE is the default: on the 2-core station several logins at
+  // once must not stall the UI, and the hash still costs 64 MiB per guess.
+  bool moderate_password_hashing = false;
+  int busy_timeout_ms = 5000;  // > 0: how long a write waits for another process's lock
+  void Check() const;
+};
+
+struct Account {
+  int64_t id = 0;
+  std::string username;
+  Role role = Role::kTechnician;
+};
+
+struct LoginSession {
+  std::string token;       // only returned on creation; the catalogue stores its hash
+  std::string csrf_token;  // sent back by the client on every state-changing request
+  int64_t expires_unix = 0;
+  Account account;
+};
+
+enum class LookupStatus { kOk, kUnknown, kExpired };
+struct SessionLookup {
+  LookupStatus status = LookupStatus::kUnknown;
+  LoginSession session;  // token left empty
+};
+
+struct Subject {
+  int64_t id = 0;
+  std::string pseudonym;
+  Consent consent = Consent::kPending;
+  std::string created_utc;
+  int num_scans = 0;
+};
+
+struct ConsentChange {
+  Consent consent = Consent::kPending;
+  std::string actor, note, at_utc;
+};
+
+// Stage states of a scan session: "pending", "queued", "running", "done", "failed", "interrupted".
+struct ScanSession {
+  int64_t id = 0;
+  int64_t subject_id = 0;
+  std::string pseudonym;
+  std::string technician;
+  std::string capture_state = "pending", reconstruct_state = "pending", register_state = "pending";
+  std::string created_utc, updated_utc;
+};
+
+struct Scan {
+  int64_t id = 0;
+  std::string opaque_id;  // random; the only identifier that leaves the station
+  int64_t session_id = 0, subject_id = 0;
+  std::string pseudonym;
+  std::string path;       // relative to the data folder
+  std::string checksum;   // BLAKE2b-256 of the files (see ChecksumPath)
+  std::string mesh_path;  // template-topology mesh relative to the data folder, empty if none yet
+  bool in_training_set = false, retired = false;
+  std::string retired_reason, created_utc;
+};
+
+// Model status: "current" (the newest good one), "superseded", "needs_rebuild"
+// (a scan it was built from was retired), "failed".
+struct Model {
+  int64_t id = 0;
+  int version = 0;
+  std::string status, status_reason, path, created_utc;
+  nlohmann::json parameters;
+  std::vector<int64_t> scan_ids;
+};
+
+// Job states: "queued", "running", "done", "failed", "interrupted".
+struct Job {
+  int64_t id = 0;
+  std::string kind;
+  nlohmann::json params;
+  std::string owner;
+  int64_t owner_id = 0;
+  int64_t session_id = 0;  // 0: none
+  std::string state;
+  double progress = 0;
+  std::string message;
+  nlohmann::json result;
+  int attempts = 0;
+  std::string created_utc, updated_utc;
+};
+
+struct AuditEntry {
+  int64_t id = 0;
+  std::string at_utc, actor, action;
+  int64_t subject_id = 0;  // 0: not about one subject
+  std::string details;
+};
+
+struct ExportResult {
+  std::filesystem::path folder;
+  int num_exported = 0;
+  std::vector<std::string> skipped;  // opaque ids with the reason
+};
+
+struct RecoveryReport {
+  int interrupted_jobs = 0;
+  int interrupted_stages = 0;
+};
+
+class Catalogue {
+ public:
+  static constexpr int kSchemaVersion = 1;
+
+  // Opens (creating if needed) <data_dir>/catalogue.sqlite and applies missing
+  // migrations. InputError naming the file if it is not a catalogue or is newer
+  // than this program.
+  explicit Catalogue(const std::filesystem::path& data_dir, CatalogueOptions options = {});
+  ~Catalogue();
+  Catalogue(const Catalogue&) = delete;
+  Catalogue& operator=(const Catalogue&) = delete;
+
+  const std::filesystem::path& data_dir() const { return data_dir_; }
+  int SchemaVersion();
+  std::string IntegrityCheck();  // "ok" when the database is sound
+
+  // Accounts. InputError for an empty/duplicate username or a password under 8 characters.
+  Account CreateAccount(const std::string& username, const std::string& password, Role role);
+  std::optional<Account> Authenticate(const std::string& username, const std::string& password);
+  int NumAccounts();
+  std::vector<Account> ListAccounts();
+
+  LoginSession CreateLoginSession(const Account& account, std::chrono::seconds ttl);
+  SessionLookup LookupLoginSession(const std::string& token);
+  void DeleteLoginSession(const std::string& token);
+
+  // Subjects. The pseudonym is the only identifier the station stores: 1 to 64 of [A-Za-z0-9_-].
+  Subject GetOrCreateSubject(const std::string& pseudonym, Consent initial, const Account& actor);
+  std::optional<Subject> FindSubject(int64_t subject_id);
+  std::vector<Subject> ListSubjects();
+  std::vector<ConsentChange> ConsentHistory(int64_t subject_id);
+  // Withdrawing consent retires every scan of the subject (and flags the models built from them).
+  void SetConsent(int64_t subject_id, Consent consent, const std::string& note, const Account& actor);
+
+  // Scan sessions.
+  ScanSession StartScanSession(int64_t subject_id, const Account& technician);
+  std::optional<ScanSession> FindScanSession(int64_t session_id);
+  std::vector<ScanSession> ListScanSessions(int64_t technician_id = 0);  // 0: all
+  void SetStageState(int64_t session_id, const std::string& stage, const std::string& state);
+
+  // Scans. `path` and `mesh_path` are relative to the data folder.
+  Scan AddScan(int64_t session_id, const std::string& path, const std::string& checksum,
+               const std::string& mesh_path);
+  std::optional<Scan> FindScan(int64_t scan_id);
+  std::vector<Scan> ListScans();
+  // InputError if the scan is retired or its subject has not given consent.
+  void SetInTrainingSet(int64_t scan_id, bool in, const Account& actor);
+  // Retires the scan (leaves the training set) and flags every model built from
+  // it needs_rebuild; returns the model versions flagged.
+  std::vector<int> RetireScan(int64_t scan_id, const std::string& reason, const Account& actor);
+  std::vector<Scan> TrainingSet();  // in the set, not retired, consent given
+
+  // Models. AddModel records a finished build: the new version becomes current,
+  // the previous current one superseded, and lineage rows link it to its scans.
+  int NextModelVersion();
+  Model AddModel(int version, const std::string& path, const nlohmann::json& parameters,
+                 const std::vector<int64_t>& scan_ids);
+  std::vector<Model> ListModels();
+
+  // Jobs.
+  Job CreateJob(const std::string& kind, const nlohmann::json& params, const Account& owner, int64_t session_id);
+  std::optional<Job> FindJob(int64_t job_id);
+  std::vector<Job> ListJobs(int64_t owner_id = 0, int limit = 100);  // newest first; 0: everyone's
+  void UpdateJob(int64_t job_id, const std::string& state, double progress, const std::string& message,
+                 const nlohmann::json& result = nullptr);
+  // interrupted -> queued (attempts + 1); InputError if the job is not interrupted or failed.
+  Job RequeueJob(int64_t job_id);
+  // After a crash: jobs queued or running -> interrupted, stage states queued/running -> interrupted.
+  RecoveryReport MarkInterruptedWork();
+
+  // Audit log: who saw, changed or exported which subject's data.
+  void Audit(const Account& actor, const std::string& action, int64_t subject_id, const std::string& details);
+  std::vector<AuditEntry> ListAudit(int limit = 200);
+
+  // Writes <out_dir>/<opaque id>.<ext> (the template-topology mesh) for every
+  // scan in the training set and <out_dir>/manifest.json listing opaque ids and
+  // checksums only: no pseudonyms, no session or subject numbers. Audited.
+  ExportResult ExportTrainingSet(const std::filesystem::path& out_dir, const Account& actor);
+
+ private:
+  class Statement;
+  class Transaction;
+  void Exec(const std::string& sql);
+  void Migrate();
+  std::vector<int> FlagModelsOfScanLocked(int64_t scan_id, const std::string& reason);
+  std::vector<int> RetireScanLocked(int64_t scan_id, const std::string& reason);
+  void AuditLocked(const Account& actor, const std::string& action, int64_t subject_id, const std::string& details);
+
+  std::filesystem::path data_dir_;
+  CatalogueOptions options_;
+  sqlite3* db_ = nullptr;
+  std::recursive_mutex mutex_;
+};
+
+// Random bytes as lowercase hex (libsodium randombytes_buf).
+std::string RandomHex(size_t num_bytes);
+// BLAKE2b-256 hex of a file, or of every regular file under a folder (sorted relative paths and contents).
+std::string ChecksumPath(const std::filesystem::path& path);
+// "2026-12-13T07:50:01Z"
+std::string UtcNow();
+
+}  // namespace hs::catalogue
