@@ -34,6 +34,7 @@ add_subdirectory(model)
 # reconstruct/ arrives with the reconstruction issue.
 add_subdirectory(sim)
 add_subdirectory(catalogue)
+add_subdirectory(web)
 add_subdirectory(station)
 
 if(HS_BUILD_TESTS)

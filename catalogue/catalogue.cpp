@@ -366,8 +366,13 @@ Account Catalogue::CreateAccount(const std::string& username, const std::string&
   if (password.size() < 8) throw InputError("password: at least 8 characters");
   if (password.size() > 1024) throw InputError("password: at most 1024 characters");
   char hash[crypto_pwhash_STRBYTES];
-  const auto ops = options_.moderate_password_hashing ? crypto_pwhash_OPSLIMIT_MODERATE : crypto_pwhash_OPSLIMIT_INTERACTIVE;
-  const auto mem = options_.moderate_password_hashing ? crypto_pwhash_MEMLIMIT_MODERATE : crypto_pwhash_MEMLIMIT_INTERACTIVE;
+  using Cost = CatalogueOptions::PasswordCost;
+  const auto ops = options_.password_cost == Cost::kModerate   ? crypto_pwhash_OPSLIMIT_MODERATE
+                   : options_.password_cost == Cost::kTestOnly ? crypto_pwhash_OPSLIMIT_MIN
+                                                               : crypto_pwhash_OPSLIMIT_INTERACTIVE;
+  const size_t mem = options_.password_cost == Cost::kModerate   ? crypto_pwhash_MEMLIMIT_MODERATE
+                     : options_.password_cost == Cost::kTestOnly ? crypto_pwhash_MEMLIMIT_MIN
+                                                                 : crypto_pwhash_MEMLIMIT_INTERACTIVE;
   if (crypto_pwhash_str_alg(hash, password.data(), password.size(), ops, mem, crypto_pwhash_ALG_ARGON2ID13) != 0)
     throw std::runtime_error("crypto_pwhash_str: out of memory");
   std::lock_guard lock(mutex_);

@@ -36,11 +36,14 @@ std::string ConsentName(Consent consent);      // "pending", "given", "withdrawn
 Consent ParseConsent(const std::string& name); // InputError naming the value
 
 struct CatalogueOptions {
-  // Argon2id cost for account passwords. false: libsodium's INTERACTIVE limits
-  // (2 passes, 64 MiB, about 0.1 s here); true: MODERATE (3 passes, 256 MiB, about
-  // 0.7 s). INTERACTIVE is the default: on the 2-core station several logins at
-  // once must not stall the UI, and the hash still costs 64 MiB per guess.
-  bool moderate_password_hashing = false;
+  // Argon2id cost for new account passwords (verification reads the cost from the
+  // stored hash). kInteractive (default): libsodium's INTERACTIVE limits, 2 passes
+  // over 64 MiB, ~0.1 s on an idle core; on the 2-core station several logins at
+  // once must not stall the UI, and each guess still costs 64 MiB. kModerate: 3
+  // passes over 256 MiB (~0.7 s). kTestOnly: libsodium's minimum, for test suites
+  // that create many accounts; never for a real station.
+  enum class PasswordCost { kInteractive, kModerate, kTestOnly };
+  PasswordCost password_cost = PasswordCost::kInteractive;
   int busy_timeout_ms = 5000;  // > 0: how long a write waits for another process's lock
   void Check() const;
 };

@@ -9,7 +9,8 @@ hs_add_library(hs_station
     commands_model_chain.cpp
     commands_capture.cpp
     commands_mesh.cpp
-  PUBLIC_DEPS hs_sim hs_model hs_capture_backends hs_core CLI11::CLI11)
+    commands_serve.cpp
+  PUBLIC_DEPS hs_web hs_catalogue hs_sim hs_model hs_capture_backends hs_core CLI11::CLI11)
 
 add_executable(handstation main.cpp)
 target_link_libraries(handstation PRIVATE hs_station hs_warnings)

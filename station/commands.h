@@ -10,6 +10,8 @@ namespace hs::station {
 void RegisterSimCommands(CLI::App& app);
 void RegisterCaptureCommands(CLI::App& app);
 void RegisterMeshCommands(CLI::App& app);
+// `serve` (web UI and API) and `account add`.
+void RegisterServeCommands(CLI::App& app);
 // The `model` group: skeleton, posture correction, shape models (added to `model_group`).
 void RegisterModelPostureCommands(CLI::App& model_group);
 void RegisterModelSsmCommands(CLI::App& model_group);

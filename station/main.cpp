@@ -13,6 +13,7 @@ int main(int argc, char** argv) {
   hs::station::RegisterSimCommands(app);
   hs::station::RegisterCaptureCommands(app);
   hs::station::RegisterMeshCommands(app);
+  hs::station::RegisterServeCommands(app);
   CLI::App* model = app.add_subcommand("model", "posture correction and statistical shape models on template-topology meshes");
   model->require_subcommand(1);
   hs::station::RegisterModelPostureCommands(*model);

@@ -96,7 +96,7 @@ TEST(Catalogue, LoginSessionsAreStoredHashedAndExpire) {
 
 struct Fixture {
   TempDir dir{"cat_flow"};
-  Catalogue c{dir.path};
+  Catalogue c{dir.path, {.password_cost = CatalogueOptions::PasswordCost::kTestOnly}};
   Account tech = c.CreateAccount("tech", "technician1", Role::kTechnician);
   Account cur = c.CreateAccount("cur", "curator123", Role::kCurator);
 

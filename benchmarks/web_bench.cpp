@@ -1,0 +1,100 @@
+// Job queue throughput and API latency while jobs run.
+//   build/benchmarks/web_bench
+#include <benchmark/benchmark.h>
+#include <httplib.h>
+
+#include <atomic>
+#include <filesystem>
+#include <unistd.h>
+
+#include "web/job_queue.h"
+#include "web/server.h"
+
+namespace {
+namespace fs = std::filesystem;
+using nlohmann::json;
+using namespace std::chrono_literals;
+
+// Trivial jobs through the bare queue (2 workers): the queue's own overhead.
+void BM_JobQueueTrivialJobs(benchmark::State& state) {
+  const int n = 20000;
+  for (auto _ : state) {
+    hs::web::JobQueue q({.num_workers = 2, .capacity = n});
+    std::atomic<int> done = 0;
+    for (int i = 0; i < n; ++i) q.TrySubmit([&] { done.fetch_add(1, std::memory_order_relaxed); });
+    q.WaitIdle();
+    benchmark::DoNotOptimize(done.load());
+  }
+  state.SetItemsProcessed(state.iterations() * n);
+}
+BENCHMARK(BM_JobQueueTrivialJobs)->Unit(benchmark::kMillisecond);
+
+struct Station {
+  fs::path dir;
+  std::unique_ptr<hs::web::Server> server;
+  int port = 0;
+  std::string cookie, csrf;
+  Station(hs::web::Stages stages, hs::web::JobQueueOptions jobs) {
+    dir = fs::temp_directory_path() / ("hs_web_bench_" + std::to_string(::getpid()));
+    fs::remove_all(dir);
+    hs::web::ServerOptions o;
+    o.data_dir = dir;
+    o.ui_dir = HS_WEB_STATIC_DIR;
+    o.jobs = jobs;
+    server = std::make_unique<hs::web::Server>(o, std::move(stages));
+    server->catalogue().CreateAccount("tech", "tech-password", hs::catalogue::Role::kTechnician);
+    port = server->Start();
+    httplib::Client c("127.0.0.1", port);
+    auto r = c.Post("/api/login", R"({"username":"tech","password":"tech-password"})", "application/json");
+    cookie = r->get_header_value("Set-Cookie").substr(0, r->get_header_value("Set-Cookie").find(';'));
+    csrf = json::parse(r->body)["csrf_token"];
+  }
+  ~Station() {
+    server.reset();
+    fs::remove_all(dir);
+  }
+};
+
+// Capture jobs with a stage that does nothing, submitted over HTTP: each is a
+// request, catalogue rows (subject, session, job, scan, stage states, audit) and
+// the checksum of two tiny files. Jobs per second, end to end.
+void BM_TrivialCaptureJobsThroughTheApi(benchmark::State& state) {
+  const int n = 200;
+  for (auto _ : state) {
+    Station s(hs::web::TestStages(0ms, 1), {.num_workers = 2, .capacity = n});
+    httplib::Client c("127.0.0.1", s.port);
+    const auto t0 = std::chrono::steady_clock::now();
+    for (int i = 0; i < n; ++i) {
+      auto r = c.Post("/api/sessions", {{"Cookie", s.cookie}, {"X-CSRF-Token", s.csrf}},
+                      json{{"pseudonym", "B-" + std::to_string(i)}}.dump(), "application/json");
+      if (!r || r->status != 201) state.SkipWithError("session request failed");
+    }
+    s.server->WaitForJobs();
+    state.SetIterationTime(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+  }
+  state.SetItemsProcessed(state.iterations() * n);
+}
+BENCHMARK(BM_TrivialCaptureJobsThroughTheApi)->UseManualTime()->Iterations(3)->Unit(benchmark::kMillisecond);
+
+// Latency of GET /api/jobs while both workers run long jobs and more wait.
+void BM_StatusLatencyWhileJobsRun(benchmark::State& state) {
+  Station s(hs::web::TestStages(50ms, 60), {.num_workers = 2, .capacity = 8});
+  httplib::Client c("127.0.0.1", s.port);
+  for (int i = 0; i < 6; ++i)
+    c.Post("/api/sessions", {{"Cookie", s.cookie}, {"X-CSRF-Token", s.csrf}},
+           json{{"pseudonym", "L-" + std::to_string(i)}}.dump(), "application/json");
+  std::this_thread::sleep_for(200ms);
+  int running = 0;
+  for (auto _ : state) {
+    auto r = c.Get("/api/jobs", {{"Cookie", s.cookie}});
+    if (!r || r->status != 200) state.SkipWithError("status request failed");
+    running = json::parse(r->body)["queue"]["running"];
+  }
+  state.counters["jobs_running"] = running;
+  s.server->Stop();  // do not wait for the 10 s jobs beyond the current ones
+}
+BENCHMARK(BM_StatusLatencyWhileJobsRun)->Iterations(300)->Unit(benchmark::kMicrosecond);
+
+}  // namespace
+
+BENCHMARK_MAIN();

@@ -1,0 +1,123 @@
+// `handstation serve`: the web UI and API over a data folder, with the capture
+// stage on the configured rig. `handstation account add`: accounts for it.
+#include <signal.h>
+
+#include <iostream>
+
+#include "capture/backends.h"
+#include "capture/capture_set.h"
+#include "capture/rig.h"
+#include "catalogue/catalogue.h"
+#include "core/error.h"
+#include "station/commands.h"
+#include "web/server.h"
+
+namespace hs::station {
+namespace {
+namespace fs = std::filesystem;
+
+// The capture stage: one synchronised shot of the rig, written as a capture set
+// at <data>/<out_rel>. A resumed job replaces what an interrupted one left.
+web::CaptureStage RigCaptureStage(const fs::path& rig_file) {
+  const capture::RigConfig config = capture::LoadRigConfig(rig_file);  // fail at start, not on the first job
+  return [config](const web::StageContext& ctx, const std::string& out_rel) {
+    const fs::path out = ctx.data_dir / out_rel;
+    fs::remove_all(out);
+    fs::remove_all(out.string() + ".partial");
+    ctx.progress(0.05, Concat("opening ", config.cameras.size(), " cameras of rig ", config.id));
+    capture::Rig rig(config);
+    ctx.progress(0.3, "capturing");
+    const capture::RigCaptureResult shot = rig.Capture();
+    if (!shot.Complete()) throw InputError(Concat("rig ", config.id, ": ", shot.FailureSummary()));
+    ctx.progress(0.6, Concat("writing ", shot.cameras.size(), " images"));
+    const capture::CaptureSetWriteResult w = capture::WriteCaptureSet(shot, out.parent_path(), out.filename().string());
+    if (!w.complete) throw InputError(Concat("capture set ", w.path.string(), ": ", w.reason));
+    return web::CaptureOutput{out_rel, "",
+                              {{"stage", "capture"}, {"rig", config.id}, {"cameras", shot.cameras.size()},
+                               {"sync_skew_ms", shot.sync_skew_ns * 1e-6}, {"seconds", shot.seconds}}};
+  };
+}
+
+struct ServeArgs {
+  std::string data, ui = HS_WEB_STATIC_DIR, bind = "127.0.0.1", rig;
+  int port = 8080, workers = 2, capacity = 32, session_minutes = 480;
+  bool test_stages = false;
+};
+
+void Serve(const ServeArgs& a) {
+  web::ServerOptions o;
+  o.data_dir = a.data;
+  o.ui_dir = a.ui;
+  o.bind = a.bind;
+  o.port = a.port;
+  o.jobs.num_workers = a.workers;
+  o.jobs.capacity = a.capacity;
+  if (a.workers < 1 || a.capacity < 1) throw InputError("--workers and --capacity: at least 1");
+  if (a.session_minutes < 1) throw InputError("--session-minutes: at least 1");
+  o.session_ttl = std::chrono::minutes(a.session_minutes);
+  web::Stages stages = web::TestStages();
+  if (!a.test_stages) {
+    if (a.rig.empty()) throw InputError("--rig: needed unless --test-stages (e.g. config/rigs/sim-50.yaml)");
+    capture::RegisterAvailableBackends();
+    stages.capture = RigCaptureStage(a.rig);
+  }
+  // Block the stop signals before any thread starts, so only sigwait sees them.
+  sigset_t stop;
+  sigemptyset(&stop);
+  sigaddset(&stop, SIGINT);
+  sigaddset(&stop, SIGTERM);
+  pthread_sigmask(SIG_BLOCK, &stop, nullptr);
+  web::Server server(o, std::move(stages));
+  if (server.catalogue().NumAccounts() == 0)
+    std::cerr << "warning: no accounts yet: add one with `handstation account add --data " << a.data
+              << " --username NAME --role admin` (password on stdin)\n";
+  const auto& r = server.recovery();
+  if (r.interrupted_jobs > 0)
+    std::cout << r.interrupted_jobs << " job(s) were interrupted by the last stop; resume them from the UI\n";
+  const int port = server.Start();
+  std::cout << "handstation serve: http://" << a.bind << ":" << port << "/ (data " << a.data << ")" << std::endl;
+  int sig = 0;
+  sigwait(&stop, &sig);
+  std::cout << "handstation serve: stopping (running jobs finish first)" << std::endl;
+  server.Stop();
+}
+
+struct AccountArgs {
+  std::string data, username, role;
+};
+
+void AddAccount(const AccountArgs& a) {
+  std::string password;
+  std::getline(std::cin, password);
+  catalogue::Catalogue c(a.data);
+  const catalogue::Account acc = c.CreateAccount(a.username, password, catalogue::ParseRole(a.role));
+  std::cout << "account " << acc.username << " (" << catalogue::RoleName(acc.role) << ")\n";
+}
+
+}  // namespace
+
+void RegisterServeCommands(CLI::App& app) {
+  auto serve_args = std::make_shared<ServeArgs>();
+  CLI::App* serve = app.add_subcommand("serve", "web UI and API for technicians, curators and admins");
+  serve->add_option("--data", serve_args->data, "data folder (catalogue, scans, models)")->required();
+  serve->add_option("--port", serve_args->port, "TCP port (0: any free one)")->capture_default_str();
+  serve->add_option("--bind", serve_args->bind, "address to listen on")->capture_default_str();
+  serve->add_option("--ui", serve_args->ui, "folder of the UI files")->capture_default_str();
+  serve->add_option("--rig", serve_args->rig, "rig file for the capture stage (config/rigs/*.yaml)");
+  serve->add_option("--workers", serve_args->workers, "jobs running at once")->capture_default_str();
+  serve->add_option("--capacity", serve_args->capacity, "jobs waiting at most (more get 503)")->capture_default_str();
+  serve->add_option("--session-minutes", serve_args->session_minutes, "login session lifetime")->capture_default_str();
+  serve->add_flag("--test-stages", serve_args->test_stages, "stand-in stages that need no rig (UI work, tests)");
+  serve->callback([serve_args] { Serve(*serve_args); });
+
+  CLI::App* account = app.add_subcommand("account", "station accounts");
+  account->require_subcommand(1);
+  auto acc_args = std::make_shared<AccountArgs>();
+  CLI::App* add = account->add_subcommand("add", "add an account; the password is read from the first line of stdin");
+  add->add_option("--data", acc_args->data, "data folder")->required();
+  add->add_option("--username", acc_args->username, "user name")->required();
+  add->add_option("--role", acc_args->role, "technician, curator or admin")->required();
+  add->callback([acc_args] { AddAccount(*acc_args); });
+}
+
+}  // namespace hs::station

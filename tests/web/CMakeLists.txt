@@ -1,0 +1,12 @@
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
+hs_add_test(web_test
+  SOURCES job_queue_test.cpp server_test.cpp
+  DEPS hs_web PkgConfig::HTTPLIB
+  TIMEOUT 120)
+
+# The browser test: real headless Chromium (Debian's) driven by playwright-core
+# from npm against `handstation serve`. Exit code 77 (skip) without node/chromium.
+add_test(NAME web_browser_test
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/browser/run.sh $<TARGET_FILE:handstation> ${CMAKE_CURRENT_BINARY_DIR}/browser)
+set_tests_properties(web_browser_test PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 240)

@@ -1,0 +1,378 @@
+// The HTTP API in-process: the server on an ephemeral loopback port, httplib::Client as the browser.
+#include "web/server.h"
+
+#include <gtest/gtest.h>
+#include <httplib.h>
+
+#include <algorithm>
+#include <chrono>
+#include <thread>
+#include <set>
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
+#include "core/file_util.h"
+#include "tests/catalogue/test_dir.h"
+
+namespace hs::web {
+namespace {
+namespace fs = std::filesystem;
+using catalogue::Role;
+using nlohmann::json;
+using namespace std::chrono_literals;
+
+struct Login {
+  std::string cookie, csrf;
+};
+
+class Station {
+ public:
+  explicit Station(const std::string& name, ServerOptions o = {}, Stages stages = TestStages(20ms, 3))
+      : dir(name) {
+    o.data_dir = dir.path / "data";
+    o.ui_dir = HS_WEB_STATIC_DIR;
+    o.catalogue.password_cost = catalogue::CatalogueOptions::PasswordCost::kTestOnly;
+    server = std::make_unique<Server>(o, std::move(stages));
+    auto& c = server->catalogue();
+    c.CreateAccount("tech1", "tech1-password", Role::kTechnician);
+    c.CreateAccount("tech2", "tech2-password", Role::kTechnician);
+    c.CreateAccount("cur", "cur-password", Role::kCurator);
+    c.CreateAccount("admin", "admin-password", Role::kAdmin);
+    port = server->Start();
+  }
+  httplib::Client Client() const {
+    httplib::Client c("127.0.0.1", port);
+    c.set_url_encode(false);
+    c.set_read_timeout(20, 0);
+    return c;
+  }
+  Login LogIn(const std::string& user) {
+    auto c = Client();
+    const auto r = c.Post("/api/login", json{{"username", user}, {"password", user + "-password"}}.dump(), "application/json");
+    EXPECT_TRUE(r);
+    EXPECT_EQ(r->status, 200) << r->body;
+    const std::string set_cookie = r->get_header_value("Set-Cookie");
+    EXPECT_NE(set_cookie.find("HttpOnly"), std::string::npos);
+    EXPECT_NE(set_cookie.find("SameSite=Strict"), std::string::npos);
+    return {set_cookie.substr(0, set_cookie.find(';')), json::parse(r->body)["csrf_token"]};
+  }
+  httplib::Result Get(const Login& l, const std::string& path) {
+    auto c = Client();
+    return c.Get(path.c_str(), {{"Cookie", l.cookie}});
+  }
+  httplib::Result Post(const Login& l, const std::string& path, const json& body, bool with_csrf = true) {
+    auto c = Client();
+    httplib::Headers h{{"Cookie", l.cookie}};
+    if (with_csrf) h.emplace("X-CSRF-Token", l.csrf);
+    return c.Post(path.c_str(), h, body.dump(), "application/json");
+  }
+  json WaitJob(const Login& l, int64_t id) {
+    for (int i = 0; i < 500; ++i) {
+      const auto r = Get(l, "/api/jobs/" + std::to_string(id));
+      const json j = json::parse(r->body);
+      if (j["state"] != "queued" && j["state"] != "running") return j;
+      std::this_thread::sleep_for(20ms);
+    }
+    ADD_FAILURE() << "job " << id << " did not finish";
+    return {};
+  }
+
+  TempDir dir;
+  std::unique_ptr<Server> server;
+  int port = 0;
+};
+
+void ExpectJsonError(const httplib::Result& r, int status, const std::string& contains) {
+  ASSERT_TRUE(r) << "no response";
+  EXPECT_EQ(r->status, status) << r->body;
+  EXPECT_EQ(r->get_header_value("Content-Type"), "application/json") << r->body;
+  const json j = json::parse(r->body, nullptr, false);
+  ASSERT_TRUE(j.is_object()) << r->body;
+  EXPECT_EQ(j["status"], status);
+  EXPECT_NE(j["error"].get<std::string>().find(contains), std::string::npos) << j["error"];
+}
+
+TEST(WebServer, LoginMeLogout) {
+  Station s("web_login");
+  auto c = s.Client();
+  ExpectJsonError(c.Get("/api/me"), 401, "not logged in");
+  ExpectJsonError(c.Post("/api/login", R"({"username":"tech1","password":"wrong-password"})", "application/json"), 401,
+                  "wrong username or password");
+  ExpectJsonError(c.Post("/api/login", R"({"username":"nobody","password":"wrong-password"})", "application/json"), 401,
+                  "wrong username or password");
+  const Login l = s.LogIn("tech1");
+  const auto me = s.Get(l, "/api/me");
+  ASSERT_EQ(me->status, 200);
+  EXPECT_EQ(json::parse(me->body)["role"], "technician");
+  EXPECT_EQ(s.Post(l, "/api/logout", json::object())->status, 200);
+  ExpectJsonError(s.Get(l, "/api/me"), 401, "not logged in");
+}
+
+TEST(WebServer, StateChangesNeedTheCsrfToken) {
+  Station s("web_csrf");
+  const Login l = s.LogIn("tech1");
+  ExpectJsonError(s.Post(l, "/api/sessions", {{"pseudonym", "P-1"}}, false), 403, "X-CSRF-Token");
+  Login wrong = l;
+  wrong.csrf = std::string(l.csrf.size(), '0');
+  ExpectJsonError(s.Post(wrong, "/api/sessions", {{"pseudonym", "P-1"}}), 403, "X-CSRF-Token");
+  const Login other = s.LogIn("tech2");  // another session's token is not this session's
+  wrong.csrf = other.csrf;
+  ExpectJsonError(s.Post(wrong, "/api/sessions", {{"pseudonym", "P-1"}}), 403, "X-CSRF-Token");
+  EXPECT_TRUE(s.server->catalogue().ListSubjects().empty());
+  EXPECT_EQ(s.Post(l, "/api/sessions", {{"pseudonym", "P-1"}})->status, 201);
+}
+
+TEST(WebServer, RolesAreEnforced) {
+  Station s("web_roles");
+  const Login tech = s.LogIn("tech1"), cur = s.LogIn("cur"), admin = s.LogIn("admin");
+  ExpectJsonError(s.Get(tech, "/api/subjects"), 403, "role technician");
+  ExpectJsonError(s.Get(tech, "/api/scans"), 403, "role technician");
+  ExpectJsonError(s.Post(tech, "/api/models/rebuild", json::object()), 403, "role technician");
+  ExpectJsonError(s.Post(tech, "/api/scans/1/retire", {{"reason", "x"}}), 403, "role technician");
+  ExpectJsonError(s.Post(cur, "/api/accounts", {{"username", "eve"}, {"password", "eve-password"}, {"role", "admin"}}), 403,
+                  "role curator");
+  ExpectJsonError(s.Get(cur, "/api/audit"), 403, "role curator");
+  ExpectJsonError(s.Post(cur, "/api/sessions", {{"pseudonym", "P-2"}}), 403, "role curator");
+  EXPECT_EQ(s.server->catalogue().NumAccounts(), 4);
+  EXPECT_EQ(s.Get(cur, "/api/subjects")->status, 200);
+  EXPECT_EQ(s.Post(admin, "/api/accounts", {{"username", "tech3"}, {"password", "tech3-password"}, {"role", "technician"}})->status, 200);
+  EXPECT_EQ(s.Get(admin, "/api/audit")->status, 200);
+  // A technician sees only their own sessions and jobs.
+  const auto started = json::parse(s.Post(tech, "/api/sessions", {{"pseudonym", "P-3"}})->body);
+  const Login tech2 = s.LogIn("tech2");
+  ExpectJsonError(s.Get(tech2, "/api/sessions/" + std::to_string(started["session"]["id"].get<int>())), 404, "no such session");
+  ExpectJsonError(s.Get(tech2, "/api/jobs/" + std::to_string(started["job"]["id"].get<int>())), 404, "no such job");
+}
+
+TEST(WebServer, ExpiredSessionsGet401) {
+  ServerOptions o;
+  o.session_ttl = 1s;
+  Station s("web_expiry", o);
+  const Login l = s.LogIn("cur");
+  EXPECT_EQ(s.Get(l, "/api/subjects")->status, 200);
+  std::this_thread::sleep_for(2100ms);
+  ExpectJsonError(s.Get(l, "/api/subjects"), 401, "session expired");
+  ExpectJsonError(s.Post(l, "/api/models/rebuild", json::object()), 401, "session expired");
+}
+
+TEST(WebServer, MalformedRequestsGet4xxAndChangeNothing) {
+  ServerOptions o;
+  o.max_body_bytes = 4096;
+  Station s("web_malformed", o);
+  const Login l = s.LogIn("tech1");
+  auto c = s.Client();
+  const httplib::Headers h{{"Cookie", l.cookie}, {"X-CSRF-Token", l.csrf}};
+  ExpectJsonError(c.Post("/api/sessions", h, "{\"pseudonym\": ", "application/json"), 400, "malformed JSON");
+  ExpectJsonError(c.Post("/api/sessions", h, "[1,2]", "application/json"), 400, "must be an object");
+  ExpectJsonError(c.Post("/api/sessions", h, R"({"pseudonym": 42})", "application/json"), 400, "expected a string");
+  ExpectJsonError(c.Post("/api/sessions", h, R"({})", "application/json"), 400, "'pseudonym': missing");
+  ExpectJsonError(c.Post("/api/sessions", h, R"({"pseudonym": "Jane Doe"})", "application/json"), 400, "pseudonym");
+  ExpectJsonError(c.Post("/api/sessions", h, R"({"pseudonym": "P-1", "consent": "maybe"})", "application/json"), 400, "consent 'maybe'");
+  ExpectJsonError(c.Post("/api/sessions", h, "pseudonym=P-1", "application/x-www-form-urlencoded"), 415, "application/json");
+  const std::string big = json{{"pseudonym", std::string(10000, 'A')}}.dump();
+  ExpectJsonError(c.Post("/api/sessions", h, big, "application/json"), 413, "too large");
+  ExpectJsonError(c.Post("/api/login", std::string(100000, '{'), "application/json"), 413, "too large");
+  ExpectJsonError(s.Get(l, "/api/sessions/99999999999999999999"), 400, "bad id");
+  ExpectJsonError(s.Get(l, "/api/nothing-here"), 404, "no such route");
+  ExpectJsonError(s.Post(l, "/api/nothing-here", json::object()), 404, "no such route");
+  EXPECT_TRUE(s.server->catalogue().ListSubjects().empty());
+  EXPECT_TRUE(s.server->catalogue().ListJobs().empty());
+}
+
+TEST(WebServer, StaticFilesStayInsideTheUiFolder) {
+  Station s("web_traversal");
+  // A file that must never be served: the catalogue itself, one level above.
+  auto c = s.Client();
+  const auto index = c.Get("/");
+  ASSERT_EQ(index->status, 200);
+  EXPECT_NE(index->get_header_value("Content-Type").find("text/html"), std::string::npos);
+  EXPECT_EQ(index->get_header_value("X-Frame-Options"), "DENY");
+  EXPECT_EQ(c.Get("/app.js")->status, 200);
+  for (const std::string path :
+       {"/../../../../etc/passwd", "/%2e%2e/%2e%2e/%2e%2e/etc/passwd", "/%2E%2E%2F%2E%2E%2Fetc%2Fpasswd",
+        "//etc/passwd", "/%2fetc%2fpasswd", "/./index.html", "/static/..%2f..%2fcatalogue.sqlite",
+        "/..%5c..%5cetc%5cpasswd", "/index.html%00.png"}) {
+    const auto r = c.Get(path.c_str());
+    ASSERT_TRUE(r) << path;
+    EXPECT_TRUE(r->status == 400 || r->status == 404) << path << " -> " << r->status;
+    EXPECT_EQ(r->body.find("root:"), std::string::npos) << path;
+    EXPECT_EQ(r->body.find("SQLite format"), std::string::npos) << path;
+  }
+  // A raw request line with an absolute path and a dot-dot path, unchanged by any client.
+  for (const std::string line : {"GET /../catalogue.sqlite HTTP/1.1", "GET /etc/passwd HTTP/1.1", "GET %2e%2e/x HTTP/1.1"}) {
+    httplib::Client raw("127.0.0.1", s.port);
+    httplib::Request req;
+    (void)req;
+    // httplib always sends a leading '/', so send the bytes ourselves.
+    const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+    sockaddr_in addr{};
+    addr.sin_family = AF_INET;
+    addr.sin_port = htons(static_cast<uint16_t>(s.port));
+    addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    ASSERT_EQ(::connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr), 0);
+    const std::string msg = line + "\r\nHost: x\r\nConnection: close\r\n\r\n";
+    ASSERT_EQ(::send(fd, msg.data(), msg.size(), 0), static_cast<ssize_t>(msg.size()));
+    std::string reply;
+    char buf[4096];
+    for (ssize_t n; (n = ::recv(fd, buf, sizeof buf, 0)) > 0;) reply.append(buf, n);
+    ::close(fd);
+    EXPECT_TRUE(reply.rfind("HTTP/1.1 400", 0) == 0 || reply.rfind("HTTP/1.1 404", 0) == 0) << line << ":\n" << reply;
+    EXPECT_EQ(reply.find("SQLite format"), std::string::npos) << line;
+  }
+}
+
+TEST(WebServer, SessionScanTrainingRebuildRetireExport) {
+  Station s("web_flow");
+  const Login tech = s.LogIn("tech1"), cur = s.LogIn("cur");
+  std::vector<int64_t> scan_ids;
+  for (const std::string p : {"PAT-0001", "PAT-0002"}) {
+    const auto r = s.Post(tech, "/api/sessions", {{"pseudonym", p}, {"consent", "given"}});
+    ASSERT_EQ(r->status, 201) << r->body;
+    const json job = s.WaitJob(tech, json::parse(r->body)["job"]["id"]);
+    ASSERT_EQ(job["state"], "done") << job.dump();
+    EXPECT_EQ(job["progress"], 1.0);
+    scan_ids.push_back(job["result"]["scan_id"]);
+    const auto session = json::parse(s.Get(tech, "/api/sessions/" + std::to_string(json::parse(r->body)["session"]["id"].get<int>()))->body);
+    EXPECT_EQ(session["stages"]["capture"], "done");
+  }
+  ExpectJsonError(s.Post(cur, "/api/models/rebuild", json::object()), 409, "training set is empty");
+  for (int64_t id : scan_ids)
+    ASSERT_EQ(s.Post(cur, "/api/scans/" + std::to_string(id) + "/training", {{"in", true}})->status, 200);
+  const auto rebuild = s.Post(cur, "/api/models/rebuild", json::object());
+  ASSERT_EQ(rebuild->status, 202) << rebuild->body;
+  EXPECT_EQ(s.WaitJob(cur, json::parse(rebuild->body)["id"])["state"], "done");
+  json models = json::parse(s.Get(cur, "/api/models")->body);
+  ASSERT_EQ(models.size(), 1u);
+  EXPECT_EQ(models[0]["status"], "current");
+  EXPECT_TRUE(fs::exists(s.dir.path / "data" / models[0]["path"].get<std::string>() / "model.json"));
+
+  const auto retire = s.Post(cur, "/api/scans/" + std::to_string(scan_ids[0]) + "/retire", {{"reason", "consent withdrawn"}});
+  ASSERT_EQ(retire->status, 200) << retire->body;
+  EXPECT_EQ(json::parse(retire->body)["models_flagged"], json::array({1}));
+  models = json::parse(s.Get(cur, "/api/models")->body);
+  EXPECT_EQ(models[0]["status"], "needs_rebuild");
+  ExpectJsonError(s.Post(cur, "/api/scans/" + std::to_string(scan_ids[0]) + "/retire", {{"reason", "again"}}), 400, "already retired");
+  ExpectJsonError(s.Post(cur, "/api/scans/424242/retire", {{"reason", "x"}}), 404, "no such scan");
+
+  const auto exp = s.Post(cur, "/api/export", json::object());
+  ASSERT_EQ(exp->status, 200) << exp->body;
+  const json e = json::parse(exp->body);
+  EXPECT_EQ(e["num_exported"], 1);
+  const fs::path folder = s.dir.path / "data" / e["folder"].get<std::string>();
+  for (const auto& f : fs::directory_iterator(folder)) {
+    EXPECT_EQ(f.path().filename().string().find("PAT-"), std::string::npos);
+    EXPECT_EQ(ReadTextFile(f.path()).find("PAT-"), std::string::npos) << f.path();
+  }
+  // The audit log names who saw and changed which subject.
+  const Login admin = s.LogIn("admin");
+  const json audit = json::parse(s.Get(admin, "/api/audit")->body);
+  std::set<std::string> actions;
+  for (const auto& a : audit) actions.insert(a["actor"].get<std::string>() + ":" + a["action"].get<std::string>());
+  for (const std::string want : {"tech1:session.start", "tech1:view.session", "cur:scan.training_add", "cur:scan.retire",
+                                 "cur:model.rebuild", "cur:export.training_set"})
+    EXPECT_TRUE(actions.count(want)) << want;
+}
+
+TEST(WebServer, FullQueueGets503) {
+  ServerOptions o;
+  o.jobs = {.num_workers = 1, .capacity = 1};
+  Station s("web_full", o, TestStages(300ms, 2));
+  const Login tech = s.LogIn("tech1");
+  EXPECT_EQ(s.Post(tech, "/api/sessions", {{"pseudonym", "Q-1"}})->status, 201);
+  std::this_thread::sleep_for(100ms);  // the first one is running, the second waits
+  EXPECT_EQ(s.Post(tech, "/api/sessions", {{"pseudonym", "Q-2"}})->status, 201);
+  ExpectJsonError(s.Post(tech, "/api/sessions", {{"pseudonym", "Q-3"}}), 503, "job queue full");
+  const json jobs = json::parse(s.Get(tech, "/api/jobs")->body)["jobs"];
+  ASSERT_EQ(jobs.size(), 3u);
+  EXPECT_EQ(jobs[0]["state"], "interrupted");  // resumable later, not lost
+  s.server->WaitForJobs();
+  const auto resumed = s.Post(tech, "/api/jobs/" + std::to_string(jobs[0]["id"].get<int>()) + "/resume", json::object());
+  ASSERT_EQ(resumed->status, 200) << resumed->body;
+  EXPECT_EQ(s.WaitJob(tech, jobs[0]["id"])["state"], "done");
+}
+
+TEST(WebServer, TwoTechniciansAndACuratorRebuildRunConcurrently) {
+  ServerOptions o;
+  o.jobs = {.num_workers = 3, .capacity = 8};
+  Station s("web_concurrent", o, TestStages(150ms, 4));
+  const Login t1 = s.LogIn("tech1"), t2 = s.LogIn("tech2"), cur = s.LogIn("cur");
+  // A consented scan in the training set so the curator has something to rebuild.
+  const auto first = json::parse(s.Post(t1, "/api/sessions", {{"pseudonym", "C-0"}, {"consent", "given"}})->body);
+  const json j0 = s.WaitJob(t1, first["job"]["id"]);
+  ASSERT_EQ(s.Post(cur, "/api/scans/" + std::to_string(j0["result"]["scan_id"].get<int>()) + "/training", {{"in", true}})->status, 200);
+
+  const auto start = std::chrono::steady_clock::now();
+  json a, b, r;
+  std::thread ta([&] { a = json::parse(s.Post(t1, "/api/sessions", {{"pseudonym", "C-1"}})->body); });
+  std::thread tb([&] { b = json::parse(s.Post(t2, "/api/sessions", {{"pseudonym", "C-2"}})->body); });
+  std::thread tr([&] { r = json::parse(s.Post(cur, "/api/models/rebuild", json::object())->body); });
+  ta.join(), tb.join(), tr.join();
+  // While all three run (each 4 x 150 ms), status requests answer at once.
+  double worst_ms = 0;
+  int running_seen = 0;
+  for (int i = 0; i < 20; ++i) {
+    const auto t0 = std::chrono::steady_clock::now();
+    const auto st = s.Get(t1, "/api/jobs");
+    worst_ms = std::max(worst_ms, std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
+    ASSERT_EQ(st->status, 200);
+    running_seen = std::max(running_seen, json::parse(st->body)["queue"]["running"].get<int>());
+    std::this_thread::sleep_for(10ms);
+  }
+  EXPECT_EQ(running_seen, 3) << "the three jobs did not run at the same time";
+  EXPECT_EQ(s.WaitJob(t1, a["job"]["id"])["state"], "done");
+  EXPECT_EQ(s.WaitJob(t2, b["job"]["id"])["state"], "done");
+  EXPECT_EQ(s.WaitJob(cur, r["id"])["state"], "done");
+  const double total_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  EXPECT_LT(total_s, 3 * 0.6) << "jobs ran one after another";
+  std::cout << "[ figures  ] 3 concurrent jobs of 0.6 s done in " << total_s << " s; worst /api/jobs latency "
+            << worst_ms << " ms\n";
+}
+
+TEST(WebServer, WorkInterruptedByAKillIsResumable) {
+  TempDir pre("web_resume_pre");
+  int64_t job_id = 0;
+  ServerOptions o;
+  {
+    // The state a SIGKILL mid-capture leaves (see tests/catalogue/crash_test.cpp for the real kill).
+    Station s("web_resume", o);
+    auto& cat = s.server->catalogue();
+    const catalogue::Account tech = *cat.Authenticate("tech1", "tech1-password");
+    const auto subject = cat.GetOrCreateSubject("R-1", catalogue::Consent::kGiven, tech);
+    const auto session = cat.StartScanSession(subject.id, tech);
+    job_id = cat.CreateJob("capture", {{"session_id", session.id}}, tech, session.id).id;
+    cat.UpdateJob(job_id, "running", 0.4, "capturing");
+    cat.SetStageState(session.id, "capture", "running");
+    EnsureDirectory(s.dir.path / "data" / "captures" / ("session_" + std::to_string(session.id)));  // half-written leftover
+    s.server->Stop();
+    // Reopen the same data folder: a new server marks the work interrupted.
+    ServerOptions o2;
+    o2.data_dir = s.dir.path / "data";
+    o2.ui_dir = HS_WEB_STATIC_DIR;
+    Server again(o2, TestStages(20ms, 2));
+    EXPECT_EQ(again.recovery().interrupted_jobs, 1);
+    EXPECT_EQ(again.recovery().interrupted_stages, 1);
+    EXPECT_EQ(again.catalogue().FindJob(job_id)->state, "interrupted");
+    const int port = again.Start();
+    httplib::Client c("127.0.0.1", port);
+    const auto login = c.Post("/api/login", R"({"username":"tech1","password":"tech1-password"})", "application/json");
+    const std::string cookie = login->get_header_value("Set-Cookie").substr(0, login->get_header_value("Set-Cookie").find(';'));
+    const std::string csrf = json::parse(login->body)["csrf_token"];
+    const auto resumed = c.Post(("/api/jobs/" + std::to_string(job_id) + "/resume").c_str(),
+                                {{"Cookie", cookie}, {"X-CSRF-Token", csrf}}, "{}", "application/json");
+    ASSERT_EQ(resumed->status, 200) << resumed->body;
+    again.WaitForJobs();
+    const auto job = again.catalogue().FindJob(job_id);
+    EXPECT_EQ(job->state, "done");
+    EXPECT_EQ(job->attempts, 2);
+    EXPECT_EQ(again.catalogue().ListScans().size(), 1u);
+    EXPECT_EQ(again.catalogue().IntegrityCheck(), "ok");
+    const auto twice = c.Post(("/api/jobs/" + std::to_string(job_id) + "/resume").c_str(),
+                              {{"Cookie", cookie}, {"X-CSRF-Token", csrf}}, "{}", "application/json");
+    ExpectJsonError(twice, 400, "only interrupted or failed");
+  }
+}
+
+}  // namespace
+}  // namespace hs::web

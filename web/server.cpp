@@ -1,0 +1,527 @@
+#include "web/server.h"
+
+#include <httplib.h>
+#include <sodium.h>
+
+#include <fstream>
+#include <iostream>
+#include <regex>
+#include <set>
+
+#include "core/error.h"
+#include "core/file_util.h"
+
+namespace hs::web {
+namespace fs = std::filesystem;
+using catalogue::Account;
+using catalogue::Role;
+using nlohmann::json;
+
+namespace {
+
+constexpr const char* kCookie = "hs_session";
+
+// An error with an HTTP status, thrown inside handlers.
+struct ApiError : std::runtime_error {
+  int status;
+  ApiError(int s, const std::string& m) : std::runtime_error(m), status(s) {}
+};
+
+void SendJson(httplib::Response& res, int status, const json& body) {
+  res.status = status;
+  res.set_content(body.dump(), "application/json");
+}
+
+void SendError(httplib::Response& res, int status, const std::string& message) {
+  SendJson(res, status, {{"error", message}, {"status", status}});
+}
+
+std::string CookieValue(const httplib::Request& req, const std::string& name) {
+  const std::string header = req.get_header_value("Cookie");
+  size_t pos = 0;
+  while (pos < header.size()) {
+    size_t end = header.find(';', pos);
+    if (end == std::string::npos) end = header.size();
+    std::string item = header.substr(pos, end - pos);
+    const size_t first = item.find_first_not_of(' ');
+    item = first == std::string::npos ? "" : item.substr(first);
+    if (item.rfind(name + "=", 0) == 0) return item.substr(name.size() + 1);
+    pos = end + 1;
+  }
+  return "";
+}
+
+bool SameSecret(const std::string& a, const std::string& b) {
+  return a.size() == b.size() && !a.empty() && sodium_memcmp(a.data(), b.data(), a.size()) == 0;
+}
+
+int64_t PathId(const httplib::Request& req, int index = 1) {
+  try {
+    const std::string s = req.matches[index];
+    if (s.empty() || s.size() > 18) throw std::invalid_argument("");
+    return std::stoll(s);
+  } catch (const std::exception&) {
+    throw ApiError(400, "bad id in the path");
+  }
+}
+
+std::string RequireString(const json& body, const std::string& field, size_t max_len = 200) {
+  if (!body.contains(field)) throw ApiError(400, Concat("field '", field, "': missing"));
+  if (!body[field].is_string()) throw ApiError(400, Concat("field '", field, "': expected a string"));
+  const std::string s = body[field].get<std::string>();
+  if (s.size() > max_len) throw ApiError(400, Concat("field '", field, "': longer than ", max_len, " characters"));
+  return s;
+}
+
+std::string OptionalString(const json& body, const std::string& field, const std::string& fallback, size_t max_len = 500) {
+  if (!body.contains(field)) return fallback;
+  return RequireString(body, field, max_len);
+}
+
+json ToJson(const catalogue::Subject& s) {
+  return {{"id", s.id}, {"pseudonym", s.pseudonym}, {"consent", catalogue::ConsentName(s.consent)},
+          {"created_utc", s.created_utc}, {"num_scans", s.num_scans}};
+}
+json ToJson(const catalogue::ScanSession& s) {
+  return {{"id", s.id}, {"subject_id", s.subject_id}, {"pseudonym", s.pseudonym}, {"technician", s.technician},
+          {"stages", {{"capture", s.capture_state}, {"reconstruct", s.reconstruct_state}, {"register", s.register_state}}},
+          {"created_utc", s.created_utc}, {"updated_utc", s.updated_utc}};
+}
+json ToJson(const catalogue::Scan& s) {
+  return {{"id", s.id}, {"opaque_id", s.opaque_id}, {"session_id", s.session_id}, {"subject_id", s.subject_id},
+          {"pseudonym", s.pseudonym}, {"path", s.path}, {"checksum", s.checksum}, {"has_mesh", !s.mesh_path.empty()},
+          {"in_training_set", s.in_training_set}, {"retired", s.retired}, {"retired_reason", s.retired_reason},
+          {"created_utc", s.created_utc}};
+}
+json ToJson(const catalogue::Model& m) {
+  return {{"id", m.id}, {"version", m.version}, {"status", m.status}, {"status_reason", m.status_reason},
+          {"path", m.path}, {"created_utc", m.created_utc}, {"parameters", m.parameters}, {"scan_ids", m.scan_ids}};
+}
+json ToJson(const catalogue::Job& j) {
+  return {{"id", j.id}, {"kind", j.kind}, {"owner", j.owner}, {"session_id", j.session_id}, {"state", j.state},
+          {"progress", j.progress}, {"message", j.message}, {"result", j.result}, {"attempts", j.attempts},
+          {"created_utc", j.created_utc}, {"updated_utc", j.updated_utc}};
+}
+
+std::string MimeType(const fs::path& p) {
+  const std::string ext = p.extension().string();
+  if (ext == ".html") return "text/html; charset=utf-8";
+  if (ext == ".css") return "text/css; charset=utf-8";
+  if (ext == ".js") return "text/javascript; charset=utf-8";
+  if (ext == ".svg") return "image/svg+xml";
+  if (ext == ".png") return "image/png";
+  if (ext == ".ico") return "image/x-icon";
+  return "application/octet-stream";
+}
+
+bool IsRole(const Account& a, std::initializer_list<Role> roles) {
+  if (a.role == Role::kAdmin) return true;
+  for (Role r : roles)
+    if (a.role == r) return true;
+  return false;
+}
+
+}  // namespace
+
+void ServerOptions::Check() const {
+  HS_CHECK(!data_dir.empty(), "data_dir is empty");
+  HS_CHECK(!ui_dir.empty(), "ui_dir is empty");
+  HS_CHECK(port >= 0 && port <= 65535, "port=", port);
+  HS_CHECK(session_ttl.count() > 0, "session_ttl=", session_ttl.count());
+  HS_CHECK(max_body_bytes > 0, "max_body_bytes=", max_body_bytes);
+  HS_CHECK(http_threads >= 2, "http_threads=", http_threads);
+  jobs.Check();
+  catalogue.Check();
+}
+
+Stages TestStages(std::chrono::milliseconds step, int steps) {
+  Stages s;
+  s.capture = [step, steps](const StageContext& ctx, const std::string& out_rel) {
+    const fs::path out = ctx.data_dir / out_rel;
+    fs::remove_all(out);
+    EnsureDirectory(out);
+    for (int i = 0; i < steps; ++i) {
+      std::this_thread::sleep_for(step);
+      ctx.progress(double(i + 1) / steps, Concat("test capture step ", i + 1, "/", steps));
+    }
+    WriteJson(out / "capture.json", {{"format", "handstation.test_capture/1"}, {"steps", steps}});
+    WriteTextAtomically(out / "mesh.obj", "v 0 0 0\nv 10 0 0\nv 0 10 0\nf 1 2 3\n");
+    return CaptureOutput{out_rel, out_rel + "/mesh.obj", {{"stage", "test"}, {"steps", steps}}};
+  };
+  s.rebuild = [step, steps](const StageContext& ctx, const std::vector<catalogue::Scan>& scans, const fs::path& out) {
+    json ids = json::array();
+    for (const auto& scan : scans) ids.push_back(scan.opaque_id);
+    for (int i = 0; i < steps; ++i) {
+      std::this_thread::sleep_for(step);
+      ctx.progress(double(i + 1) / steps, Concat("test rebuild step ", i + 1, "/", steps));
+    }
+    WriteJson(out / "model.json", {{"format", "handstation.test_model/1"}, {"scans", ids}});
+    return json{{"method", "test"}, {"num_scans", scans.size()}};
+  };
+  return s;
+}
+
+// The request being handled, after authentication.
+struct Server::Request {
+  const httplib::Request& http;
+  httplib::Response& res;
+  catalogue::LoginSession session;
+  json body;
+  const Account& who() const { return session.account; }
+};
+
+Server::Server(ServerOptions options, Stages stages) : options_(std::move(options)), stages_(std::move(stages)) {
+  options_.Check();
+  HS_CHECK(stages_.capture && stages_.rebuild, "every stage needs a function");
+  if (!fs::is_regular_file(options_.ui_dir / "index.html"))
+    throw InputError(Concat("UI folder ", options_.ui_dir.string(), ": no index.html"));
+  ui_root_ = fs::canonical(options_.ui_dir);
+  catalogue_ = std::make_unique<catalogue::Catalogue>(options_.data_dir, options_.catalogue);
+  recovery_ = catalogue_->MarkInterruptedWork();
+  queue_ = std::make_unique<JobQueue>(options_.jobs);
+  http_ = std::make_unique<httplib::Server>();
+  Routes();
+}
+
+Server::~Server() { Stop(); }
+
+int Server::Start() {
+  const int port = options_.port == 0 ? http_->bind_to_any_port(options_.bind)
+                                      : (http_->bind_to_port(options_.bind, options_.port) ? options_.port : -1);
+  if (port <= 0) throw InputError(Concat("cannot listen on ", options_.bind, ":", options_.port));
+  listener_ = std::thread([this] { http_->listen_after_bind(); });
+  return port;
+}
+
+void Server::Stop() {
+  if (http_) http_->stop();
+  if (listener_.joinable()) listener_.join();
+  queue_.reset();  // joins the workers after their current job
+}
+
+void Server::WaitForJobs() { queue_->WaitIdle(); }
+
+void Server::SubmitJob(int64_t job_id) {
+  const bool queued = queue_->TrySubmitWith([this, job_id] { return [this, job_id] { RunJob(job_id); }; });
+  if (!queued) {
+    catalogue_->UpdateJob(job_id, "interrupted", 0, "job queue full when submitted; resume it later");
+    throw ApiError(503, Concat("job queue full (", options_.jobs.capacity, " waiting); try again shortly"));
+  }
+}
+
+void Server::RunJob(int64_t job_id) {
+  const std::optional<catalogue::Job> job = catalogue_->FindJob(job_id);
+  if (!job) return;
+  StageContext ctx;
+  ctx.job_id = job_id;
+  ctx.params = job->params;
+  ctx.data_dir = options_.data_dir;
+  ctx.progress = [this, job_id](double f, const std::string& m) { catalogue_->UpdateJob(job_id, "running", f, m); };
+  catalogue_->UpdateJob(job_id, "running", 0, "started");
+  try {
+    if (job->kind == "capture") {
+      catalogue_->SetStageState(job->session_id, "capture", "running");
+      const std::string rel = Concat("captures/session_", job->session_id);
+      const CaptureOutput out = stages_.capture(ctx, rel);
+      const std::string checksum = catalogue::ChecksumPath(options_.data_dir / out.path);
+      const catalogue::Scan scan = catalogue_->AddScan(job->session_id, out.path, checksum, out.mesh_path);
+      catalogue_->SetStageState(job->session_id, "capture", "done");
+      catalogue_->UpdateJob(job_id, "done", 1, "scan " + scan.opaque_id,
+                            {{"scan_id", scan.id}, {"opaque_id", scan.opaque_id}, {"report", out.report}});
+    } else if (job->kind == "rebuild") {
+      const std::vector<catalogue::Scan> scans = catalogue_->TrainingSet();
+      if (scans.empty()) throw InputError("the training set is empty: add consented scans first");
+      const fs::path tmp = options_.data_dir / "models" / Concat("tmp_job", job_id);
+      fs::remove_all(tmp);
+      EnsureDirectory(tmp);
+      const json params = stages_.rebuild(ctx, scans, tmp);
+      std::vector<int64_t> ids;
+      for (const auto& s : scans) ids.push_back(s.id);
+      std::lock_guard lock(model_mutex_);
+      const int version = catalogue_->NextModelVersion();
+      const std::string rel = Concat("models/v", version);
+      fs::remove_all(options_.data_dir / rel);  // an orphan of a kill between rename and commit
+      fs::rename(tmp, options_.data_dir / rel);
+      catalogue_->AddModel(version, rel, params, ids);
+      catalogue_->UpdateJob(job_id, "done", 1, Concat("model v", version), {{"version", version}});
+    } else {
+      throw InputError(Concat("unknown job kind '", job->kind, "'"));
+    }
+  } catch (const std::exception& e) {
+    if (job->kind == "capture" && job->session_id > 0) {
+      try {
+        catalogue_->SetStageState(job->session_id, "capture", "failed");
+      } catch (...) {
+      }
+    }
+    catalogue_->UpdateJob(job_id, "failed", 0, e.what());
+  }
+}
+
+void Server::Routes() {
+  httplib::Server& http = *http_;
+  http.new_task_queue = [n = options_.http_threads] { return new httplib::ThreadPool(n); };
+  http.set_payload_max_length(options_.max_body_bytes);
+  http.set_keep_alive_timeout(2);
+  http.set_read_timeout(10);
+  http.set_write_timeout(10);
+  // A status set by httplib itself (404 no route, 413 too large, 400 bad request
+  // line) has no body: give it the same JSON shape as ours.
+  http.set_error_handler(httplib::Server::HandlerWithResponse([](const httplib::Request&, httplib::Response& res) {
+    if (!res.body.empty()) return httplib::Server::HandlerResponse::Unhandled;
+    const char* what = res.status == 404   ? "no such route"
+                       : res.status == 413 ? "request body too large"
+                                           : "request rejected";
+    SendError(res, res.status, what);
+    return httplib::Server::HandlerResponse::Handled;
+  }));
+  http.set_exception_handler([](const httplib::Request&, httplib::Response& res, std::exception_ptr) {
+    SendError(res, 500, "internal error");
+  });
+  http.set_post_routing_handler([](const httplib::Request& req, httplib::Response& res) {
+    res.set_header("X-Content-Type-Options", "nosniff");
+    res.set_header("X-Frame-Options", "DENY");
+    res.set_header("Referrer-Policy", "no-referrer");
+    res.set_header("Content-Security-Policy", "default-src 'self'; frame-ancestors 'none'");
+    if (req.path.rfind("/api/", 0) == 0) res.set_header("Cache-Control", "no-store");
+  });
+
+  enum Access { kPublic, kAnyone, kTechnician, kCurator, kAdmin };
+  // Wraps a handler: authentication, role, CSRF, JSON body, and every error to a status.
+  auto wrap = [this](Access access, bool changes_state, std::function<json(Request&)> fn) {
+    return [this, access, changes_state, fn](const httplib::Request& req, httplib::Response& res) {
+      try {
+        Request r{req, res, {}, json::object()};
+        if (changes_state) {
+          const std::string type = req.get_header_value("Content-Type");
+          if (type.rfind("application/json", 0) != 0)
+            throw ApiError(415, "Content-Type must be application/json");
+          if (!req.body.empty()) {
+            try {
+              r.body = json::parse(req.body);
+            } catch (const json::parse_error& e) {
+              throw ApiError(400, Concat("malformed JSON body: ", e.what()));
+            }
+            if (!r.body.is_object()) throw ApiError(400, "JSON body must be an object");
+          }
+        }
+        if (access != kPublic) {
+          const std::string token = CookieValue(req, kCookie);
+          if (token.empty()) throw ApiError(401, "not logged in");
+          const catalogue::SessionLookup l = catalogue_->LookupLoginSession(token);
+          if (l.status == catalogue::LookupStatus::kExpired) throw ApiError(401, "session expired: log in again");
+          if (l.status != catalogue::LookupStatus::kOk) throw ApiError(401, "not logged in");
+          r.session = l.session;
+          r.session.token = token;
+          if (changes_state && !SameSecret(req.get_header_value("X-CSRF-Token"), l.session.csrf_token))
+            throw ApiError(403, "missing or wrong X-CSRF-Token header");
+          const Account& a = r.session.account;
+          const bool allowed = access == kAnyone || (access == kTechnician && IsRole(a, {Role::kTechnician})) ||
+                               (access == kCurator && IsRole(a, {Role::kCurator})) ||
+                               (access == kAdmin && a.role == Role::kAdmin);
+          if (!allowed) throw ApiError(403, Concat("role ", catalogue::RoleName(a.role), " may not do this"));
+        }
+        const json out = fn(r);
+        if (res.body.empty()) SendJson(res, res.status == -1 || res.status == 0 ? 200 : res.status, out);
+      } catch (const ApiError& e) {
+        SendError(res, e.status, e.what());
+      } catch (const InputError& e) {
+        SendError(res, 400, e.what());
+      } catch (const json::exception& e) {
+        SendError(res, 400, Concat("bad JSON field: ", e.what()));
+      } catch (const std::exception& e) {
+        std::cerr << "handstation serve: internal error on " << req.method << " " << req.path << ": " << e.what() << "\n";
+        SendError(res, 500, "internal error (logged on the station)");
+      } catch (...) {
+        SendError(res, 500, "internal error");
+      }
+    };
+  };
+
+  // ---- accounts and login
+  http.Post("/api/login", wrap(kPublic, true, [this](Request& r) {
+    const std::string user = RequireString(r.body, "username", 64);
+    const std::string pass = RequireString(r.body, "password", 1024);
+    const std::optional<Account> a = catalogue_->Authenticate(user, pass);
+    if (!a) throw ApiError(401, "wrong username or password");
+    const catalogue::LoginSession s = catalogue_->CreateLoginSession(*a, options_.session_ttl);
+    r.res.set_header("Set-Cookie", Concat(kCookie, "=", s.token, "; Path=/; HttpOnly; SameSite=Strict; Max-Age=",
+                                          options_.session_ttl.count()));
+    return json{{"username", a->username}, {"role", catalogue::RoleName(a->role)}, {"csrf_token", s.csrf_token},
+                {"expires_unix", s.expires_unix}};
+  }));
+  http.Post("/api/logout", wrap(kAnyone, true, [this](Request& r) {
+    catalogue_->DeleteLoginSession(r.session.token);
+    r.res.set_header("Set-Cookie", Concat(kCookie, "=; Path=/; HttpOnly; SameSite=Strict; Max-Age=0"));
+    return json{{"ok", true}};
+  }));
+  http.Get("/api/me", wrap(kAnyone, false, [](Request& r) {
+    return json{{"username", r.who().username}, {"role", catalogue::RoleName(r.who().role)},
+                {"csrf_token", r.session.csrf_token}, {"expires_unix", r.session.expires_unix}};
+  }));
+  http.Get("/api/accounts", wrap(kAdmin, false, [this](Request&) {
+    json out = json::array();
+    for (const auto& a : catalogue_->ListAccounts())
+      out.push_back({{"id", a.id}, {"username", a.username}, {"role", catalogue::RoleName(a.role)}});
+    return out;
+  }));
+  http.Post("/api/accounts", wrap(kAdmin, true, [this](Request& r) {
+    const Account a = catalogue_->CreateAccount(RequireString(r.body, "username", 64),
+                                                RequireString(r.body, "password", 1024),
+                                                catalogue::ParseRole(RequireString(r.body, "role", 20)));
+    catalogue_->Audit(r.who(), "account.create_by", 0, a.username);
+    return json{{"id", a.id}, {"username", a.username}, {"role", catalogue::RoleName(a.role)}};
+  }));
+
+  // ---- technician: scan sessions
+  http.Post("/api/sessions", wrap(kTechnician, true, [this](Request& r) {
+    const std::string pseudonym = RequireString(r.body, "pseudonym", 64);
+    const catalogue::Consent consent = catalogue::ParseConsent(OptionalString(r.body, "consent", "pending", 20));
+    const catalogue::Subject subject = catalogue_->GetOrCreateSubject(pseudonym, consent, r.who());
+    if (subject.consent == catalogue::Consent::kWithdrawn)
+      throw ApiError(409, Concat("subject ", pseudonym, " has withdrawn consent: no new scans"));
+    const catalogue::ScanSession session = catalogue_->StartScanSession(subject.id, r.who());
+    const catalogue::Job job = catalogue_->CreateJob("capture", {{"session_id", session.id}}, r.who(), session.id);
+    catalogue_->SetStageState(session.id, "capture", "queued");
+    SubmitJob(job.id);
+    r.res.status = 201;
+    return json{{"session", ToJson(*catalogue_->FindScanSession(session.id))}, {"job", ToJson(*catalogue_->FindJob(job.id))}};
+  }));
+  http.Get("/api/sessions", wrap(kTechnician, false, [this](Request& r) {
+    const bool all = r.who().role != Role::kTechnician;
+    json out = json::array();
+    for (const auto& s : catalogue_->ListScanSessions(all ? 0 : r.who().id)) out.push_back(ToJson(s));
+    catalogue_->Audit(r.who(), "view.sessions", 0, Concat(out.size(), " sessions"));
+    return out;
+  }));
+  http.Get(R"(/api/sessions/(\d+))", wrap(kTechnician, false, [this](Request& r) {
+    const auto s = catalogue_->FindScanSession(PathId(r.http));
+    if (!s || (r.who().role == Role::kTechnician && s->technician != r.who().username))
+      throw ApiError(404, "no such session");
+    catalogue_->Audit(r.who(), "view.session", s->subject_id, Concat("session ", s->id));
+    return ToJson(*s);
+  }));
+
+  // ---- jobs
+  http.Get("/api/jobs", wrap(kAnyone, false, [this](Request& r) {
+    const bool all = r.who().role != Role::kTechnician;
+    json out = json::array();
+    for (const auto& j : catalogue_->ListJobs(all ? 0 : r.who().id, 50)) out.push_back(ToJson(j));
+    return json{{"jobs", out}, {"queue", {{"waiting", queue_->NumWaiting()}, {"running", queue_->NumRunning()},
+                                          {"workers", options_.jobs.num_workers}, {"capacity", options_.jobs.capacity}}}};
+  }));
+  http.Get(R"(/api/jobs/(\d+))", wrap(kAnyone, false, [this](Request& r) {
+    const auto j = catalogue_->FindJob(PathId(r.http));
+    if (!j || (r.who().role == Role::kTechnician && j->owner_id != r.who().id)) throw ApiError(404, "no such job");
+    return ToJson(*j);
+  }));
+  http.Post(R"(/api/jobs/(\d+)/resume)", wrap(kAnyone, true, [this](Request& r) {
+    const int64_t id = PathId(r.http);
+    const auto j = catalogue_->FindJob(id);
+    if (!j || (r.who().role == Role::kTechnician && j->owner_id != r.who().id)) throw ApiError(404, "no such job");
+    if (j->kind == "rebuild" && !IsRole(r.who(), {Role::kCurator})) throw ApiError(403, "only a curator resumes a rebuild");
+    catalogue_->RequeueJob(id);
+    if (j->session_id > 0) catalogue_->SetStageState(j->session_id, "capture", "queued");
+    SubmitJob(id);
+    catalogue_->Audit(r.who(), "job.resume", 0, Concat("job ", id, " (", j->kind, ")"));
+    return ToJson(*catalogue_->FindJob(id));
+  }));
+
+  // ---- curator: subjects, scans, models
+  http.Get("/api/subjects", wrap(kCurator, false, [this](Request& r) {
+    json out = json::array();
+    for (const auto& s : catalogue_->ListSubjects()) out.push_back(ToJson(s));
+    catalogue_->Audit(r.who(), "view.subjects", 0, Concat(out.size(), " subjects"));
+    return out;
+  }));
+  http.Get(R"(/api/subjects/(\d+))", wrap(kCurator, false, [this](Request& r) {
+    const auto s = catalogue_->FindSubject(PathId(r.http));
+    if (!s) throw ApiError(404, "no such subject");
+    json history = json::array();
+    for (const auto& h : catalogue_->ConsentHistory(s->id))
+      history.push_back({{"consent", catalogue::ConsentName(h.consent)}, {"actor", h.actor}, {"note", h.note}, {"at_utc", h.at_utc}});
+    catalogue_->Audit(r.who(), "view.subject", s->id, "");
+    json out = ToJson(*s);
+    out["consent_history"] = history;
+    return out;
+  }));
+  http.Post(R"(/api/subjects/(\d+)/consent)", wrap(kCurator, true, [this](Request& r) {
+    const int64_t id = PathId(r.http);
+    if (!catalogue_->FindSubject(id)) throw ApiError(404, "no such subject");
+    catalogue_->SetConsent(id, catalogue::ParseConsent(RequireString(r.body, "consent", 20)),
+                           OptionalString(r.body, "note", "", 1000), r.who());
+    return ToJson(*catalogue_->FindSubject(id));
+  }));
+  http.Get("/api/scans", wrap(kCurator, false, [this](Request& r) {
+    json out = json::array();
+    for (const auto& s : catalogue_->ListScans()) out.push_back(ToJson(s));
+    catalogue_->Audit(r.who(), "view.scans", 0, Concat(out.size(), " scans"));
+    return out;
+  }));
+  http.Post(R"(/api/scans/(\d+)/training)", wrap(kCurator, true, [this](Request& r) {
+    const int64_t id = PathId(r.http);
+    if (!catalogue_->FindScan(id)) throw ApiError(404, "no such scan");
+    if (!r.body.contains("in") || !r.body["in"].is_boolean()) throw ApiError(400, "field 'in': expected true or false");
+    catalogue_->SetInTrainingSet(id, r.body["in"].get<bool>(), r.who());
+    return ToJson(*catalogue_->FindScan(id));
+  }));
+  http.Post(R"(/api/scans/(\d+)/retire)", wrap(kCurator, true, [this](Request& r) {
+    const int64_t id = PathId(r.http);
+    if (!catalogue_->FindScan(id)) throw ApiError(404, "no such scan");
+    const std::vector<int> flagged = catalogue_->RetireScan(id, RequireString(r.body, "reason", 500), r.who());
+    return json{{"scan", ToJson(*catalogue_->FindScan(id))}, {"models_flagged", flagged}};
+  }));
+  http.Get("/api/models", wrap(kCurator, false, [this](Request&) {
+    json out = json::array();
+    for (const auto& m : catalogue_->ListModels()) out.push_back(ToJson(m));
+    return out;
+  }));
+  http.Post("/api/models/rebuild", wrap(kCurator, true, [this](Request& r) {
+    if (catalogue_->TrainingSet().empty()) throw ApiError(409, "the training set is empty: add consented scans first");
+    const catalogue::Job job = catalogue_->CreateJob("rebuild", json::object(), r.who(), 0);
+    SubmitJob(job.id);
+    catalogue_->Audit(r.who(), "model.rebuild", 0, Concat("job ", job.id));
+    r.res.status = 202;
+    return ToJson(*catalogue_->FindJob(job.id));
+  }));
+  http.Post("/api/export", wrap(kCurator, true, [this](Request& r) {
+    const std::string name = Concat("export_", catalogue::UtcNow().substr(0, 10), "_", catalogue::RandomHex(4));
+    const catalogue::ExportResult e =
+        catalogue_->ExportTrainingSet(options_.data_dir / "exports" / name, r.who());
+    return json{{"folder", "exports/" + name}, {"num_exported", e.num_exported}, {"skipped", e.skipped}};
+  }));
+  http.Get("/api/audit", wrap(kAdmin, false, [this](Request&) {
+    json out = json::array();
+    for (const auto& a : catalogue_->ListAudit(200))
+      out.push_back({{"id", a.id}, {"at_utc", a.at_utc}, {"actor", a.actor}, {"action", a.action},
+                     {"subject_id", a.subject_id}, {"details", a.details}});
+    return out;
+  }));
+  http.Get("/api/health", wrap(kPublic, false, [this](Request&) {
+    return json{{"ok", true}, {"schema_version", catalogue_->SchemaVersion()}};
+  }));
+
+  // ---- everything else: /api/ is JSON 404, other GETs are UI files
+  http.Get(R"(/api/.*)", wrap(kPublic, false, [](Request&) -> json { throw ApiError(404, "no such route"); }));
+  http.Post(R"(/api/.*)", [](const httplib::Request&, httplib::Response& res) { SendError(res, 404, "no such route"); });
+  http.Get(R"(/.*)", wrap(kPublic, false, [this](Request& r) -> json {
+    std::string rel = r.http.path;  // already percent-decoded by httplib
+    if (rel.empty() || rel[0] != '/') throw ApiError(400, "bad path");
+    rel.erase(0, 1);
+    if (rel.empty()) rel = "index.html";
+    const fs::path p(rel);
+    if (rel.find('\0') != std::string::npos || rel.find('\\') != std::string::npos || p.is_absolute() ||
+        rel[0] == '/' || std::any_of(p.begin(), p.end(), [](const fs::path& c) { return c == ".." || c == "."; }))
+      throw ApiError(400, "path outside the UI folder");
+    std::error_code ec;
+    const fs::path full = fs::canonical(ui_root_ / p, ec);
+    if (ec || !fs::is_regular_file(full)) throw ApiError(404, "no such file");
+    const std::string root = ui_root_.string() + "/";
+    if (full.string().rfind(root, 0) != 0) throw ApiError(400, "path outside the UI folder");  // a symlink out
+    r.res.status = 200;
+    r.res.set_content(ReadTextFile(full), MimeType(full));
+    return nullptr;
+  }));
+}
+
+}  // namespace hs::web

@@ -1,0 +1,114 @@
+#pragma once
+// The station's web server (`handstation serve`): a JSON API under /api/ and the
+// UI (static files from one folder). See docs/STATION_WEB.md for routes and the
+// security model.
+//
+//   Server server(options, TestStages());
+//   int port = server.Start();   // listens on a background thread
+//   ...
+//   server.Stop();
+//
+// Every handler is wrapped: errors become an HTTP status and {"error": "...",
+// "status": N}; nothing escapes a request handler.
+#include <atomic>
+#include <chrono>
+#include <filesystem>
+#include <functional>
+#include <memory>
+#include <mutex>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "catalogue/catalogue.h"
+#include "web/job_queue.h"
+
+namespace httplib {
+class Server;
+}
+
+namespace hs::web {
+
+struct ServerOptions {
+  std::filesystem::path data_dir;          // required: catalogue and every file the API can reach
+  std::filesystem::path ui_dir;            // required: static files of the UI (index.html, ...)
+  std::string bind = "127.0.0.1";          // loopback by default; a clinic network needs TLS in front
+  int port = 0;                            // 0: an ephemeral port (tests)
+  std::chrono::seconds session_ttl{8 * 3600};  // > 0: login session lifetime (one shift)
+  size_t max_body_bytes = 64 * 1024;       // > 0: larger request bodies get 413
+  int http_threads = 16;                   // >= 2: concurrent connections served
+  JobQueueOptions jobs;
+  catalogue::CatalogueOptions catalogue;
+  void Check() const;
+};
+
+// What a stage function gets: its job, its parameters, where to report progress.
+struct StageContext {
+  int64_t job_id = 0;
+  nlohmann::json params;
+  std::filesystem::path data_dir;
+  std::function<void(double fraction, const std::string& message)> progress;
+};
+
+// A capture (later: the whole scan chain) for one scan session. Writes into
+// data_dir/out_rel (a folder the stage creates; a leftover of an interrupted
+// attempt may be there and must be replaced) and returns the paths relative to
+// the data folder.
+struct CaptureOutput {
+  std::string path;       // folder of the scan files
+  std::string mesh_path;  // template-topology mesh, empty until registration exists
+  nlohmann::json report;
+};
+using CaptureStage = std::function<CaptureOutput(const StageContext&, const std::string& out_rel)>;
+
+// A model rebuild from the training set into out_dir (a fresh folder); returns
+// the model's parameters/report (stored with the model version).
+using RebuildStage = std::function<nlohmann::json(const StageContext&, const std::vector<catalogue::Scan>& scans,
+                                                  const std::filesystem::path& out_dir)>;
+
+struct Stages {
+  CaptureStage capture;
+  RebuildStage rebuild;
+};
+
+// Stand-ins that need no rig and no model code: the capture writes a small
+// capture.json and a one-triangle mesh.obj in `steps` steps of `step` each; the
+// rebuild writes model.json listing the opaque scan ids. For tests and for
+// running the UI without the chain.
+Stages TestStages(std::chrono::milliseconds step = std::chrono::milliseconds(100), int steps = 5);
+
+class Server {
+ public:
+  // Opens the catalogue and marks work left running by a previous process as
+  // interrupted. InputError for a bad data or UI folder.
+  Server(ServerOptions options, Stages stages);
+  ~Server();
+  Server(const Server&) = delete;
+  Server& operator=(const Server&) = delete;
+
+  int Start();  // binds and listens on a background thread; returns the port; InputError if it cannot bind
+  void Stop();  // stops listening, lets running jobs finish
+  void WaitForJobs();
+
+  catalogue::Catalogue& catalogue() { return *catalogue_; }
+  const catalogue::RecoveryReport& recovery() const { return recovery_; }
+
+ private:
+  struct Request;
+  void Routes();
+  void SubmitJob(int64_t job_id);  // throws 503 when the queue is full
+  void RunJob(int64_t job_id);
+
+  ServerOptions options_;
+  Stages stages_;
+  std::unique_ptr<catalogue::Catalogue> catalogue_;
+  catalogue::RecoveryReport recovery_;
+  std::unique_ptr<httplib::Server> http_;
+  std::unique_ptr<JobQueue> queue_;
+  std::thread listener_;
+  std::mutex model_mutex_;  // one model version is finished at a time
+  std::filesystem::path ui_root_;
+};
+
+}  // namespace hs::web

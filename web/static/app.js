@@ -1,0 +1,233 @@
+// HandStation UI: plain JS against the JSON API. Every value from the server is
+// put into the page with textContent, never as HTML.
+'use strict';
+
+const state = { me: null, csrf: '', timer: null };
+const $ = (id) => document.getElementById(id);
+
+function el(tag, attrs = {}, ...children) {
+  const e = document.createElement(tag);
+  for (const [k, v] of Object.entries(attrs)) {
+    if (k === 'class') e.className = v;
+    else if (k.startsWith('on')) e.addEventListener(k.slice(2), v);
+    else e.setAttribute(k, v);
+  }
+  for (const c of children) e.append(c instanceof Node ? c : document.createTextNode(String(c ?? '')));
+  return e;
+}
+const badge = (text, cls = text) => el('span', { class: `badge ${cls}`, 'data-state': text }, text.replace('_', ' '));
+const utc = (s) => (s || '').replace('T', ' ').replace('Z', '');
+
+function notify(message, kind = 'error') {
+  const n = $('notice');
+  n.textContent = message;
+  n.className = `notice ${kind}`;
+  n.hidden = false;
+  clearTimeout(notify.timer);
+  if (kind === 'ok') notify.timer = setTimeout(() => { n.hidden = true; }, 5000);
+}
+function clearNotice() { $('notice').hidden = true; }
+
+async function api(method, path, body) {
+  const opts = { method, headers: {}, credentials: 'same-origin' };
+  if (method !== 'GET') {
+    opts.headers['Content-Type'] = 'application/json';
+    opts.headers['X-CSRF-Token'] = state.csrf;
+    opts.body = JSON.stringify(body ?? {});
+  }
+  let res;
+  try {
+    res = await fetch(path, opts);
+  } catch (e) {
+    throw new Error('The station is not reachable. Check the network and try again.');
+  }
+  let data = null;
+  try { data = await res.json(); } catch (e) { /* not JSON */ }
+  if (!res.ok) {
+    const err = new Error((data && data.error) || `request failed (${res.status})`);
+    err.status = res.status;
+    if (res.status === 401 && path !== '/api/login') showLogin(err.message);
+    throw err;
+  }
+  return data;
+}
+
+function show(view) {
+  for (const id of ['login-view', 'tech-view', 'curator-view', 'admin-view']) $(id).hidden = !view.includes(id);
+}
+
+function showLogin(message) {
+  state.me = null;
+  clearInterval(state.timer);
+  $('user-box').hidden = true;
+  show(['login-view']);
+  if (message) notify(message === 'not logged in' ? 'Please sign in.' : `Signed out: ${message}.`);
+}
+
+function enter(me) {
+  state.me = me;
+  state.csrf = me.csrf_token;
+  $('user-name').textContent = me.username;
+  $('user-role').textContent = me.role;
+  $('user-box').hidden = false;
+  const views = { technician: ['tech-view'], curator: ['curator-view'], admin: ['curator-view', 'admin-view'] }[me.role];
+  show(views);
+  refresh();
+  clearInterval(state.timer);
+  state.timer = setInterval(refresh, 1000);
+}
+
+async function refresh() {
+  if (!state.me) return;
+  try {
+    if (state.me.role === 'technician') await refreshTechnician();
+    else await refreshCurator();
+    if (state.me.role === 'admin') await refreshAdmin();
+  } catch (e) {
+    if (e.status !== 401) notify(e.message);
+  }
+}
+
+function progressCell(job) {
+  if (!job) return el('td', {}, '');
+  const p = el('progress', { max: '1', value: String(job.progress) });
+  return el('td', { class: 'progress' }, p, el('span', { class: 'progress-text' }, job.state === 'failed' ? job.message : `${Math.round(job.progress * 100)}% ${job.message}`));
+}
+
+function resumeButton(job) {
+  if (!job || (job.state !== 'interrupted' && job.state !== 'failed')) return '';
+  return el('button', { class: 'small ghost', 'data-action': 'resume', onclick: async () => {
+    try { await api('POST', `/api/jobs/${job.id}/resume`); notify(`Job ${job.id} resumed.`, 'ok'); refresh(); } catch (e) { notify(e.message); }
+  } }, 'Resume');
+}
+
+async function refreshTechnician() {
+  const [sessions, jobs] = await Promise.all([api('GET', '/api/sessions'), api('GET', '/api/jobs')]);
+  const bySession = {};
+  for (const j of jobs.jobs) if (j.session_id && !bySession[j.session_id]) bySession[j.session_id] = j;
+  const body = $('sessions-table').tBodies[0];
+  body.replaceChildren(...sessions.map((s) => {
+    const job = bySession[s.id];
+    return el('tr', { 'data-session': String(s.id), 'data-pseudonym': s.pseudonym },
+      el('td', { class: 'mono' }, `#${s.id}`), el('td', { class: 'mono' }, s.pseudonym), el('td', {}, utc(s.created_utc)),
+      el('td', {}, badge(s.stages.capture)), progressCell(job), el('td', {}, resumeButton(job)));
+  }));
+  $('sessions-empty').hidden = sessions.length > 0;
+}
+
+async function refreshCurator() {
+  const [subjects, scans, models, jobs] = await Promise.all([
+    api('GET', '/api/subjects'), api('GET', '/api/scans'), api('GET', '/api/models'), api('GET', '/api/jobs')]);
+  $('models-table').tBodies[0].replaceChildren(...models.map((m) => el('tr', { 'data-version': String(m.version) },
+    el('td', { class: 'mono' }, `v${m.version}`), el('td', {}, badge(m.status)), el('td', {}, m.scan_ids.length),
+    el('td', {}, utc(m.created_utc)), el('td', {}, m.status_reason))));
+  $('models-empty').hidden = models.length > 0;
+
+  $('scans-table').tBodies[0].replaceChildren(...scans.map((s) => {
+    const training = el('input', { type: 'checkbox', 'aria-label': `training set ${s.opaque_id}`, 'data-action': 'training' });
+    training.checked = s.in_training_set;
+    training.disabled = s.retired;
+    training.addEventListener('change', async () => {
+      try { await api('POST', `/api/scans/${s.id}/training`, { in: training.checked }); refresh(); } catch (e) { training.checked = !training.checked; notify(e.message); }
+    });
+    const retire = s.retired ? '' : el('button', { class: 'small danger', 'data-action': 'retire', onclick: () => openRetire(s) }, 'Retire');
+    return el('tr', { 'data-scan': s.opaque_id, 'data-pseudonym': s.pseudonym, class: s.retired ? 'retired' : '' },
+      el('td', { class: 'mono' }, s.opaque_id), el('td', { class: 'mono' }, s.pseudonym), el('td', {}, utc(s.created_utc)),
+      el('td', { title: s.retired_reason }, s.retired ? badge('retired') : badge('active', 'done')),
+      el('td', {}, el('label', { class: 'inline' }, training)), el('td', {}, retire));
+  }));
+  $('scans-empty').hidden = scans.length > 0;
+
+  $('subjects-table').tBodies[0].replaceChildren(...subjects.map((s) => {
+    const sel = el('select', { 'aria-label': `consent ${s.pseudonym}`, 'data-action': 'consent' },
+      ...['pending', 'given', 'withdrawn'].map((c) => el('option', { value: c }, c)));
+    sel.value = s.consent;
+    sel.addEventListener('change', async () => {
+      if (sel.value === 'withdrawn' && !confirm(`Withdraw consent for ${s.pseudonym}? All of their scans are retired.`)) { sel.value = s.consent; return; }
+      try { await api('POST', `/api/subjects/${s.id}/consent`, { consent: sel.value, note: 'set in the curator view' }); refresh(); } catch (e) { notify(e.message); }
+    });
+    return el('tr', { 'data-pseudonym': s.pseudonym }, el('td', { class: 'mono' }, s.pseudonym), el('td', {}, badge(s.consent)),
+      el('td', {}, s.num_scans), el('td', {}, utc(s.created_utc)), el('td', {}, sel));
+  }));
+  $('subjects-empty').hidden = subjects.length > 0;
+
+  const q = jobs.queue;
+  $('queue-state').textContent = `Queue: ${q.running} running, ${q.waiting} waiting (${q.workers} workers, room for ${q.capacity}).`;
+  $('jobs-table').tBodies[0].replaceChildren(...jobs.jobs.slice(0, 15).map((j) => el('tr', { 'data-job': String(j.id) },
+    el('td', { class: 'mono' }, `#${j.id}`), el('td', {}, j.kind), el('td', {}, j.owner), el('td', {}, badge(j.state)),
+    progressCell(j), el('td', {}, resumeButton(j)))));
+}
+
+async function refreshAdmin() {
+  const [accounts, audit] = await Promise.all([api('GET', '/api/accounts'), api('GET', '/api/audit')]);
+  $('accounts-table').tBodies[0].replaceChildren(...accounts.map((a) => el('tr', {}, el('td', {}, a.username), el('td', {}, a.role))));
+  $('audit-table').tBodies[0].replaceChildren(...audit.slice(0, 50).map((a) => el('tr', {},
+    el('td', {}, utc(a.at_utc)), el('td', {}, a.actor), el('td', { class: 'mono' }, a.action),
+    el('td', {}, a.subject_id || ''), el('td', {}, a.details))));
+}
+
+let retiring = null;
+function openRetire(scan) {
+  retiring = scan;
+  $('retire-scan').textContent = scan.opaque_id;
+  $('retire-reason').value = '';
+  $('retire-dialog').showModal();
+}
+
+document.addEventListener('DOMContentLoaded', async () => {
+  $('login-form').addEventListener('submit', async (ev) => {
+    ev.preventDefault();
+    clearNotice();
+    try {
+      const me = await api('POST', '/api/login', { username: $('login-user').value, password: $('login-pass').value });
+      $('login-pass').value = '';
+      enter(me);
+    } catch (e) { notify(e.message); }
+  });
+  $('logout').addEventListener('click', async () => {
+    try { await api('POST', '/api/logout'); } catch (e) { /* already gone */ }
+    showLogin();
+    notify('Signed out.', 'ok');
+  });
+  $('session-form').addEventListener('submit', async (ev) => {
+    ev.preventDefault();
+    try {
+      const r = await api('POST', '/api/sessions', { pseudonym: $('pseudonym').value.trim(), consent: $('consent').value });
+      notify(`Session #${r.session.id} started for ${r.session.pseudonym}: capture queued.`, 'ok');
+      $('pseudonym').value = '';
+      refresh();
+    } catch (e) { notify(e.message); }
+  });
+  $('rebuild').addEventListener('click', async () => {
+    try { const j = await api('POST', '/api/models/rebuild'); notify(`Model rebuild queued (job #${j.id}).`, 'ok'); refresh(); } catch (e) { notify(e.message); }
+  });
+  $('export').addEventListener('click', async () => {
+    try {
+      const r = await api('POST', '/api/export');
+      notify(`Exported ${r.num_exported} scan(s) to ${r.folder}` + (r.skipped.length ? `; ${r.skipped.length} skipped (${r.skipped[0]})` : '') + '.', 'ok');
+    } catch (e) { notify(e.message); }
+  });
+  $('account-form').addEventListener('submit', async (ev) => {
+    ev.preventDefault();
+    try {
+      await api('POST', '/api/accounts', { username: $('acc-user').value, password: $('acc-pass').value, role: $('acc-role').value });
+      notify(`Account ${$('acc-user').value} added.`, 'ok');
+      $('acc-pass').value = '';
+      refresh();
+    } catch (e) { notify(e.message); }
+  });
+  $('retire-form').addEventListener('submit', async (ev) => {
+    if (ev.submitter && ev.submitter.value !== 'confirm') return;
+    ev.preventDefault();
+    const reason = $('retire-reason').value.trim();
+    if (!reason) { $('retire-reason').focus(); return; }
+    try {
+      const r = await api('POST', `/api/scans/${retiring.id}/retire`, { reason });
+      $('retire-dialog').close();
+      const flagged = r.models_flagged.length ? `models ${r.models_flagged.map((v) => 'v' + v).join(', ')} flagged for rebuild` : 'no model was built from it';
+      notify(`Scan ${retiring.opaque_id} retired; ${flagged}.`, 'ok');
+      refresh();
+    } catch (e) { $('retire-dialog').close(); notify(e.message); }
+  });
+  try { enter(await api('GET', '/api/me')); } catch (e) { showLogin(); }
+});
