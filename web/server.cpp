@@ -205,6 +205,8 @@ void Server::SubmitJob(int64_t job_id) {
   const bool queued = queue_->TrySubmitWith([this, job_id] { return [this, job_id] { RunJob(job_id); }; });
   if (!queued) {
     catalogue_->UpdateJob(job_id, "interrupted", 0, "job queue full when submitted; resume it later");
+    const auto job = catalogue_->FindJob(job_id);
+    if (job && job->session_id > 0) catalogue_->SetStageState(job->session_id, "capture", "interrupted");
     throw ApiError(503, Concat("job queue full (", options_.jobs.capacity, " waiting); try again shortly"));
   }
 }
@@ -292,19 +294,6 @@ void Server::Routes() {
     return [this, access, changes_state, fn](const httplib::Request& req, httplib::Response& res) {
       try {
         Request r{req, res, {}, json::object()};
-        if (changes_state) {
-          const std::string type = req.get_header_value("Content-Type");
-          if (type.rfind("application/json", 0) != 0)
-            throw ApiError(415, "Content-Type must be application/json");
-          if (!req.body.empty()) {
-            try {
-              r.body = json::parse(req.body);
-            } catch (const json::parse_error& e) {
-              throw ApiError(400, Concat("malformed JSON body: ", e.what()));
-            }
-            if (!r.body.is_object()) throw ApiError(400, "JSON body must be an object");
-          }
-        }
         if (access != kPublic) {
           const std::string token = CookieValue(req, kCookie);
           if (token.empty()) throw ApiError(401, "not logged in");
@@ -320,6 +309,19 @@ void Server::Routes() {
                                (access == kCurator && IsRole(a, {Role::kCurator})) ||
                                (access == kAdmin && a.role == Role::kAdmin);
           if (!allowed) throw ApiError(403, Concat("role ", catalogue::RoleName(a.role), " may not do this"));
+        }
+        if (changes_state) {
+          const std::string type = req.get_header_value("Content-Type");
+          if (type.rfind("application/json", 0) != 0)
+            throw ApiError(415, "Content-Type must be application/json");
+          if (!req.body.empty()) {
+            try {
+              r.body = json::parse(req.body);
+            } catch (const json::parse_error& e) {
+              throw ApiError(400, Concat("malformed JSON body: ", e.what()));
+            }
+            if (!r.body.is_object()) throw ApiError(400, "JSON body must be an object");
+          }
         }
         const json out = fn(r);
         if (res.body.empty()) SendJson(res, res.status == -1 || res.status == 0 ? 200 : res.status, out);

@@ -287,6 +287,8 @@ TEST(WebServer, FullQueueGets503) {
   const json jobs = json::parse(s.Get(tech, "/api/jobs")->body)["jobs"];
   ASSERT_EQ(jobs.size(), 3u);
   EXPECT_EQ(jobs[0]["state"], "interrupted");  // resumable later, not lost
+  const json refused = json::parse(s.Get(tech, "/api/sessions/" + std::to_string(jobs[0]["session_id"].get<int>()))->body);
+  EXPECT_EQ(refused["stages"]["capture"], "interrupted");
   s.server->WaitForJobs();
   const auto resumed = s.Post(tech, "/api/jobs/" + std::to_string(jobs[0]["id"].get<int>()) + "/resume", json::object());
   ASSERT_EQ(resumed->status, 200) << resumed->body;

@@ -50,7 +50,7 @@ function startServer() {
     };
     server.stdout.on('data', onData);
     server.stderr.on('data', onData);
-    server.on('exit', (code) => reject(new Error(`server exited ${code}: ${log}`)));
+    server.on('exit', (code) => { clearTimeout(timer); reject(new Error(`server exited ${code}: ${log}`)); });
   });
 }
 
@@ -68,7 +68,8 @@ async function logIn(browser, url, user, password) {
   addAccount('tina', 'technician', 'tina-password');
   addAccount('tom', 'technician', 'tom-password');
   addAccount('cora', 'curator', 'cora-password');
-  const { server, url, log } = await startServer();
+  let station = await startServer();
+  const { url } = station;
   const browser = await chromium.launch({ executablePath: process.env.CHROMIUM, headless: true, args: ['--no-sandbox'] });
   try {
     await check('a wrong password is refused with a clear message', async () => {
@@ -145,11 +146,28 @@ async function logIn(browser, url, user, password) {
       const status = await tom.evaluate(async () => (await fetch('/api/sessions')).status);
       assert(status === 401, `after logout GET /api/sessions gave ${status}`);
     });
+    await check('a station killed during a model rebuild restarts with the job interrupted and resumable', async () => {
+      await cora.waitForTimeout(1100);  // the retire above is refreshed into the page
+      await cora.click('#rebuild');
+      await cora.waitForSelector('#notice.ok:has-text("Model rebuild queued")', { timeout: 10000 });
+      station.server.kill('SIGKILL');  // the stand-in rebuild takes 0.5 s: killed while queued or running
+      await new Promise((r) => station.server.on('exit', r));
+      station = await startServer();
+      const again = await logIn(browser, station.url, 'cora', 'cora-password');
+      await again.waitForSelector('#jobs-table .badge[data-state="interrupted"]', { timeout: 10000 });
+      await again.click('#jobs-table button[data-action="resume"]');
+      await again.waitForSelector('#models-table tr[data-version="2"] .badge[data-state="current"]', { timeout: 30000 });
+      await again.waitForSelector('#models-table tr[data-version="1"] .badge[data-state="needs_rebuild"]', { timeout: 10000 });
+      await again.context().close();
+    });
+
   } finally {
     await browser.close();
-    server.kill('SIGTERM');
-    await new Promise((r) => server.on('exit', r));
-    if (failed) console.log(log());
+    if (station.server.exitCode === null) {
+      station.server.kill('SIGTERM');
+      await new Promise((r) => station.server.on('exit', r));
+    }
+    if (failed) console.log(station.log());
     fs.rmSync(data, { recursive: true, force: true });
   }
   console.log(`${passed} passed, ${failed} failed`);
