@@ -27,7 +27,7 @@ void BM_JobQueueTrivialJobs(benchmark::State& state) {
   }
   state.SetItemsProcessed(state.iterations() * n);
 }
-BENCHMARK(BM_JobQueueTrivialJobs)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_JobQueueTrivialJobs)->UseRealTime()->Unit(benchmark::kMillisecond);
 
 struct Station {
   fs::path dir;
