@@ -34,6 +34,8 @@ add_subdirectory(model)
 add_subdirectory(reconstruct)
 add_subdirectory(register)
 add_subdirectory(sim)
+add_subdirectory(catalogue)
+add_subdirectory(web)
 add_subdirectory(station)
 
 if(HS_BUILD_TESTS)

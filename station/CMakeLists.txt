@@ -13,8 +13,9 @@ hs_add_library(hs_station
     commands_mesh.cpp
     commands_reconstruct.cpp
     commands_calibration.cpp
-  PUBLIC_DEPS hs_reconstruct hs_register hs_sim hs_sim_board hs_capture_calibration hs_model hs_capture_backends hs_core
-              CLI11::CLI11)
+    commands_serve.cpp
+  PUBLIC_DEPS hs_reconstruct hs_register hs_web hs_catalogue hs_sim hs_sim_board hs_capture_calibration hs_model
+              hs_capture_backends hs_core CLI11::CLI11)
 
 add_executable(handstation main.cpp)
 target_link_libraries(handstation PRIVATE hs_station hs_warnings)
