@@ -20,7 +20,8 @@ nlohmann::json WristCutResult::ToJson() const {
           {"offset_mm", plane.offset},
           {"axis", {axis.x(), axis.y(), axis.z()}},
           {"wrist_width_mm", wrist_width},
-          {"palm_width_mm", palm_width}};
+          {"palm_width_mm", palm_width},
+          {"profile", profile}};
 }
 
 std::optional<WristCutResult> EstimateWristCut(const PointCloud& points, const WristCutOptions& options) {
@@ -73,8 +74,12 @@ std::optional<WristCutResult> EstimateWristCut(const PointCloud& points, const W
   // the narrow part before it is the forearm ending in the wrist, and the wrist
   // is the distal end of that narrow part (within 5 % of its narrowest width).
   const int reach = static_cast<int>(0.6 * slices);
+  // The proximal end of the cloud is where the working volume cut the forearm:
+  // its first sections are partial, so the search starts 6 mm beyond it.
   int first = 0;
   while (first < slices && width[first] == 0) ++first;
+  const int first_full = first;
+  first += static_cast<int>(std::ceil(6.0 / options.slice_mm));
   int palm = -1;
   for (int k = first; k <= reach; ++k)
     if (width[k] > 0 && (palm < 0 || width[k] > width[palm])) palm = k;
@@ -90,9 +95,16 @@ std::optional<WristCutResult> EstimateWristCut(const PointCloud& points, const W
   result.palm_width = width[palm];
   const double wrist_s = lo + (wrist + 0.5) * options.slice_mm;
   result.wrist_position = wrist_s;
+  // The cut must cross the forearm that is there: at most as far as its proximal
+  // end. A wrist within 10 mm of that end is not trusted (too little forearm
+  // was seen, e.g. the cameras below the hand are missing, and a wrong wrist
+  // would cut into the palm): no cut; registration trims forearm stubs anyway.
+  const double proximal_end = lo + (first_full + 1) * options.slice_mm;
+  if (wrist_s - proximal_end < 10.0) return std::nullopt;
+  const double keep = std::clamp(wrist_s - proximal_end, 0.0, options.forearm_keep_mm);
   // Keep n . x <= offset with n = -axis: x . axis >= wrist_s - keep (relative to the mean).
   result.plane.normal = -axis;
-  result.plane.offset = -(wrist_s - options.forearm_keep_mm) - axis.dot(mean);
+  result.plane.offset = -(wrist_s - keep) - axis.dot(mean);
   return result;
 }
 
