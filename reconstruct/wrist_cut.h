@@ -25,7 +25,7 @@ struct WristCutOptions {
 struct WristCutResult {
   CutPlane plane;                     // cut: points with n . x > offset go (n along the arm)
   Eigen::Vector3d axis;               // hand axis (fingers direction), unit
-  double wrist_position = 0;          // along -axis, mm
+  double wrist_position = 0;          // along the axis, from the points' centroid, mm
   double wrist_width = 0, palm_width = 0;  // mm
   std::vector<std::pair<double, double>> profile;  // (position along the axis, width)
   nlohmann::json ToJson() const;
