@@ -25,15 +25,6 @@ std::string Hex64(uint64_t v) {
   return buf;
 }
 
-std::string NowUtc() {
-  const std::time_t t = std::chrono::system_clock::to_time_t(std::chrono::system_clock::now());
-  std::tm tm{};
-  gmtime_r(&t, &tm);
-  char buf[32];
-  std::strftime(buf, sizeof(buf), "%Y-%m-%dT%H:%M:%SZ", &tm);
-  return buf;
-}
-
 std::vector<unsigned char> ReadBytes(const fs::path& path) {
   std::ifstream in(path, std::ios::binary);
   if (!in) throw InputError(Concat("cannot open ", path));
@@ -84,7 +75,7 @@ CaptureSetWriteResult WriteCaptureSet(const RigCaptureResult& capture, const fs:
                {"name", name},
                {"rig_id", capture.rig_id},
                {"calibration_id", capture.calibration_id},
-               {"created_utc", NowUtc()},
+               {"created_utc", UtcTimestamp()},
                {"sync_skew_ns", capture.sync_skew_ns},
                {"trigger_spread_ns", capture.trigger_spread_ns},
                {"capture_seconds", capture.seconds},

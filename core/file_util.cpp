@@ -1,5 +1,8 @@
 #include "core/file_util.h"
 
+#include <chrono>
+#include <ctime>
+
 #include <fstream>
 #include <random>
 #include <sstream>
@@ -61,6 +64,15 @@ nlohmann::json ReadJson(const fs::path& path) {
   } catch (const nlohmann::json::parse_error& e) {
     throw InputError(Concat(path, ": not valid JSON: ", e.what()));
   }
+}
+
+std::string UtcTimestamp() {
+  const std::time_t t = std::chrono::system_clock::to_time_t(std::chrono::system_clock::now());
+  std::tm tm{};
+  gmtime_r(&t, &tm);
+  char buf[32];
+  std::strftime(buf, sizeof(buf), "%Y-%m-%dT%H:%M:%SZ", &tm);
+  return buf;
 }
 
 }  // namespace hs

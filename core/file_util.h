@@ -18,6 +18,9 @@ void WriteJson(const std::filesystem::path& path, const nlohmann::json& value);
 std::string ReadTextFile(const std::filesystem::path& path);
 nlohmann::json ReadJson(const std::filesystem::path& path);
 
+// The current time as ISO 8601 UTC ("2026-12-13T09:55:00Z"), for file metadata.
+std::string UtcTimestamp();
+
 // Creates the folder (and parents); InputError naming it if that fails.
 void EnsureDirectory(const std::filesystem::path& dir);
 

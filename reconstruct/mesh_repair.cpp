@@ -1,14 +1,13 @@
 #include "reconstruct/mesh_repair.h"
 
-#include <CGAL/Exact_predicates_inexact_constructions_kernel.h>
 #include <CGAL/Polygon_mesh_processing/orient_polygon_soup.h>
 #include <CGAL/Polygon_mesh_processing/polygon_soup_to_polygon_mesh.h>
 #include <CGAL/Polygon_mesh_processing/repair_polygon_soup.h>
 #include <CGAL/Polygon_mesh_processing/triangulate_hole.h>
-#include <CGAL/Surface_mesh.h>
 
 #include <vector>
 
+#include "core/cgal_surface_mesh.h"
 #include "core/error.h"
 #include "core/mesh_measures.h"
 
@@ -16,39 +15,19 @@ namespace hs::reconstruct {
 namespace {
 
 namespace PMP = CGAL::Polygon_mesh_processing;
-using Kernel = CGAL::Exact_predicates_inexact_constructions_kernel;
-using SurfaceMesh = CGAL::Surface_mesh<Kernel::Point_3>;
+using cgal::Kernel;
+using cgal::SurfaceMesh;
+using cgal::FromSurfaceMesh;
 
 SurfaceMesh ToSurfaceMesh(const TriangleMesh& input) {
-  std::vector<Kernel::Point_3> points(input.V.rows());
-  for (Eigen::Index i = 0; i < input.V.rows(); ++i) points[i] = {input.V(i, 0), input.V(i, 1), input.V(i, 2)};
-  std::vector<std::vector<std::size_t>> polygons(input.F.rows());
-  for (Eigen::Index f = 0; f < input.F.rows(); ++f)
-    polygons[f] = {std::size_t(input.F(f, 0)), std::size_t(input.F(f, 1)), std::size_t(input.F(f, 2))};
+  std::vector<Kernel::Point_3> points;
+  std::vector<std::vector<std::size_t>> polygons;
+  cgal::ToPolygonSoup(input, points, polygons);
   PMP::repair_polygon_soup(points, polygons);
   PMP::orient_polygon_soup(points, polygons);
   SurfaceMesh mesh;
   PMP::polygon_soup_to_polygon_mesh(points, polygons, mesh);
   return mesh;
-}
-
-TriangleMesh FromSurfaceMesh(SurfaceMesh& mesh) {
-  mesh.collect_garbage();
-  TriangleMesh out;
-  out.V.resize(mesh.number_of_vertices(), 3);
-  for (auto v : mesh.vertices()) {
-    const auto& p = mesh.point(v);
-    out.V.row(v.idx()) << p.x(), p.y(), p.z();
-  }
-  out.F.resize(mesh.number_of_faces(), 3);
-  for (auto f : mesh.faces()) {
-    int k = 0;
-    for (auto v : vertices_around_face(mesh.halfedge(f), mesh)) {
-      HS_CHECK(k < 3, "non-triangle face after repair");
-      out.F(f.idx(), k++) = static_cast<int>(v.idx());
-    }
-  }
-  return out;
 }
 
 }  // namespace

@@ -161,12 +161,10 @@ ReconstructionResult ReconstructCaptureSet(const capture::CaptureSet& set, const
         if (const ColmapImage* im = sparse.model.FindImage(set.Find(v.camera.id)->file)) v.camera.cam_from_world = im->cam_from_world;
       report.poses_refined = true;
     }
-    for (const auto& [name, n] : sparse.keypoints_per_image)
-      for (const auto& sc : set.cameras)
-        if (sc.file == name) use_of(sc.id).keypoints = n;
-    for (const auto& [name, n] : sparse.observations_per_image)
-      for (const auto& sc : set.cameras)
-        if (sc.file == name) use_of(sc.id).sparse_observations = n;
+    std::map<std::string, std::string> camera_of_file;
+    for (const auto& sc : set.cameras) camera_of_file[sc.file] = sc.id;
+    for (const auto& [name, n] : sparse.keypoints_per_image) use_of(camera_of_file.at(name)).keypoints = n;
+    for (const auto& [name, n] : sparse.observations_per_image) use_of(camera_of_file.at(name)).sparse_observations = n;
     report.sparse = sparse.ToJson();
     report.sparse["colmap"] = colmap.version();
     report.sparse["dense_patch_match"] = colmap.has_cuda() ? "available (CUDA)" : "not available (no CUDA): CPU dense stereo";

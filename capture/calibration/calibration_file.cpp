@@ -15,15 +15,6 @@ namespace hs::capture {
 
 namespace {
 
-std::string NowUtc() {
-  const std::time_t t = std::chrono::system_clock::to_time_t(std::chrono::system_clock::now());
-  std::tm tm{};
-  gmtime_r(&t, &tm);
-  char buf[32];
-  std::strftime(buf, sizeof(buf), "%Y-%m-%dT%H:%M:%SZ", &tm);
-  return buf;
-}
-
 nlohmann::json CameraToJson(const CalibratedCamera& c, const CameraCalibrationStats* s) {
   const Eigen::Quaterniond& q = c.cam_from_world.rotation;
   const Eigen::Vector3d& t = c.cam_from_world.translation;
@@ -92,7 +83,7 @@ std::string CalibrationContentId(const RigCalibration& calibration) {
 RigCalibration MakeRigCalibration(const RigCalibrationResult& result, const std::string& rig_id, const BoardSpec& board) {
   RigCalibration c;
   c.rig_id = rig_id;
-  c.created_utc = NowUtc();
+  c.created_utc = UtcTimestamp();
   c.board = board;
   c.cameras = result.cameras;
   c.stats = result.camera_stats;
