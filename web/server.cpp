@@ -189,7 +189,14 @@ int Server::Start() {
   const int port = options_.port == 0 ? http_->bind_to_any_port(options_.bind)
                                       : (http_->bind_to_port(options_.bind, options_.port) ? options_.port : -1);
   if (port <= 0) throw InputError(Concat("cannot listen on ", options_.bind, ":", options_.port));
-  listener_ = std::thread([this] { http_->listen_after_bind(); });
+  auto finished = std::make_shared<std::atomic<bool>>(false);
+  listener_ = std::thread([this, finished] {
+    http_->listen_after_bind();
+    *finished = true;
+  });
+  // httplib's stop() does nothing until the listener thread has marked itself running,
+  // so a Stop() right after Start() would leave the thread listening and join forever.
+  while (!http_->is_running() && !*finished) std::this_thread::sleep_for(std::chrono::milliseconds(1));
   return port;
 }
 

@@ -332,13 +332,21 @@ TEST(WebServer, TwoTechniciansAndACuratorRebuildRunConcurrently) {
             << worst_ms << " ms\n";
 }
 
-// Disabled: it hung (CTest timeout, 120 s, no output after RUN) once in a clean-clone CI
-// run with the whole suite in parallel, while it passes alone and passed in the full
-// fresh-build run before. Suspect: the second Server opens the data folder while the first
-// Station (and its catalogue connection) is still alive. Re-enable once that is fixed;
-// the real kill-and-resume path stays covered by tests/catalogue (crash test) and the
-// browser test (server SIGKILL during a rebuild, resume from the UI).
-TEST(WebServer, DISABLED_WorkInterruptedByAKillIsResumable) {
+// A Stop() right after Start() once hung (httplib ignores stop() until its listener thread
+// runs), seen first as a hang of the resume test below in a loaded CI run.
+TEST(WebServer, StopRightAfterStartReturns) {
+  TempDir dir("web_stop_start");
+  ServerOptions o;
+  o.data_dir = dir.path / "data";
+  o.ui_dir = HS_WEB_STATIC_DIR;
+  for (int i = 0; i < 50; ++i) {
+    Server server(o, TestStages(1ms, 1));
+    server.Start();
+    server.Stop();
+  }
+}
+
+TEST(WebServer, WorkInterruptedByAKillIsResumable) {
   TempDir pre("web_resume_pre");
   int64_t job_id = 0;
   ServerOptions o;
