@@ -9,6 +9,7 @@ hs_add_library(hs_model
     bbw.cpp
     skinning.cpp
     posture_correction.cpp
+    hand_measurements.cpp
     # statistical shape models
     ssm.cpp
     kpca.cpp

@@ -6,11 +6,15 @@
 #   2. compute the template's bounded biharmonic skinning weights
 #   3. correct every training hand to the template posture (LBS + BBW)
 #   4. build the posture-invariant PCA model and, for comparison, one without correction
-#   5. simulate a new subject, correct its posture, fit 20 components, restore its posture
-#   6. report the errors against the simulator's ground truth (summary.json)
+#   5. scan a new hand on the simulated 50-camera rig as one session (`handstation scan`):
+#      capture, quality gate, reconstruction (COLMAP + dense stereo + PCL), registration of
+#      the template, posture correction, fit of 20 components, posture restored,
+#      measurements, every stage against the simulator's truth, exports and the report
+#   6. the same new hand in template topology (the simulator's exact correspondence):
+#      the model's own error without the scan and registration in between, and the model
+#      built without posture correction for comparison
 #
-# Registration of raw scans is not in the chain yet: the hands enter in template
-# topology (the simulator's exact correspondence). Outputs: out/ (HS_OUT=folder).
+# Outputs: out/ (HS_OUT=folder); the report: out/session/export/report.html (and .pdf).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/install_deps.sh
@@ -33,7 +37,11 @@ $hs model build --method pca --in "$out/population" --filter corrected.ply --tem
 $hs model build --method pca --in "$out/population" --filter posed.ply --template "$template" \
   --out "$out/model_pca_without_posture_correction.hsm" --report "$out/model_pca_without_posture_correction.json"
 
-# A new hand, not in the training set: correct its posture, fit 20 components, restore the posture.
+# A new hand, not in the training set, scanned on the simulated rig: the whole chain.
+rm -rf "$out/session"
+$hs scan --session "$out/session" --model "$out/model_pca.hsm" --patient SIM-1001 --sim-seed 1001
+
+# The same hand in template topology: correct its posture, fit 20 components, restore the posture.
 $hs sim population --count 1 --seed 1001 --out "$out/new_scan" --template "$template"
 new="$out/new_scan/subject_000"
 $hs model fit-posed --model "$out/model_pca.hsm" --in "$new/posed.ply" --components 20 --out-standard "$new/fitted_standard.ply" --out "$new/fitted_restored.ply" \
@@ -48,6 +56,7 @@ $hs mesh compare "$new/fitted_standard.ply" "$new/standard.ply" --align \
 $hs mesh compare "$new/fitted_restored.ply" "$new/posed.ply" \
   --label "fitted model restored to the scan posture vs the true posed hand" --json "$new/compare_restored.json" > /dev/null
 echo "main job done in $(( $(date +%s) - start )) s; results in $out/"
-for f in "$new/fit.json" "$new/fit_without_posture_correction.json" "$new/compare_standard.json" "$new/compare_restored.json"; do
+echo "  report: $out/session/export/report.html"
+for f in "$out/session/evaluate/evaluation.json" "$new/fit.json" "$new/fit_without_posture_correction.json" "$new/compare_standard.json" "$new/compare_restored.json"; do
   echo "  $f"
 done

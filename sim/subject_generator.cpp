@@ -44,13 +44,13 @@ SubjectGenerator::SubjectGenerator(model::HandTemplate hand_template, SubjectOpt
   options_.Check();
 }
 
-namespace {
-
 std::string SubjectId(int index) {
   char buffer[32];
   std::snprintf(buffer, sizeof buffer, "subject_%03d", index);
   return buffer;
 }
+
+namespace {
 
 // Mirrors x (right hand to left hand) and flips face orientation to stay outward.
 void MirrorX(TriangleMesh& mesh) {

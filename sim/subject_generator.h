@@ -61,6 +61,9 @@ class SubjectGenerator {
   TemplateCorrespondence correspondence_;
 };
 
+// "subject_007": the id of subject `index` (Subject::id, population folder names).
+std::string SubjectId(int index);
+
 // Joints of a template-topology mesh by the template's vertex sets (#21 x 3).
 JointMatrix JointsFromVertexSets(const model::HandTemplate& hand_template, const Vertices& V);
 

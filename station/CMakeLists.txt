@@ -4,6 +4,12 @@ hs_add_library(hs_station
   SOURCES
     commands_sim.cpp
     commands_sim_capture.cpp
+    sim_capture.cpp
+    model_bundle.cpp
+    stage_outputs.cpp
+    sim_evaluation.cpp
+    scan_session.cpp
+    session_report.cpp
     data_paths.cpp
     commands_model_posture.cpp
     commands_model_ssm.cpp
@@ -14,6 +20,7 @@ hs_add_library(hs_station
     commands_reconstruct.cpp
     commands_calibration.cpp
     commands_serve.cpp
+    commands_scan.cpp
   PUBLIC_DEPS hs_reconstruct hs_register hs_web hs_catalogue hs_sim hs_sim_board hs_capture_calibration hs_model
               hs_capture_backends hs_core CLI11::CLI11)
 

@@ -13,6 +13,8 @@ void RegisterCaptureCommands(CLI::App& app);
 void RegisterCalibrationCommands(CLI::App& app);
 void RegisterMeshCommands(CLI::App& app);
 void RegisterReconstructCommands(CLI::App& app);
+// `scan`: one resumable scan session, the whole chain (station/scan_session.h).
+void RegisterScanCommands(CLI::App& app);
 // `serve` (web UI and API) and `account add`.
 void RegisterServeCommands(CLI::App& app);
 // The `model` group: skeleton, posture correction, shape models (added to `model_group`).

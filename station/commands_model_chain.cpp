@@ -15,6 +15,7 @@
 #include "model/skinning.h"
 #include "model/ssm_fit.h"
 #include "station/commands.h"
+#include "station/model_bundle.h"
 
 namespace hs::station {
 
@@ -28,28 +29,10 @@ struct FitPosedArgs {
 
 void RunFitPosed(const FitPosedArgs& a) {
   const auto start = std::chrono::steady_clock::now();
-  // Template and weights: from the options, else from the model file's sections.
-  model::ModelFile file = model::ReadModelFile(a.model);
-  auto section_text = [&](const std::string& name) {
-    const model::ModelSection* s = file.FindSection(name);
-    if (!s)
-      throw InputError(Concat(a.model, ": has no '", name, "' section; pass --template and --weights (or rebuild the ",
-                              "model with 'model build --template FOLDER --weights FILE')"));
-    return std::string(s->data.begin(), s->data.end());
-  };
-  const model::HandTemplate t = a.template_dir.empty()
-                                    ? model::ParseHandTemplate(section_text("template_json"), section_text("template_ply"), a.model)
-                                    : model::ReadHandTemplate(a.template_dir);
-  if (t.id != file.template_id)
-    throw InputError(Concat(a.model, ": built on template ", file.template_id, ", not on template ", t.id));
-  model::SkinningWeights weights;
-  if (!a.weights.empty()) {
-    weights = model::ReadSkinningWeights(a.weights);
-  } else {
-    const std::string bytes = section_text("skinning_weights");
-    weights = model::ParseSkinningWeights(std::vector<std::uint8_t>(bytes.begin(), bytes.end()), a.model + " (skinning_weights)");
-  }
-  const model::PostureCorrector corrector(t, std::move(weights));
+  ModelBundle bundle = LoadModelBundle(a.model, a.template_dir, a.weights);
+  const model::ModelFile& file = bundle.file;
+  const model::HandTemplate& t = bundle.hand_template;
+  const model::PostureCorrector corrector(t, std::move(bundle.weights));
   const TriangleMesh input = ReadMesh(a.in);
   if (input.NumVertices() != t.mesh.NumVertices() || input.F != t.mesh.F)
     throw InputError(Concat(a.in, ": not in the template's topology (", input.NumVertices(), " vertices, the template has ",

@@ -3,22 +3,17 @@
 #include <iostream>
 #include <memory>
 #include <optional>
-#include <sstream>
 
 #include "core/error.h"
-#include "core/file_util.h"
 #include "core/mesh_io.h"
 #include "model/bbw.h"
 #include "model/hand_template.h"
-#include "model/hand_topology.h"
 #include "register/registration.h"
 #include "station/commands.h"
 #include "station/data_paths.h"
+#include "station/stage_outputs.h"
 
 namespace hs::station {
-
-namespace fs = std::filesystem;
-using nlohmann::json;
 
 namespace {
 
@@ -28,17 +23,9 @@ struct RegisterArgs {
   bool allow_low_confidence = false;
 };
 
-// Presets: "standard" (the scanning posture), "wide" (flexed fingers: more articulated
-// sweeps from a wider match radius).
 reg::RegistrationOptions OptionsFor(const RegisterArgs& a) {
-  reg::RegistrationOptions o;
+  reg::RegistrationOptions o = RegistrationOptionsForPreset(a.preset);
   o.method = reg::ParseMethod(a.method);
-  if (a.preset == "wide") {
-    o.pose.sweeps = 12;
-    o.pose.start_distance_mm = 30.0;
-  } else if (a.preset != "standard") {
-    throw InputError(Concat("--preset '", a.preset, "' is not one of standard, wide"));
-  }
   if (!(a.scale > 0)) throw InputError(Concat("--scale ", a.scale, " must be positive"));
   o.preparation.scale = a.scale;
   o.allow_low_confidence = a.allow_low_confidence;
@@ -65,28 +52,7 @@ void RunRegister(const RegisterArgs& a) {
   }
   const reg::RegistrationResult r = reg::RegisterScan(t, weights, scan, options, initial ? &*initial : nullptr);
 
-  const fs::path out(a.out);
-  EnsureDirectory(out);
-  WriteMesh(out / "registered.ply", r.registered);
-  std::ostringstream csv;
-  csv << "vertex,residual_mm,confidence\n";
-  for (int i = 0; i < r.residual.size(); ++i) csv << i << ',' << r.residual(i) << ',' << r.confidence(i) << '\n';
-  WriteTextAtomically(out / "residuals.csv", csv.str());
-  json joints = json::object();
-  for (int j = 0; j < model::kNumJoints; ++j)
-    joints[std::string(model::kJointNames[j])] = {r.joints(j, 0), r.joints(j, 1), r.joints(j, 2)};
-  for (int d = 0; d < model::kNumFingertips; ++d) {
-    const int row = model::kNumJoints + d;
-    joints[std::string(model::kFingertipNames[d])] = {r.joints(row, 0), r.joints(row, 1), r.joints(row, 2)};
-  }
-  WriteJson(out / "joints.json", {{"frame", "scan"}, {"units", "mm"}, {"chirality", reg::ChiralityName(r.chirality)},
-                                  {"definition", "centroids of the template's joint vertex sets"}, {"joints", joints}});
-  json report = r.ToJson();
-  report["command"] = "model register";
-  report["scan"] = a.scan;
-  report["template_id"] = t.id;
-  report["preset"] = a.preset;
-  WriteJson(out / "report.json", report);
+  WriteRegistrationOutputs(a.out, r, {{"command", "model register"}, {"scan", a.scan}, {"template_id", t.id}, {"preset", a.preset}});
   std::cout << "registered " << a.scan << " (" << reg::ChiralityName(r.chirality) << " hand): residual mean "
             << r.residual_matched.mean << " mm over matched vertices, " << r.seconds.total << " s, "
             << r.warnings.size() << " warnings -> " << a.out << "\n";

@@ -14,6 +14,8 @@
 #include "reconstruct/scan_accuracy.h"
 #include "sim/rig_truth.h"
 #include "station/commands.h"
+#include "station/sim_evaluation.h"
+#include "station/stage_outputs.h"
 
 namespace hs::station {
 namespace fs = std::filesystem;
@@ -26,17 +28,8 @@ struct ScanArgs {
   int min_cameras = 20;
 };
 
-// The wrist plane of the truth (hand frame y = 0, distal +y) as an exclusion
-// plane for the accuracy: the forearm side is not the hand.
-reconstruct::CutPlane ForearmSide(const sim::RigTruth& truth) {
-  const Eigen::Vector3d distal = truth.world_from_hand.rotation * Eigen::Vector3d::UnitY();
-  return {-distal, -distal.dot(truth.world_from_hand.translation)};
-}
-
 nlohmann::json Evaluate(const TriangleMesh& scan, const sim::RigTruth& truth, reconstruct::ScanAccuracy* out) {
-  reconstruct::ScanAccuracyOptions options;
-  options.exclude = ForearmSide(truth);
-  const reconstruct::ScanAccuracy accuracy = reconstruct::EvaluateScan(scan, truth.hand, options);
+  const reconstruct::ScanAccuracy accuracy = EvaluateScanAgainstTruth(scan, truth);
   if (out) *out = accuracy;
   return accuracy.ToJson();
 }
@@ -62,16 +55,13 @@ void Scan(const ScanArgs& a) {
   EnsureDirectory(a.out);
   const fs::path workspace = a.workspace.empty() ? fs::path(a.out) / "work" : fs::path(a.workspace);
   reconstruct::ReconstructionResult result = reconstruct::ReconstructCaptureSet(set, cameras, workspace, options);
-  nlohmann::json report = result.report.ToJson();
-  report["rig"] = rig.id;
-  WriteMesh(fs::path(a.out) / "scan.ply", result.mesh);
-  WritePointCloud(fs::path(a.out) / "dense_points.ply", result.points);
+  nlohmann::json extra = {{"rig", rig.id}};
   if (!a.truth.empty()) {
     reconstruct::ScanAccuracy accuracy;
-    report["accuracy"] = Evaluate(result.mesh, sim::ReadRigTruth(a.truth), &accuracy);
+    extra["accuracy"] = Evaluate(result.mesh, sim::ReadRigTruth(a.truth), &accuracy);
     PrintAccuracy(accuracy);
   }
-  WriteJson(fs::path(a.out) / "report.json", report);
+  const nlohmann::json report = WriteReconstructionOutputs(a.out, result, extra);
   std::cout << std::fixed << std::setprecision(2) << "scan " << (fs::path(a.out) / "scan.ply").string() << ": "
             << result.mesh.NumVertices() << " vertices, watertight " << report["meshing"]["watertight"]
             << ", genus " << report["meshing"]["genus"] << "; " << report["cameras_used"] << " cameras, "

@@ -3,13 +3,18 @@
 #include <signal.h>
 
 #include <iostream>
+#include <optional>
 
 #include "capture/backends.h"
 #include "capture/capture_set.h"
 #include "capture/rig.h"
 #include "catalogue/catalogue.h"
 #include "core/error.h"
+#include "core/file_util.h"
 #include "station/commands.h"
+#include "station/model_bundle.h"
+#include "station/scan_session.h"
+#include "station/sim_capture.h"
 #include "web/server.h"
 
 namespace hs::station {
@@ -38,8 +43,47 @@ web::CaptureStage RigCaptureStage(const fs::path& rig_file) {
   };
 }
 
+// The scan stage with a model: the whole chain as a scan session (station/scan_session.h)
+// at <data>/<out_rel>; a simulated rig images a simulated subject (seed 1000 + session id).
+// A resumed job continues the session where the interrupted attempt stopped.
+web::CaptureStage ScanChainStage(const fs::path& rig_file, const fs::path& model_file, bool run_colmap) {
+  const bool simulated = IsSimulatedRig(capture::LoadRigConfig(rig_file));
+  LoadModelBundle(model_file.string());  // fail at start, not on the first job
+  return [=](const web::StageContext& ctx, const std::string& out_rel) {
+    const fs::path folder = ctx.data_dir / out_rel;
+    std::optional<ScanSession> session;
+    if (fs::exists(folder / "session.json")) {
+      session.emplace(ScanSession::Open(folder));
+    } else {
+      fs::remove_all(folder);
+      ScanSessionConfig c;
+      c.patient = ctx.params.value("pseudonym", "anonymous");
+      c.model = model_file.string();
+      c.rig = rig_file.string();
+      c.run_colmap = run_colmap;
+      if (simulated) {
+        c.sim = SimCaptureSpec{};
+        c.sim->rig = c.rig;
+        c.sim->seed = 1000 + static_cast<std::uint64_t>(ctx.params.value("session_id", 0));
+      }
+      session.emplace(ScanSession::Create(folder, c));
+    }
+    session->Run([&ctx](const StageProgress& p) {
+      const double done = (p.event == StageProgress::Event::kStart ? p.index - 1 : p.index) / double(p.count);
+      ctx.progress(done, p.event == StageProgress::Event::kStart ? Concat(StageName(p.stage), " ...")
+                                                                  : Concat(StageName(p.stage), ": ", p.message));
+    });
+    const fs::path evaluation = session->StageFolder(SessionStage::kEvaluate) / "evaluation.json";
+    return web::CaptureOutput{out_rel, out_rel + "/register/registered.ply",
+                              {{"stage", "scan"},
+                               {"report", out_rel + "/export/report.html"},
+                               {"evaluation", fs::exists(evaluation) ? ReadJson(evaluation)["summary"] : nlohmann::json()}}};
+  };
+}
+
 struct ServeArgs {
-  std::string data, ui = HS_WEB_STATIC_DIR, bind = "127.0.0.1", rig;
+  std::string data, ui = HS_WEB_STATIC_DIR, bind = "127.0.0.1", rig, model;
+  bool no_colmap = false;
   int port = 8080, workers = 2, capacity = 32, session_minutes = 480;
   bool test_stages = false;
 };
@@ -59,7 +103,7 @@ void Serve(const ServeArgs& a) {
   if (!a.test_stages) {
     if (a.rig.empty()) throw InputError("--rig: needed unless --test-stages (e.g. config/rigs/sim-50.yaml)");
     capture::RegisterAvailableBackends();
-    stages.capture = RigCaptureStage(a.rig);
+    stages.capture = a.model.empty() ? RigCaptureStage(a.rig) : ScanChainStage(a.rig, a.model, !a.no_colmap);
   }
   // Block the stop signals before any thread starts, so only sigwait sees them.
   sigset_t stop;
@@ -104,6 +148,9 @@ void RegisterServeCommands(CLI::App& app) {
   serve->add_option("--bind", serve_args->bind, "address to listen on")->capture_default_str();
   serve->add_option("--ui", serve_args->ui, "folder of the UI files")->capture_default_str();
   serve->add_option("--rig", serve_args->rig, "rig file for the capture stage (config/rigs/*.yaml)");
+  serve->add_option("--model", serve_args->model,
+                    "shape model (.hsm with template and weights): each capture runs the whole scan chain");
+  serve->add_flag("--no-colmap", serve_args->no_colmap, "scan chain without COLMAP (faster, no drift check)");
   serve->add_option("--workers", serve_args->workers, "jobs running at once")->capture_default_str();
   serve->add_option("--capacity", serve_args->capacity, "jobs waiting at most (more get 503)")->capture_default_str();
   serve->add_option("--session-minutes", serve_args->session_minutes, "login session lifetime")->capture_default_str();

@@ -3,23 +3,18 @@
 // with the ground truth written beside the set.
 #include <CLI/CLI.hpp>
 #include <algorithm>
-#include <chrono>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <iomanip>
 #include <iostream>
 #include <memory>
 
-#include "capture/capture_set.h"
 #include "capture/rig.h"
-#include "capture/sim_camera.h"
 #include "core/error.h"
 #include "core/file_util.h"
-#include "sim/hand_coverage.h"
-#include "sim/rig_renderer.h"
-#include "sim/rig_truth.h"
 #include "sim/subject_generator.h"
 #include "station/data_paths.h"
+#include "station/sim_capture.h"
 
 namespace hs::station {
 
@@ -72,132 +67,42 @@ void WritePreview(const capture::RigCaptureResult& shot, const SimCaptureArgs& a
   WriteFileAtomically(a.preview, [&](std::ostream& out) { out.write(reinterpret_cast<const char*>(png.data()), png.size()); });
 }
 
-double Seconds(std::chrono::steady_clock::time_point since) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - since).count();
-}
-
 void SimCapture(const SimCaptureArgs& a) {
-  const auto t_start = std::chrono::steady_clock::now();
-  capture::RigConfig config = capture::LoadRigConfig(a.rig);
-  for (auto& c : config.cameras) {
-    if (c.backend != "sim")
-      throw InputError(Concat(a.rig, ": camera '", c.id, "' uses backend '", c.backend,
-                              "'; sim capture needs every camera on the sim backend"));
-    // The rig's exposure skew: a per-frame latency in [0, jitter) per camera.
-    if (a.jitter_ms > 0) c.address += Concat(c.address.find('?') == std::string::npos ? "?" : "&", "jitter_ms=", a.jitter_ms);
-  }
-  const std::vector<CalibratedCamera> cameras = capture::NominalCameras(config);
+  SimCaptureSpec spec;
+  spec.rig = a.rig;
+  spec.seed = a.seed;
+  spec.index = a.index;
+  spec.preset = a.preset;
+  spec.left = a.left;
+  spec.tremor_mm = a.tremor_mm;
+  spec.jitter_ms = a.jitter_ms;
+  spec.grid = a.grid;
+  spec.supersampling = a.supersampling;
+  spec.noise = !a.no_noise;
+  spec.png_compression = a.png_compression;
+  const std::string name =
+      a.name.empty() ? Concat(capture::LoadRigConfig(a.rig).id, "-", sim::SubjectId(a.index), "-seed", a.seed) : a.name;
+  const SimCaptureOutcome c = CaptureSimulatedHand(spec, LoadTemplateOrBuild(a.template_dir), a.out, name);
+  if (!a.preview.empty()) WritePreview(c.shot, a);
+  WriteJson(fs::path(a.out) / (name + ".report.json"), c.report);
 
-  auto t0 = std::chrono::steady_clock::now();
-  sim::SubjectOptions subject_options;
-  subject_options.preset = sim::ParsePosturePreset(a.preset);
-  subject_options.write_scan = false;
-  subject_options.left_hand_fraction = a.left ? 1.0 : 0.0;
-  const sim::SubjectGenerator generator(LoadTemplateOrBuild(a.template_dir), subject_options);
-  const sim::Subject subject = generator.Generate(a.seed, a.index);
-  const double subject_s = Seconds(t0);
-
-  t0 = std::chrono::steady_clock::now();
-  sim::RigSceneOptions scene_options;
-  scene_options.grid_spacing = a.grid;
-  scene_options.tremor.amplitude_mm = a.tremor_mm;
-  scene_options.tremor.seed = a.seed * 1000003ull + static_cast<std::uint64_t>(a.index);
-  sim::RigScene scene = sim::MakeRigScene(subject, scene_options);
-  const double scene_s = Seconds(t0);
-  const int faces = scene.mesh.NumFaces();
-
-  t0 = std::chrono::steady_clock::now();
-  sim::RigRenderOptions render_options;
-  render_options.supersampling = a.supersampling;
-  render_options.noise = !a.no_noise;
-  render_options.noise_seed = a.seed;
-  auto renderer = std::make_shared<sim::RigRenderer>(cameras, std::move(scene), render_options);
-  const double renderer_s = Seconds(t0);
-
-  capture::BackendRegistry registry;
-  registry.Register("sim", [renderer] { return std::make_unique<capture::SimBackend>(capture::SimBackendOptions{}, renderer); });
-  t0 = std::chrono::steady_clock::now();
-  capture::Rig rig(config, registry);
-  for (const auto& [id, why] : rig.OpenFailures()) std::cerr << "warning: " << why << "\n";
-  capture::RigCaptureOptions capture_options;
-  capture_options.grab_timeout = std::chrono::milliseconds(2000);
-  const capture::RigCaptureResult shot = rig.Capture(capture_options);
-  const double capture_s = Seconds(t0);
-  if (!shot.Complete()) std::cerr << shot.FailureSummary();
-
-  t0 = std::chrono::steady_clock::now();
-  const std::string name = a.name.empty() ? Concat(config.id, "-", subject.id, "-seed", a.seed) : a.name;
-  capture::CaptureSetWriteOptions write_options;
-  write_options.png_compression = a.png_compression;
-  write_options.Check();
-  const capture::CaptureSetWriteResult written = capture::WriteCaptureSet(shot, a.out, name, nullptr, write_options);
-  const double write_s = Seconds(t0);
-
-  if (!a.preview.empty()) WritePreview(shot, a);
-
-  t0 = std::chrono::steady_clock::now();
-  std::vector<std::pair<std::string, double>> exposures;
-  for (const auto& c : shot.cameras)
-    if (c.ok())
-      exposures.emplace_back(c.camera_id, renderer->TimeOf(c.frame.sequence, c.frame.trigger_time_ns, c.frame.exposure_start_ns));
-  sim::RigTruth truth = sim::MakeRigTruth(*renderer, exposures);
-  truth.generator_seed = a.seed;
-  truth.subject_index = a.index;
-  truth.preset = a.preset;
-  const fs::path truth_dir = fs::path(a.out) / (name + ".truth");
-  sim::WriteRigTruth(truth_dir, truth);
-  const double truth_s = Seconds(t0);
-
-  // The quality gate's hand-coverage measure on what was captured.
-  double coverage_min = 1, coverage_sum = 0;
-  int coverage_n = 0;
-  for (const auto& c : shot.cameras) {
-    if (!c.ok()) continue;
-    const int i = renderer->CameraIndex(c.camera_id);
-    const double v = sim::HandCoverage(cameras[i], c.frame.image);
-    coverage_min = std::min(coverage_min, v), coverage_sum += v, ++coverage_n;
-  }
-  const std::vector<double> per_camera = renderer->RenderSeconds();
-  double sum = 0, worst = 0;
-  for (double s : per_camera) sum += s, worst = std::max(worst, s);
-  const double mean = per_camera.empty() ? 0 : sum / per_camera.size();
-  const double total_s = Seconds(t_start);
-  nlohmann::json report = {{"rig", config.id},
-                           {"subject", subject.id},
-                           {"seed", a.seed},
-                           {"index", a.index},
-                           {"cameras", shot.cameras.size()},
-                           {"cameras_ok", shot.NumOk()},
-                           {"scene_faces", faces},
-                           {"sync_skew_ms", shot.sync_skew_ns * 1e-6},
-                           {"hand_coverage", {{"min", coverage_min}, {"mean", coverage_n ? coverage_sum / coverage_n : 0.0}}},
-                           {"seconds", {{"subject", subject_s},
-                                        {"scene", scene_s},
-                                        {"renderer_setup", renderer_s},
-                                        {"capture", capture_s},
-                                        {"write_capture_set", write_s},
-                                        {"write_truth", truth_s},
-                                        {"total", total_s},
-                                        {"render_per_camera_mean", mean},
-                                        {"render_per_camera_max", worst},
-                                        {"render_wall_sum", sum}}},
-                           {"capture_set", written.path.string()},
-                           {"truth", truth_dir.string()}};
-  WriteJson(fs::path(a.out) / (name + ".report.json"), report);
-
-  std::cout << std::fixed << std::setprecision(2) << "subject " << subject.id << " (seed " << a.seed << ", " << a.preset
-            << (subject.left ? ", left" : "") << "): " << subject_s << " s; scene " << faces << " faces: " << scene_s
-            << " s; renderer setup " << renderer_s << " s\n"
-            << "rig " << config.id << ": " << shot.NumOk() << "/" << shot.cameras.size() << " cameras in " << capture_s
-            << " s (render per camera: mean " << mean << " s, max " << worst << " s, sum " << sum
-            << " s), exposure skew " << std::setprecision(3) << shot.sync_skew_ns * 1e-6 << " ms, hand coverage min "
-            << coverage_min << " mean " << (coverage_n ? coverage_sum / coverage_n : 0.0) << "\n"
-            << std::setprecision(2) << "capture set " << written.path.string() << " (" << written.written.size()
-            << " images): " << write_s << " s\n"
-            << "truth " << truth_dir.string() << ": " << truth_s << " s\n"
-            << "total " << total_s << " s\n";
-  if (!written.complete || !shot.Complete()) {
-    std::cerr << "handstation: capture incomplete: " << written.reason << "\n";
+  const nlohmann::json& r = c.report;
+  const nlohmann::json& s = r["seconds"];
+  std::cout << std::fixed << std::setprecision(2) << "subject " << r["subject"].get<std::string>() << " (seed " << a.seed
+            << ", " << a.preset << (r["left"].get<bool>() ? ", left" : "") << "): " << s["subject"].get<double>()
+            << " s; scene " << r["scene_faces"] << " faces: " << s["scene"].get<double>() << " s; renderer setup "
+            << s["renderer_setup"].get<double>() << " s\n"
+            << "rig " << r["rig"].get<std::string>() << ": " << r["cameras_ok"] << "/" << r["cameras"] << " cameras in "
+            << s["capture"].get<double>() << " s (render per camera: mean " << s["render_per_camera_mean"].get<double>()
+            << " s, max " << s["render_per_camera_max"].get<double>() << " s, sum " << s["render_wall_sum"].get<double>()
+            << " s), exposure skew " << std::setprecision(3) << r["sync_skew_ms"].get<double>() << " ms, hand coverage min "
+            << r["hand_coverage"]["min"].get<double>() << " mean " << r["hand_coverage"]["mean"].get<double>() << "\n"
+            << std::setprecision(2) << "capture set " << c.set.string() << " (" << r["images_written"] << " images): "
+            << s["write_capture_set"].get<double>() << " s\n"
+            << "truth " << c.truth.string() << ": " << s["write_truth"].get<double>() << " s\n"
+            << "total " << s["total"].get<double>() << " s\n";
+  if (!c.complete) {
+    std::cerr << "handstation: capture incomplete: " << c.reason << "\n";
     throw CLI::RuntimeError(1);
   }
 }

@@ -15,6 +15,7 @@ int main(int argc, char** argv) {
   hs::station::RegisterCalibrationCommands(app);
   hs::station::RegisterMeshCommands(app);
   hs::station::RegisterReconstructCommands(app);
+  hs::station::RegisterScanCommands(app);
   hs::station::RegisterServeCommands(app);
   CLI::App* model = app.add_subcommand("model", "posture correction and statistical shape models on template-topology meshes");
   model->require_subcommand(1);

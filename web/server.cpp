@@ -111,8 +111,13 @@ std::string MimeType(const fs::path& p) {
   if (ext == ".svg") return "image/svg+xml";
   if (ext == ".png") return "image/png";
   if (ext == ".ico") return "image/x-icon";
+  if (ext == ".pdf") return "application/pdf";
+  if (ext == ".json") return "application/json";
   return "application/octet-stream";
 }
+
+// Where a scan session's files live, relative to the data folder.
+std::string SessionFolder(int64_t session_id) { return Concat("captures/session_", session_id); }
 
 bool IsRole(const Account& a, std::initializer_list<Role> roles) {
   if (a.role == Role::kAdmin) return true;
@@ -146,6 +151,8 @@ Stages TestStages(std::chrono::milliseconds step, int steps) {
     }
     WriteJson(out / "capture.json", {{"format", "handstation.test_capture/1"}, {"steps", steps}});
     WriteTextAtomically(out / "mesh.obj", "v 0 0 0\nv 10 0 0\nv 0 10 0\nf 1 2 3\n");
+    EnsureDirectory(out / "export");
+    WriteTextAtomically(out / "export" / "report.html", "<!doctype html><title>test report</title><h1>test report</h1>\n");
     return CaptureOutput{out_rel, out_rel + "/mesh.obj", {{"stage", "test"}, {"steps", steps}}};
   };
   s.rebuild = [step, steps](const StageContext& ctx, const std::vector<catalogue::Scan>& scans, const fs::path& out) {
@@ -208,6 +215,12 @@ void Server::Stop() {
 
 void Server::WaitForJobs() { queue_->WaitIdle(); }
 
+json Server::WithFiles(const catalogue::ScanSession& s) const {
+  json j = ToJson(s);
+  j["report"] = fs::is_regular_file(options_.data_dir / SessionFolder(s.id) / "export" / "report.html");
+  return j;
+}
+
 void Server::SubmitJob(int64_t job_id) {
   const bool queued = queue_->TrySubmitWith([this, job_id] { return [this, job_id] { RunJob(job_id); }; });
   if (!queued) {
@@ -230,7 +243,7 @@ void Server::RunJob(int64_t job_id) {
   try {
     if (job->kind == "capture") {
       catalogue_->SetStageState(job->session_id, "capture", "running");
-      const std::string rel = Concat("captures/session_", job->session_id);
+      const std::string rel = SessionFolder(job->session_id);
       const CaptureOutput out = stages_.capture(ctx, rel);
       const std::string checksum = catalogue::ChecksumPath(options_.data_dir / out.path);
       const catalogue::Scan scan = catalogue_->AddScan(job->session_id, out.path, checksum, out.mesh_path);
@@ -390,7 +403,8 @@ void Server::Routes() {
     if (subject.consent == catalogue::Consent::kWithdrawn)
       throw ApiError(409, Concat("subject ", pseudonym, " has withdrawn consent: no new scans"));
     const catalogue::ScanSession session = catalogue_->StartScanSession(subject.id, r.who());
-    const catalogue::Job job = catalogue_->CreateJob("capture", {{"session_id", session.id}}, r.who(), session.id);
+    const catalogue::Job job = catalogue_->CreateJob("capture", {{"session_id", session.id}, {"pseudonym", session.pseudonym}},
+                                                     r.who(), session.id);
     catalogue_->SetStageState(session.id, "capture", "queued");
     SubmitJob(job.id);
     r.res.status = 201;
@@ -399,7 +413,7 @@ void Server::Routes() {
   http.Get("/api/sessions", wrap(kTechnician, false, [this](Request& r) {
     const bool all = r.who().role != Role::kTechnician;
     json out = json::array();
-    for (const auto& s : catalogue_->ListScanSessions(all ? 0 : r.who().id)) out.push_back(ToJson(s));
+    for (const auto& s : catalogue_->ListScanSessions(all ? 0 : r.who().id)) out.push_back(WithFiles(s));
     catalogue_->Audit(r.who(), "view.sessions", 0, Concat(out.size(), " sessions"));
     return out;
   }));
@@ -408,7 +422,21 @@ void Server::Routes() {
     if (!s || (r.who().role == Role::kTechnician && s->technician != r.who().username))
       throw ApiError(404, "no such session");
     catalogue_->Audit(r.who(), "view.session", s->subject_id, Concat("session ", s->id));
-    return ToJson(*s);
+    return WithFiles(*s);
+  }));
+
+  // A session's exports (report, pictures, meshes): one file name, no folders.
+  http.Get(R"(/api/sessions/(\d+)/files/([A-Za-z0-9_][A-Za-z0-9_.-]{0,127}))", wrap(kTechnician, false, [this](Request& r) {
+    const auto s = catalogue_->FindScanSession(PathId(r.http));
+    if (!s || (r.who().role == Role::kTechnician && s->technician != r.who().username))
+      throw ApiError(404, "no such session");
+    const std::string name = r.http.matches[2];
+    const fs::path file = options_.data_dir / SessionFolder(s->id) / "export" / name;
+    if (name.find("..") != std::string::npos || !fs::is_regular_file(file)) throw ApiError(404, "no such file");
+    catalogue_->Audit(r.who(), "view.session_file", s->subject_id, Concat("session ", s->id, ": ", name));
+    r.res.status = 200;
+    r.res.set_content(ReadTextFile(file), MimeType(file));
+    return nullptr;
   }));
 
   // ---- jobs

@@ -99,6 +99,8 @@ class Server {
   void Routes();
   void SubmitJob(int64_t job_id);  // throws 503 when the queue is full
   void RunJob(int64_t job_id);
+  // The session as JSON with "report": whether its export/report.html exists.
+  nlohmann::json WithFiles(const catalogue::ScanSession& s) const;
 
   ServerOptions options_;
   Stages stages_;

@@ -7,6 +7,7 @@ set(HS_MODEL_TEST_SOURCES
   bbw_test.cpp
   posture_correction_test.cpp
   posture_sim_test.cpp
+  hand_measurements_test.cpp
   # statistical shape models
   ssm_test.cpp
   mean_shape_test.cpp

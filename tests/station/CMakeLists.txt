@@ -1,1 +1,8 @@
-# tests for station: added with the module
+hs_add_test(station_test
+  SOURCES
+    scan_session_test.cpp
+  DEPS hs_station
+  TIMEOUT 900)
+target_compile_definitions(station_test PRIVATE HS_HANDSTATION_EXE="$<TARGET_FILE:handstation>"
+                                                HS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_dependencies(station_test handstation)

@@ -236,6 +236,17 @@ TEST(WebServer, SessionScanTrainingRebuildRetireExport) {
     scan_ids.push_back(job["result"]["scan_id"]);
     const auto session = json::parse(s.Get(tech, "/api/sessions/" + std::to_string(json::parse(r->body)["session"]["id"].get<int>()))->body);
     EXPECT_EQ(session["stages"]["capture"], "done");
+    EXPECT_EQ(session["report"], true);
+    // The session's report, to its technician only; one file name, nothing outside export/.
+    const std::string files = "/api/sessions/" + std::to_string(session["id"].get<int>()) + "/files/";
+    const auto report = s.Get(tech, files + "report.html");
+    ASSERT_EQ(report->status, 200) << report->body;
+    EXPECT_EQ(report->get_header_value("Content-Type"), "text/html; charset=utf-8");
+    EXPECT_NE(report->body.find("test report"), std::string::npos);
+    ExpectJsonError(s.Get(tech, files + "missing.pdf"), 404, "no such file");
+    ExpectJsonError(s.Get(tech, files + "..%2Fcapture.json"), 404, "no such route");
+    ExpectJsonError(s.Get(tech, files + "x..html"), 404, "no such file");
+    ExpectJsonError(s.Get(s.LogIn("tech2"), files + "report.html"), 404, "no such session");
   }
   ExpectJsonError(s.Post(cur, "/api/models/rebuild", json::object()), 409, "training set is empty");
   for (int64_t id : scan_ids)
@@ -270,7 +281,7 @@ TEST(WebServer, SessionScanTrainingRebuildRetireExport) {
   const json audit = json::parse(s.Get(admin, "/api/audit")->body);
   std::set<std::string> actions;
   for (const auto& a : audit) actions.insert(a["actor"].get<std::string>() + ":" + a["action"].get<std::string>());
-  for (const std::string want : {"tech1:session.start", "tech1:view.session", "cur:scan.training_add", "cur:scan.retire",
+  for (const std::string want : {"tech1:session.start", "tech1:view.session", "tech1:view.session_file", "cur:scan.training_add", "cur:scan.retire",
                                  "cur:model.rebuild", "cur:export.training_set"})
     EXPECT_TRUE(actions.count(want)) << want;
 }

@@ -110,7 +110,10 @@ async function refreshTechnician() {
     const job = bySession[s.id];
     return el('tr', { 'data-session': String(s.id), 'data-pseudonym': s.pseudonym },
       el('td', { class: 'mono' }, `#${s.id}`), el('td', { class: 'mono' }, s.pseudonym), el('td', {}, utc(s.created_utc)),
-      el('td', {}, badge(s.stages.capture)), progressCell(job), el('td', {}, resumeButton(job)));
+      el('td', {}, badge(s.stages.capture)), progressCell(job),
+      el('td', {}, resumeButton(job), s.report
+        ? el('a', { class: 'small', href: `/api/sessions/${s.id}/files/report.html`, target: '_blank', 'data-action': 'report' }, 'Report')
+        : ''));
   }));
   $('sessions-empty').hidden = sessions.length > 0;
 }

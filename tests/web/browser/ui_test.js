@@ -99,6 +99,8 @@ async function logIn(browser, url, user, password) {
       await tina.waitForSelector('tr[data-pseudonym="PW-0001"] .badge[data-state="done"]', { timeout: 30000 });
       await tom.waitForSelector('tr[data-pseudonym="PW-0002"] .badge[data-state="done"]', { timeout: 30000 });
       assert((await tina.$$('tr[data-pseudonym="PW-0002"]')).length === 0, "tina sees tom's session");
+      // A capture-only station (no model) writes no report, so it offers none.
+      assert((await tina.$$('tr[data-pseudonym="PW-0001"] a[data-action="report"]')).length === 0, 'report link without a report');
       await tina.screenshot({ path: path.join(work, 'technician.png'), fullPage: true });
     });
 

@@ -1,0 +1,152 @@
+// handstation scan: one scan session, the whole chain (capture, quality gate,
+// reconstruct, register, correct posture, fit, restore posture, measure, evaluate on
+// the simulated rig, export), resumable (station/scan_session.h).
+#include <unistd.h>
+
+#include <atomic>
+#include <chrono>
+#include <condition_variable>
+#include <iomanip>
+#include <iostream>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <sstream>
+#include <thread>
+
+#include "capture/backends.h"
+#include "capture/rig.h"
+#include "core/error.h"
+#include "station/commands.h"
+#include "station/scan_session.h"
+
+namespace hs::station {
+namespace fs = std::filesystem;
+namespace {
+
+struct ScanArgs {
+  std::string session, rerun;
+  ScanSessionConfig config;
+  SimCaptureSpec sim;
+  std::vector<CLI::Option*> config_options;  // given with an existing session: an error
+};
+
+// Stage lines on the terminal; on a TTY a running stage shows its elapsed time.
+class ProgressPrinter {
+ public:
+  ProgressPrinter() : tty_(isatty(STDOUT_FILENO)) {}
+  ~ProgressPrinter() { StopTicker(); }
+
+  void operator()(const StageProgress& p) {
+    using Event = StageProgress::Event;
+    StopTicker();
+    const std::string head = Concat("[", p.index, "/", p.count, "] ", std::left, std::setw(12), StageName(p.stage));
+    std::ostringstream line;
+    line << std::fixed << std::setprecision(1);
+    switch (p.event) {
+      case Event::kStart:
+        if (tty_) StartTicker(head);
+        else std::cout << head << "running" << std::endl;
+        return;
+      case Event::kSkip: line << head << "skipped (" << p.message << ")"; break;
+      case Event::kDone: line << head << "done in " << p.seconds << " s: " << p.message; break;
+      case Event::kFail: line << head << "FAILED after " << p.seconds << " s"; break;
+    }
+    std::cout << (tty_ ? "\r\033[K" : "") << line.str() << std::endl;
+  }
+
+ private:
+  void StartTicker(const std::string& head) {
+    stop_ = false;
+    ticker_ = std::thread([this, head] {
+      const auto t0 = std::chrono::steady_clock::now();
+      std::unique_lock lock(mutex_);
+      do {
+        const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+        std::cout << "\r\033[K" << head << "running " << static_cast<int>(s) << " s" << std::flush;
+      } while (!wake_.wait_for(lock, std::chrono::seconds(1), [this] { return stop_; }));
+    });
+  }
+  void StopTicker() {
+    if (!ticker_.joinable()) return;
+    {
+      std::lock_guard lock(mutex_);
+      stop_ = true;
+    }
+    wake_.notify_all();
+    ticker_.join();
+  }
+
+  bool tty_;
+  std::thread ticker_;
+  std::mutex mutex_;
+  std::condition_variable wake_;
+  bool stop_ = false;
+};
+
+void RunScan(ScanArgs& a) {
+  const fs::path folder(a.session);
+  const bool exists = fs::exists(folder / "session.json");
+  std::optional<ScanSession> session;
+  if (exists) {
+    std::string given;
+    for (const CLI::Option* o : a.config_options)
+      if (o->count() > 0) given += (given.empty() ? "" : ", ") + o->get_name();
+    if (!given.empty())
+      throw InputError(Concat(folder.string(), ": the session exists and its configuration is fixed in session.json (",
+                              given, " given); resume without them, or start a new session folder"));
+    session.emplace(ScanSession::Open(folder));
+    std::cout << "resuming session " << folder.string() << "\n";
+  } else {
+    // A rig of simulated cameras images a simulated subject; any other rig captures itself.
+    if (a.config.capture_set.empty() && IsSimulatedRig(capture::LoadRigConfig(a.config.rig))) a.config.sim = a.sim;
+    session.emplace(ScanSession::Create(folder, a.config));
+    std::cout << "new session " << folder.string() << " (patient " << a.config.patient << ")\n";
+  }
+  if (session->config().capture_set.empty()) capture::RegisterAvailableBackends();
+  std::optional<SessionStage> from;
+  if (!a.rerun.empty()) from = ParseStage(a.rerun);
+  ProgressPrinter printer;
+  session->Run([&printer](const StageProgress& p) { printer(p); }, from);
+
+  std::cout << "report " << (session->StageFolder(SessionStage::kExport) / "report.html").string() << "\n";
+  const fs::path pdf = session->StageFolder(SessionStage::kExport) / "report.pdf";
+  if (fs::exists(pdf)) std::cout << "report " << pdf.string() << "\n";
+}
+
+}  // namespace
+
+void RegisterScanCommands(CLI::App& app) {
+  auto a = std::make_shared<ScanArgs>();
+  a->sim.seed = 1001;  // the main job's new hand: not one of the training population's seeds
+  CLI::App* cmd = app.add_subcommand(
+      "scan", "one scan session: capture, quality gate, reconstruct, register, correct, fit, restore, measure, export "
+              "(resumable: run again to continue)");
+  cmd->add_option("--session", a->session, "session folder (created, or resumed when it holds a session)")->required();
+  cmd->add_option("--rerun", a->rerun, "re-run this stage and the ones after it (e.g. register)");
+  auto& c = a->config;
+  auto& o = a->config_options;
+  o.push_back(cmd->add_option("--model", c.model, "shape model (.hsm, built with --template and --weights)"));
+  o.push_back(cmd->add_option("--patient", c.patient, "pseudonymous patient id")->capture_default_str());
+  o.push_back(cmd->add_option("--capture-set", c.capture_set, "import this capture set instead of capturing"));
+  o.push_back(cmd->add_option("--rig", c.rig, "rig file")->capture_default_str());
+  o.push_back(cmd->add_option("--calibration", c.calibration, "rig calibration (`capture calibrate`; default: nominal cameras)"));
+  o.push_back(cmd->add_flag("--no-colmap", [&c](std::int64_t) { c.run_colmap = false; }, "skip COLMAP in the reconstruction"));
+  o.push_back(cmd->add_option("--registration-preset", c.registration_preset, "standard | wide")->capture_default_str());
+  o.push_back(cmd->add_option("--components", c.components, "model components to fit")->capture_default_str());
+  o.push_back(cmd->add_flag("--continue-after-retake", c.continue_after_retake, "go on when the quality gate says retake"));
+  o.push_back(cmd->add_flag("--no-pdf", [&c](std::int64_t) { c.pdf = false; }, "no PDF report (HTML only)"));
+  auto& s = a->sim;
+  o.push_back(cmd->add_option("--sim-seed", s.seed, "simulated subject: generator seed")->capture_default_str());
+  o.push_back(cmd->add_option("--sim-index", s.index, "simulated subject: index")->capture_default_str());
+  o.push_back(cmd->add_option("--sim-preset", s.preset, "simulated subject: standard | wide")->capture_default_str());
+  o.push_back(cmd->add_flag("--sim-left", s.left, "simulated subject: a left hand"));
+  o.push_back(cmd->add_option("--sim-tremor-mm", s.tremor_mm, "simulated subject: RMS tremor, mm")->capture_default_str());
+  o.push_back(cmd->add_option("--sim-jitter-ms", s.jitter_ms, "simulated rig: exposure skew, ms")->capture_default_str());
+  cmd->callback([a] {
+    a->sim.rig = a->config.rig;
+    RunScan(*a);
+  });
+}
+
+}  // namespace hs::station

@@ -1,0 +1,99 @@
+#pragma once
+// A scan session: the whole chain for one hand as a folder of stages, resumable.
+//
+//   ScanSession s = ScanSession::Create(folder, config);   // or ScanSession::Open(folder)
+//   s.Run(progress);                                        // runs every stage not done yet
+//
+//   <folder>/session.json      format, the effective configuration, each stage's state,
+//                              summary, error and seconds (rewritten atomically)
+//   <folder>/capture/          set/ (capture set), set.truth/ (simulated rig only), report.json
+//   <folder>/quality/          report.json: the quality gate's verdict and reasons
+//   <folder>/reconstruct/      scan.ply, dense_points.ply, report.json
+//   <folder>/register/         registered.ply (template topology), residuals.csv, joints.json, report.json
+//   <folder>/correct/          corrected.ply (registered hand in the template posture), report.json
+//   <folder>/fit/              fitted_standard.ply, coefficients.json, report.json
+//   <folder>/restore/          fitted_restored.ply (scan posture), deviation.csv, report.json
+//   <folder>/measure/          measurements.json
+//   <folder>/evaluate/         (simulated rig) every stage against the simulator's ground truth
+//   <folder>/export/           scan.stl, fitted_{standard,restored}.{ply,obj,stl}, deviation.ply
+//                              (fit vs scan heat map), pictures, report.html, report.pdf
+//
+// A stage writes into <stage>.partial/ and renames it when complete, then records itself
+// done in session.json: an interrupted stage leaves no folder that looks complete and
+// re-runs alone on the next Run(). Re-running a stage re-runs the stages after it.
+#include <array>
+#include <filesystem>
+#include <functional>
+#include <nlohmann/json.hpp>
+#include <optional>
+#include <string>
+
+#include "station/sim_capture.h"
+
+namespace hs::station {
+
+// In the chain's order (evaluate before export, so that the report can show it).
+enum class SessionStage { kCapture, kQuality, kReconstruct, kRegister, kCorrect, kFit, kRestore, kMeasure, kEvaluate, kExport };
+constexpr int kNumSessionStages = 10;
+const char* StageName(SessionStage stage);
+SessionStage ParseStage(const std::string& name);  // InputError naming the value and the stages
+
+struct ScanSessionConfig {
+  std::string patient = "anonymous";  // pseudonymous id: letters, digits, '-', '_' (no names)
+  std::string model;                  // .hsm built with its template and skinning weights
+  // Where the images come from: a simulated hand on the sim rig, an existing capture set
+  // (imported: copied), or, with neither, the rig itself (capture::Rig on its backends).
+  std::optional<SimCaptureSpec> sim;
+  std::string capture_set;
+  std::string rig = "config/rigs/sim-50.yaml";  // the rig's nominal cameras, unless `calibration`
+  std::string calibration;            // `capture calibrate`'s file
+  bool run_colmap = true;
+  std::string registration_preset = "standard";  // standard | wide
+  int components = 20;
+  bool continue_after_retake = false; // a "retake" verdict stops the session unless set
+  bool pdf = true;                    // report.pdf by headless Chromium when it is installed
+  void Check() const;                 // InputError naming the field
+  nlohmann::json ToJson() const;
+  static ScanSessionConfig FromJson(const nlohmann::json& j, const std::string& what);
+};
+
+struct StageProgress {
+  SessionStage stage;
+  int index = 0, count = kNumSessionStages;  // 1-based position in the chain
+  enum class Event { kStart, kSkip, kDone, kFail } event = Event::kStart;
+  double seconds = 0;
+  std::string message;  // summary line (done), error (fail)
+};
+using ProgressCallback = std::function<void(const StageProgress&)>;
+
+class ScanSession {
+ public:
+  // InputError when the folder holds a session already or the config is bad.
+  static ScanSession Create(const std::filesystem::path& folder, const ScanSessionConfig& config);
+  // InputError naming the folder when there is no readable session.json.
+  static ScanSession Open(const std::filesystem::path& folder);
+
+  // Runs the stages not done, in order (evaluate only when the capture has a simulator
+  // truth). `from`: re-run that stage and every stage after it. Throws InputError when a
+  // stage fails (recorded as failed with its error; earlier stages' outputs stay).
+  void Run(const ProgressCallback& progress = {}, std::optional<SessionStage> from = {});
+
+  const std::filesystem::path& folder() const { return folder_; }
+  const ScanSessionConfig& config() const { return config_; }
+  const nlohmann::json& state() const { return state_; }
+  std::filesystem::path StageFolder(SessionStage stage) const { return folder_ / StageName(stage); }
+  bool Done(SessionStage stage) const;
+
+ private:
+  ScanSession(std::filesystem::path folder, ScanSessionConfig config, nlohmann::json state);
+  void Save() const;
+  nlohmann::json RunStage(SessionStage stage, const std::filesystem::path& out);
+
+  std::filesystem::path folder_;
+  ScanSessionConfig config_;
+  nlohmann::json state_;
+  struct Cache;  // model, template and weights, loaded once per Run
+  std::shared_ptr<Cache> cache_;
+};
+
+}  // namespace hs::station
