@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <atomic>
+#include <cmath>
+#include <map>
 #include <numeric>
 #include <thread>
 #include <opencv2/aruco.hpp>
@@ -21,6 +23,12 @@ void BoardDetectionOptions::Check() const {
   if (chessboard_subpix_half_window < 1)
     throw InputError(Concat("board detection: chessboard_subpix_half_window must be >= 1 (got ",
                             chessboard_subpix_half_window, ")"));
+  if (!(charuco_min_foreshortening >= 0 && charuco_min_foreshortening < 1))
+    throw InputError(Concat("board detection: charuco_min_foreshortening must be in [0, 1) (got ",
+                            charuco_min_foreshortening, ")"));
+  if (charuco_min_half_window < 1 || charuco_max_half_window < charuco_min_half_window)
+    throw InputError(Concat("board detection: need 1 <= charuco_min_half_window <= charuco_max_half_window (got ",
+                            charuco_min_half_window, ", ", charuco_max_half_window, ")"));
 }
 
 namespace {
@@ -31,6 +39,80 @@ cv::Mat ToGray8(const cv::Mat& image) {
   if (gray.channels() == 4) cv::cvtColor(gray, gray, cv::COLOR_BGRA2GRAY);
   if (gray.depth() == CV_16U) gray.convertTo(gray, CV_8U, 1.0 / 256.0);
   return gray;
+}
+
+// Distance from p to the segment a-b.
+double SegmentDistance(const cv::Point2f& p, const cv::Point2f& a, const cv::Point2f& b) {
+  const cv::Point2f ab = b - a;
+  const double len2 = ab.dot(ab);
+  const double t = len2 > 0 ? std::clamp((p - a).dot(ab) / len2, 0.0, 1.0) : 0.0;
+  const cv::Point2f q = a + static_cast<float>(t) * ab;
+  return std::hypot(p.x - q.x, p.y - q.y);
+}
+
+// The ChArUco corners between the decoded markers. Not
+// cv::aruco::interpolateCornersCharuco: in OpenCV 4.6 its corners are up to
+// 5-12 px off in views of an oblique board (opencv_contrib#3301, #3367; see
+// docs/CALIBRATION.md for the measurement). Here each corner is predicted
+// from the homographies of its two adjacent markers, then refined by
+// cornerSubPix with the largest square window that stays clear of every
+// decoded marker. Left out: corners seen too obliquely (their markers' corners,
+// hence the prediction, are unreliable there), corners with too little room
+// for a window, and corners that leave their window.
+void RefineCharucoCorners(const cv::Mat& gray, const cv::aruco::CharucoBoard& cb,
+                          const std::vector<std::vector<cv::Point2f>>& marker_corners, const std::vector<int>& marker_ids,
+                          const BoardDetectionOptions& options, BoardDetection& d) {
+  std::map<int, int> detected;  // board marker index -> index into marker_ids; -1: decoded twice
+  for (size_t k = 0; k < marker_ids.size(); ++k) {
+    const auto it = std::find(cb.ids.begin(), cb.ids.end(), marker_ids[k]);
+    if (it == cb.ids.end()) continue;
+    const auto [slot, fresh] = detected.emplace(static_cast<int>(it - cb.ids.begin()), static_cast<int>(k));
+    if (!fresh) slot->second = -1;  // one of the two is misdecoded: use neither
+  }
+  const cv::TermCriteria criteria(cv::TermCriteria::EPS + cv::TermCriteria::COUNT, 40, 0.001);
+  for (size_t i = 0; i < cb.chessboardCorners.size(); ++i) {
+    const std::vector<int>& adjacent = cb.nearestMarkerIdx[i];
+    cv::Point2f sum(0, 0);
+    size_t n = 0;
+    double foreshortening = 1;
+    for (int m : adjacent) {
+      const auto it = detected.find(m);
+      if (it == detected.end() || it->second < 0) break;
+      std::vector<cv::Point2f> board_quad;
+      for (const auto& p : cb.objPoints[m]) board_quad.emplace_back(p.x, p.y);
+      const cv::Mat H = cv::getPerspectiveTransform(board_quad, marker_corners[it->second]);
+      const cv::Point2f x(cb.chessboardCorners[i].x, cb.chessboardCorners[i].y);
+      const float h = 0.1f * cb.getSquareLength();
+      std::vector<cv::Point2f> in = {x, x + cv::Point2f(h, 0), x + cv::Point2f(0, h)}, out;
+      cv::perspectiveTransform(in, out, H);
+      sum += out[0];
+      ++n;
+      // Singular values of the local board -> image Jacobian: their ratio is
+      // about the cosine of the viewing angle.
+      const cv::Matx22d J((out[1].x - out[0].x) / h, (out[2].x - out[0].x) / h, (out[1].y - out[0].y) / h,
+                          (out[2].y - out[0].y) / h);
+      cv::Vec2d sv;
+      cv::SVD::compute(J, sv, cv::SVD::NO_UV);
+      foreshortening = std::min(foreshortening, sv[1] / std::max(sv[0], 1e-12));
+    }
+    if (adjacent.empty() || n < adjacent.size() || foreshortening < options.charuco_min_foreshortening) continue;
+    const cv::Point2f predicted = sum * (1.0f / static_cast<float>(n));
+    double clearance = 1e9;
+    for (const auto& quad : marker_corners)
+      for (int e = 0; e < 4; ++e) clearance = std::min(clearance, SegmentDistance(predicted, quad[e], quad[(e + 1) % 4]));
+    // The square window's corners reach sqrt(2) * half; 1 px for the prediction's error.
+    const int half = std::min(options.charuco_max_half_window, static_cast<int>((clearance - 1.0) / std::sqrt(2.0)));
+    if (half < options.charuco_min_half_window) continue;
+    if (predicted.x < half + 1 || predicted.y < half + 1 || predicted.x > gray.cols - half - 2 ||
+        predicted.y > gray.rows - half - 2)
+      continue;
+    std::vector<cv::Point2f> refined = {predicted};
+    cv::cornerSubPix(gray, refined, cv::Size(half, half), cv::Size(-1, -1), criteria);
+    const cv::Point2f move = refined[0] - predicted;
+    if (std::max(std::abs(move.x), std::abs(move.y)) > half) continue;
+    d.corner_ids.push_back(static_cast<int>(i));
+    d.corners.emplace_back(refined[0].x, refined[0].y);
+  }
 }
 
 void DetectCharuco(const cv::Mat& gray, const BoardSpec& board, const BoardDetectionOptions& options,
@@ -57,23 +139,7 @@ void DetectCharuco(const cv::Mat& gray, const BoardSpec& board, const BoardDetec
     d.failure = "no ChArUco markers found";
     return;
   }
-  std::vector<cv::Point2f> corners;
-  std::vector<int> ids;
-  cv::aruco::interpolateCornersCharuco(marker_corners, marker_ids, gray, cb, corners, ids);
-  // Since opencv_contrib 4.5.4 (PR 3024) the interpolation returns its
-  // cornerSubPix result shifted by +0.5 px in x and y (opencv#25539, fixed
-  // upstream only in 2026 by removing that shift): undo it. The rendered-board
-  // test checks the corners against projected truth to 0.1 px.
-#if CV_VERSION_MAJOR == 4 && (CV_VERSION_MINOR > 5 || (CV_VERSION_MINOR == 5 && CV_VERSION_REVISION >= 4))
-  for (auto& c : corners) c -= cv::Point2f(0.5f, 0.5f);
-#endif
-  std::vector<size_t> order(ids.size());
-  std::iota(order.begin(), order.end(), 0);
-  std::sort(order.begin(), order.end(), [&](size_t a, size_t b) { return ids[a] < ids[b]; });
-  for (size_t i : order) {
-    d.corner_ids.push_back(ids[i]);
-    d.corners.emplace_back(corners[i].x, corners[i].y);
-  }
+  RefineCharucoCorners(gray, *cb, marker_corners, marker_ids, options, d);
   if (d.corner_ids.empty()) d.failure = Concat(d.num_markers, " marker(s) but no chessboard corner between them");
 }
 

@@ -29,8 +29,17 @@ struct BoardDetection {
 struct BoardDetectionOptions {
   int min_corners = 6;  // fewer corners than this: not found (> 0)
   // cornerSubPix half window for chessboard corners, px (11 as in OpenCV's
-  // calibration sample; ChArUco corners are refined by aruco itself).
+  // calibration sample).
   int chessboard_subpix_half_window = 11;
+  // ChArUco corners: cornerSubPix half window, px, as large as the distance to
+  // the nearest marker allows, at most max; a corner with less room than min
+  // (a board seen very obliquely) is left out.
+  int charuco_max_half_window = 10;
+  int charuco_min_half_window = 3;
+  // ChArUco corners where the board is seen more obliquely than this (the
+  // local foreshortening, about the cosine of the viewing angle; 0.3 is 72.5
+  // degrees) are left out.
+  double charuco_min_foreshortening = 0.3;
   // ArUco markers are searched in an image scaled by this (<= 1; 0.5 is about
   // 3x faster on 1640x1232 images); ChArUco corners are always refined at full resolution.
   double marker_search_scale = 1.0;

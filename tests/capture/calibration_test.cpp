@@ -182,8 +182,8 @@ class SimRigCalibration : public ::testing::Test {
     const sim::BoardRenderer renderer(kBoard);
     sim::BoardPoseOptions po;
     po.num_poses = 24;
-    const auto poses = sim::GenerateBoardPoses(*truth_, kBoard, po);
-    detections_ = new std::vector<BoardDetection>(RenderAndDetect(*truth_, renderer, poses.world_from_board));
+    poses_ = new std::vector<Rigid3d>(sim::GenerateBoardPoses(*truth_, kBoard, po).world_from_board);
+    detections_ = new std::vector<BoardDetection>(RenderAndDetect(*truth_, renderer, *poses_));
     std::vector<CalibrationCamera> input;
     for (const auto& c : *nominal_) input.push_back({c.id, c.width, c.height, c.intrinsics, c.cam_from_world});
     result_ = new RigCalibrationResult(CalibrateRig(input, kBoard, *detections_));
@@ -191,16 +191,19 @@ class SimRigCalibration : public ::testing::Test {
   static void TearDownTestSuite() {
     delete nominal_;
     delete truth_;
+    delete poses_;
     delete detections_;
     delete result_;
   }
   static std::vector<CalibratedCamera>* nominal_;
   static std::vector<CalibratedCamera>* truth_;
+  static std::vector<Rigid3d>* poses_;  // view "pose<i>" is poses_[i]
   static std::vector<BoardDetection>* detections_;
   static RigCalibrationResult* result_;
 };
 std::vector<CalibratedCamera>* SimRigCalibration::nominal_ = nullptr;
 std::vector<CalibratedCamera>* SimRigCalibration::truth_ = nullptr;
+std::vector<Rigid3d>* SimRigCalibration::poses_ = nullptr;
 std::vector<BoardDetection>* SimRigCalibration::detections_ = nullptr;
 RigCalibrationResult* SimRigCalibration::result_ = nullptr;
 
@@ -245,6 +248,36 @@ TEST_F(SimRigCalibration, RecoversTheTrueCameras) {
     EXPECT_GE(s.num_views, 3) << s.camera_id;
     EXPECT_LT(s.rms_px, 0.3) << s.camera_id;
   }
+}
+
+// Every view of every camera, oblique ones included (OpenCV 4.6's own ChArUco
+// corners were up to 12 px off in views of the board at 64 to 84 degrees).
+TEST_F(SimRigCalibration, EveryDetectedCornerMatchesProjectedTruth) {
+  const auto X = kBoard.CornerPositions();
+  int views = 0, corners = 0;
+  double sum_sq = 0, worst = 0;
+  for (const BoardDetection& d : *detections_) {
+    if (!d.Found()) continue;
+    const CalibratedCamera* cam = nullptr;
+    for (const auto& c : *truth_)
+      if (c.id == d.camera_id) cam = &c;
+    ASSERT_NE(cam, nullptr);
+    const Rigid3d& world_from_board = (*poses_)[std::stoi(d.view_id.substr(4))];
+    double view_sq = 0;
+    for (size_t i = 0; i < d.corner_ids.size(); ++i) {
+      const double e = (*cam->Project(world_from_board * X[d.corner_ids[i]]) - d.corners[i]).norm();
+      EXPECT_LT(e, 0.5) << d.camera_id << " " << d.view_id << " corner " << d.corner_ids[i];
+      view_sq += e * e;
+      worst = std::max(worst, e);
+    }
+    sum_sq += view_sq;
+    corners += static_cast<int>(d.corner_ids.size());
+    ++views;
+    EXPECT_LT(std::sqrt(view_sq / d.corner_ids.size()), 0.2) << d.camera_id << " " << d.view_id;
+  }
+  std::cout << views << " views, " << corners << " corners vs projected truth: rms " << std::sqrt(sum_sq / corners)
+            << " px, max " << worst << " px\n";
+  EXPECT_GT(views, 200);
 }
 
 TEST_F(SimRigCalibration, FileRoundTrip) {
