@@ -217,7 +217,8 @@ void CheckDrift(const DriftArgs& a) {
   for (const auto& c : r.cameras)
     if (c.checked)
       std::cout << std::left << std::setw(8) << c.camera_id << std::right << " rms " << c.rms_px << " px over "
-                << c.num_points << " corners" << (c.moved ? "  MOVED" : "") << "\n";
+                << c.num_points << " corners in " << c.num_views << " views" << (c.moved ? "  MOVED" : "")
+                << (c.note.empty() ? "" : "  (" + c.note + ")") << "\n";
   std::cout << "calibration " << cal.id << ": " << r.Summary();
   if (!r.Ok()) throw CLI::RuntimeError(1);
 }

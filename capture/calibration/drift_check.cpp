@@ -56,8 +56,19 @@ struct Member {
   const BoardDetection* detection;
 };
 
+// world_from_board from angle-axis (3) and translation (3).
+Rigid3d PoseFromParameters(const double* pose) {
+  const Eigen::Vector3d r(pose[0], pose[1], pose[2]);
+  const Eigen::Quaterniond q =
+      r.norm() < 1e-15 ? Eigen::Quaterniond::Identity() : Eigen::Quaterniond(Eigen::AngleAxisd(r.norm(), r.normalized()));
+  return Rigid3d(q, Eigen::Vector3d(pose[3], pose[4], pose[5]));
+}
+
+// The board pose seen by `members`: PnP in the camera with the most corners,
+// then all members' corners (Huber loss), then again without the corners
+// farther than outlier_corner_px from that estimate.
 std::optional<Rigid3d> EstimateBoardPose(const std::vector<CalibratedCamera>& cameras, const std::vector<Member>& members,
-                                         const std::vector<Eigen::Vector3d>& X) {
+                                         const std::vector<Eigen::Vector3d>& X, double outlier_corner_px) {
   const Member& best = *std::max_element(members.begin(), members.end(), [](const Member& a, const Member& b) {
     return a.detection->corner_ids.size() < b.detection->corner_ids.size();
   });
@@ -91,21 +102,31 @@ std::optional<Rigid3d> EstimateBoardPose(const std::vector<CalibratedCamera>& ca
     pose[i] = aa.axis()[i] * aa.angle();
     pose[3 + i] = world_from_board.translation[i];
   }
-  ceres::Problem problem;
-  for (const Member& m : members)
-    for (size_t i = 0; i < m.detection->corner_ids.size(); ++i)
-      problem.AddResidualBlock(new ceres::AutoDiffCostFunction<FixedCameraResidual, 2, 6>(new FixedCameraResidual(
-                                   cameras[m.camera], m.detection->corners[i], X[m.detection->corner_ids[i]])),
-                               new ceres::HuberLoss(1.0), pose);
-  ceres::Solver::Options so;
-  so.linear_solver_type = ceres::DENSE_QR;
-  so.max_num_iterations = 50;
-  ceres::Solver::Summary summary;
-  ceres::Solve(so, &problem, &summary);
-  const Eigen::Vector3d r(pose[0], pose[1], pose[2]);
-  const Eigen::Quaterniond q =
-      r.norm() < 1e-15 ? Eigen::Quaterniond::Identity() : Eigen::Quaterniond(Eigen::AngleAxisd(r.norm(), r.normalized()));
-  return Rigid3d(q, Eigen::Vector3d(pose[3], pose[4], pose[5]));
+  const auto solve = [&](double max_residual_px) {
+    ceres::Problem problem;
+    int used = 0;
+    for (const Member& m : members)
+      for (size_t i = 0; i < m.detection->corner_ids.size(); ++i) {
+        const Eigen::Vector3d& Xi = X[m.detection->corner_ids[i]];
+        if (max_residual_px > 0) {
+          const auto px = cameras[m.camera].Project(PoseFromParameters(pose) * Xi);
+          if (!px || (*px - m.detection->corners[i]).norm() > max_residual_px) continue;
+        }
+        problem.AddResidualBlock(new ceres::AutoDiffCostFunction<FixedCameraResidual, 2, 6>(
+                                     new FixedCameraResidual(cameras[m.camera], m.detection->corners[i], Xi)),
+                                 new ceres::HuberLoss(1.0), pose);
+        ++used;
+      }
+    if (used < 4) return;
+    ceres::Solver::Options so;
+    so.linear_solver_type = ceres::DENSE_QR;
+    so.max_num_iterations = 50;
+    ceres::Solver::Summary summary;
+    ceres::Solve(so, &problem, &summary);
+  };
+  solve(0);
+  solve(outlier_corner_px);
+  return PoseFromParameters(pose);
 }
 
 std::map<std::string, int> IndexCameras(const std::vector<CalibratedCamera>& cameras) {
@@ -114,11 +135,63 @@ std::map<std::string, int> IndexCameras(const std::vector<CalibratedCamera>& cam
   return index;
 }
 
+// One camera's corners in one view against the board pose from the others.
+struct ViewError {
+  double sum_sq = 0, max = 0;
+  int points = 0;
+  double Rms() const { return std::sqrt(sum_sq / points); }
+};
+
+// A camera's verdict from its views: views far above its median view are
+// bad detections, left out; the rest must stay under max_rms_px.
+CameraDrift JudgeCamera(const std::string& id, const std::vector<ViewError>& views, const DriftCheckOptions& options) {
+  CameraDrift cd;
+  cd.camera_id = id;
+  if (views.empty()) {
+    cd.note = "the board was not seen by this camera together with another one";
+    return cd;
+  }
+  cd.checked = true;
+  std::vector<double> rms;
+  for (const ViewError& v : views) rms.push_back(v.Rms());
+  std::sort(rms.begin(), rms.end());
+  cd.median_view_rms_px = rms[(rms.size() - 1) / 2];  // the lower median: with two views, the better one
+  const double limit = std::max(options.outlier_view_factor * cd.median_view_rms_px, options.max_rms_px);
+  double sum_sq = 0;
+  std::vector<double> left_out;
+  for (const ViewError& v : views) {
+    if (v.Rms() > limit) {
+      ++cd.num_outlier_views;
+      left_out.push_back(v.Rms());
+      continue;
+    }
+    ++cd.num_views;
+    cd.num_points += v.points;
+    sum_sq += v.sum_sq;
+    cd.max_px = std::max(cd.max_px, v.max);
+  }
+  cd.rms_px = std::sqrt(sum_sq / cd.num_points);  // the median view is always kept
+  if (!left_out.empty()) {
+    std::ostringstream note;
+    note.setf(std::ios::fixed);
+    note.precision(2);
+    note << left_out.size() << " view(s) left out as bad detections (RMS";
+    for (double r : left_out) note << " " << r;
+    note << " px; median view " << cd.median_view_rms_px << " px)";
+    cd.note = note.str();
+  }
+  return cd;
+}
+
 }  // namespace
 
 void DriftCheckOptions::Check() const {
   if (!(max_rms_px > 0)) throw InputError(Concat("drift check options: max_rms_px must be > 0 (got ", max_rms_px, ")"));
   if (min_corners < 4) throw InputError(Concat("drift check options: min_corners must be >= 4 (got ", min_corners, ")"));
+  if (!(outlier_corner_px > 0))
+    throw InputError(Concat("drift check options: outlier_corner_px must be > 0 (got ", outlier_corner_px, ")"));
+  if (!(outlier_view_factor > 1))
+    throw InputError(Concat("drift check options: outlier_view_factor must be > 1 (got ", outlier_view_factor, ")"));
 }
 
 int DriftReport::NumChecked() const {
@@ -145,7 +218,8 @@ nlohmann::json DriftReport::ToJson() const {
   nlohmann::json cams = nlohmann::json::array();
   for (const auto& c : cameras)
     cams.push_back({{"id", c.camera_id}, {"checked", c.checked}, {"moved", c.moved}, {"views", c.num_views},
-                    {"points", c.num_points}, {"rms_px", c.rms_px}, {"max_px", c.max_px}, {"note", c.note}});
+                    {"outlier_views", c.num_outlier_views}, {"points", c.num_points}, {"rms_px", c.rms_px},
+                    {"median_view_rms_px", c.median_view_rms_px}, {"max_px", c.max_px}, {"note", c.note}});
   return {{"ok", Ok()}, {"moved", moved}, {"checked", NumChecked()}, {"cameras", cams}};
 }
 
@@ -170,45 +244,37 @@ DriftReport CheckDriftWithBoard(const std::vector<CalibratedCamera>& cameras, co
   std::set<int> excluded;
   DriftReport report;
   while (true) {
-    std::vector<double> sum_sq(n, 0), max_e(n, 0);
-    std::vector<int> points(n, 0), nviews(n, 0);
+    std::vector<std::vector<ViewError>> errors(n);  // per camera, one per usable view
     for (const auto& [view_id, members] : views) {
       for (const Member& m : members) {
         std::vector<Member> others;
         for (const Member& o : members)
           if (o.camera != m.camera && !excluded.count(o.camera)) others.push_back(o);
         if (others.empty()) continue;
-        const auto world_from_board = EstimateBoardPose(cameras, others, X);
+        const auto world_from_board = EstimateBoardPose(cameras, others, X, options.outlier_corner_px);
         if (!world_from_board) continue;
-        ++nviews[m.camera];
+        ViewError v;
         for (size_t i = 0; i < m.detection->corner_ids.size(); ++i) {
           const auto px = cameras[m.camera].Project(*world_from_board * X[m.detection->corner_ids[i]]);
           const double e = px ? (*px - m.detection->corners[i]).norm() : 1e6;
-          sum_sq[m.camera] += e * e;
-          max_e[m.camera] = std::max(max_e[m.camera], e);
-          ++points[m.camera];
+          v.sum_sq += e * e;
+          v.max = std::max(v.max, e);
         }
+        v.points = static_cast<int>(m.detection->corner_ids.size());
+        errors[m.camera].push_back(v);
       }
     }
     report.cameras.clear();
     int worst = -1;
     double worst_rms = options.max_rms_px;
     for (int c = 0; c < n; ++c) {
-      CameraDrift cd;
-      cd.camera_id = cameras[c].id;
-      cd.num_views = nviews[c];
-      cd.num_points = points[c];
-      cd.checked = points[c] > 0;
+      CameraDrift cd = JudgeCamera(cameras[c].id, errors[c], options);
       if (cd.checked) {
-        cd.rms_px = std::sqrt(sum_sq[c] / points[c]);
-        cd.max_px = max_e[c];
         cd.moved = excluded.count(c) > 0;
         if (!cd.moved && cd.rms_px > worst_rms) {
           worst_rms = cd.rms_px;
           worst = c;
         }
-      } else {
-        cd.note = "the board was not seen by this camera together with another one";
       }
       report.cameras.push_back(cd);
     }

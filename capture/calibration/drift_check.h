@@ -8,8 +8,13 @@
 //
 // With the board, its pose in each view is unknown: it is estimated from the
 // other cameras that see it (leave-one-out), so a moved camera cannot pull the
-// pose towards itself; cameras found moved are then left out of the pose
-// estimates and the rest re-checked, until no camera exceeds the threshold.
+// pose towards itself, and robustly (corners far from a first estimate are
+// dropped and the pose solved again), so a bad detection in another camera
+// does not pull it either. A camera is judged by its views together: a view
+// whose RMS is far above the camera's median view (a bad detection, not a
+// move: a moved camera is off in every view) is left out, and the camera has
+// moved when the rest exceed the threshold. Cameras found moved are then left
+// out of the pose estimates and the rest re-checked, until no camera exceeds it.
 #include <Eigen/Core>
 #include <nlohmann/json.hpp>
 #include <string>
@@ -24,6 +29,12 @@ namespace hs::capture {
 struct DriftCheckOptions {
   double max_rms_px = 0.5;  // a camera reprojecting worse than this (RMS over its corners) has moved (> 0)
   int min_corners = 8;      // detections with fewer corners are not used (>= 4)
+  // Board pose: corners of the other cameras farther than this from the first
+  // estimate are dropped before the second (> 0).
+  double outlier_corner_px = 2.0;
+  // A view with an RMS above this many times the camera's median view RMS
+  // (and above max_rms_px) is an outlier, left out of the camera's RMS (> 1).
+  double outlier_view_factor = 3.0;
   void Check() const;
 };
 
@@ -31,8 +42,10 @@ struct CameraDrift {
   std::string camera_id;
   bool checked = false;  // false: no usable view shared with another camera (see note)
   bool moved = false;
-  int num_views = 0, num_points = 0;
+  int num_views = 0, num_points = 0;  // views and corners the RMS is over (outlier views excluded)
+  int num_outlier_views = 0;
   double rms_px = 0, max_px = 0;
+  double median_view_rms_px = 0;
   std::string note;
 };
 

@@ -361,6 +361,56 @@ TEST_F(SimRigCalibration, RejectsDetectionsOfUnknownCameras) {
   EXPECT_THROW(CalibrateRig(input, kBoard, d), InputError);
 }
 
+// The drift check on rendered board views (the detector's real errors, oblique
+// views included) against the calibration above: fresh board poses, the rig
+// unmoved, then one camera turned by 0.3 degrees, then one moved by 1 mm.
+TEST_F(SimRigCalibration, DriftCheckOnRenderedViews) {
+  const sim::BoardRenderer renderer(kBoard);
+  sim::BoardPoseOptions po;
+  po.num_poses = 8;
+  po.seed = 7;
+  const std::vector<Rigid3d> poses = sim::GenerateBoardPoses(*truth_, kBoard, po).world_from_board;
+  const std::vector<BoardDetection> unmoved = RenderAndDetect(*truth_, renderer, poses);
+  const DriftReport still = CheckDriftWithBoard(result_->cameras, kBoard, unmoved);
+  double worst = 0;
+  int outlier_views = 0;
+  for (const auto& c : still.cameras) worst = std::max(worst, c.rms_px), outlier_views += c.num_outlier_views;
+  std::cout << "unmoved rig: " << still.NumChecked() << " cameras checked, worst rms " << worst << " px, "
+            << outlier_views << " outlier views\n";
+  EXPECT_TRUE(still.Ok()) << still.Summary() << still.ToJson().dump(1);
+  EXPECT_EQ(still.NumChecked(), static_cast<int>(truth_->size()));
+
+  // The camera with the most views of these poses is the one knocked.
+  size_t k = 0;
+  for (size_t i = 0; i < still.cameras.size(); ++i)
+    if (still.cameras[i].num_views > still.cameras[k].num_views) k = i;
+  ASSERT_EQ(still.cameras[k].camera_id, (*truth_)[k].id);
+  const auto knock = [&](const CalibratedCamera& knocked, const std::string& what) {
+    std::vector<BoardDetection> detections;
+    for (const auto& d : unmoved)
+      if (d.camera_id != knocked.id) detections.push_back(d);
+    for (const auto& d : RenderAndDetect({knocked}, renderer, poses)) detections.push_back(d);
+    const DriftReport r = CheckDriftWithBoard(result_->cameras, kBoard, detections);
+    double others = 0;
+    for (const auto& c : r.cameras)
+      if (c.camera_id != knocked.id) others = std::max(others, c.rms_px);
+    std::cout << what << ": " << r.Summary() << "  worst other camera " << others << " px\n";
+    ASSERT_EQ(r.moved.size(), 1u) << what << ": " << r.Summary();
+    EXPECT_EQ(r.moved[0], knocked.id) << what;
+  };
+  CalibratedCamera turned = (*truth_)[k];
+  const Eigen::Vector3d centre = turned.Center();
+  turned.cam_from_world.rotation =
+      Eigen::Quaterniond(Eigen::AngleAxisd(0.3 * M_PI / 180, Eigen::Vector3d::UnitY())) * turned.cam_from_world.rotation;
+  turned.cam_from_world.translation = -(turned.cam_from_world.rotation * centre);
+  knock(turned, "turned by 0.3 deg");
+  for (const Eigen::Vector3d dir : {Eigen::Vector3d::UnitX(), Eigen::Vector3d::UnitY(), Eigen::Vector3d::UnitZ()}) {
+    CalibratedCamera moved = (*truth_)[k];
+    moved.cam_from_world.translation = -(moved.cam_from_world.rotation * (centre + dir));
+    knock(moved, Concat("moved by 1 mm along (", dir.transpose(), ")"));
+  }
+}
+
 // Drift check: board corners seen by the rig as it is now, against the calibration.
 class DriftCheck : public ::testing::Test {
  protected:
@@ -425,6 +475,24 @@ TEST_F(DriftCheck, FlagsACameraRotatedByATenthOfADegree) {
   const DriftReport r = CheckDriftWithBoard(cameras_, kBoard, Observe(actual));
   ASSERT_EQ(r.moved.size(), 1u) << r.Summary();
   EXPECT_EQ(r.moved[0], turned.id);
+}
+
+// A bad detection (half of one view's corners 3.6 px off, as OpenCV 4.6's
+// ChArUco interpolation gave on oblique boards) is not a move; the camera's
+// other views agree that it stayed.
+TEST_F(DriftCheck, ABadDetectionInOneViewIsNotAMove) {
+  std::vector<BoardDetection> observed = Observe(cameras_);
+  BoardDetection* bad = nullptr;
+  for (auto& d : observed)
+    if (d.camera_id == cameras_[5].id && d.corner_ids.size() >= 20) bad = &d;
+  ASSERT_NE(bad, nullptr);
+  for (size_t i = 0; i < bad->corners.size(); i += 2) bad->corners[i] += Eigen::Vector2d(3.0, -2.0);
+  const DriftReport r = CheckDriftWithBoard(cameras_, kBoard, observed);
+  EXPECT_TRUE(r.Ok()) << r.Summary() << r.ToJson().dump(1);
+  EXPECT_EQ(r.cameras[5].num_outlier_views, 1) << r.ToJson().dump(1);
+  EXPECT_LT(r.cameras[5].rms_px, 0.3);
+  EXPECT_NE(r.cameras[5].note.find("left out as bad detections"), std::string::npos) << r.cameras[5].note;
+  for (const auto& c : r.cameras) EXPECT_LT(c.rms_px, 0.3) << c.camera_id;
 }
 
 TEST_F(DriftCheck, KnownPoints) {
