@@ -1,5 +1,7 @@
 #include "core/camera_model.h"
 
+#include <cmath>
+
 #include "core/error.h"
 
 namespace hs {
@@ -73,6 +75,77 @@ Eigen::Vector3d CalibratedCamera::RayDirection(const Eigen::Vector2d& pixel) con
 bool CalibratedCamera::InImage(const Eigen::Vector2d& px, double margin) const {
   return px.x() >= -0.5 + margin && px.y() >= -0.5 + margin && px.x() <= width - 0.5 - margin &&
          px.y() <= height - 0.5 - margin;
+}
+
+namespace {
+
+const nlohmann::json& Field(const nlohmann::json& j, const char* key, const std::string& what) {
+  if (!j.is_object() || !j.contains(key)) throw InputError(Concat(what, ": field '", key, "' is missing"));
+  return j.at(key);
+}
+
+template <typename T>
+T Get(const nlohmann::json& j, const char* key, const std::string& what) {
+  const nlohmann::json& v = Field(j, key, what);
+  try {
+    return v.get<T>();
+  } catch (const nlohmann::json::exception&) {
+    throw InputError(Concat(what, ": field '", key, "' has the wrong type (", v.dump(), ")"));
+  }
+}
+
+std::vector<double> Numbers(const nlohmann::json& j, const char* key, size_t n, const std::string& what) {
+  const auto v = Get<std::vector<double>>(j, key, what);
+  if (v.size() != n) throw InputError(Concat(what, ": field '", key, "' needs ", n, " numbers (got ", v.size(), ")"));
+  for (double x : v)
+    if (!std::isfinite(x)) throw InputError(Concat(what, ": field '", key, "' holds a non-finite number"));
+  return v;
+}
+
+}  // namespace
+
+nlohmann::json CameraToJson(const CalibratedCamera& c) {
+  const Eigen::Quaterniond& q = c.cam_from_world.rotation;
+  const Eigen::Vector3d& t = c.cam_from_world.translation;
+  const Eigen::Vector3d centre = c.Center();
+  return {{"id", c.id},
+          {"width", c.width},
+          {"height", c.height},
+          {"fx", c.intrinsics.fx},
+          {"fy", c.intrinsics.fy},
+          {"cx", c.intrinsics.cx},
+          {"cy", c.intrinsics.cy},
+          {"dist", c.intrinsics.dist},
+          {"cam_from_world", {{"rotation_wxyz", {q.w(), q.x(), q.y(), q.z()}}, {"translation_mm", {t.x(), t.y(), t.z()}}}},
+          {"center_mm", {centre.x(), centre.y(), centre.z()}}};
+}
+
+CalibratedCamera CameraFromJson(const nlohmann::json& j, const std::string& what) {
+  CalibratedCamera cam;
+  cam.id = Get<std::string>(j, "id", what);
+  if (cam.id.empty()) throw InputError(Concat(what, ": field 'id' is empty"));
+  const std::string w = Concat(what, ": camera '", cam.id, "'");
+  cam.width = Get<int>(j, "width", w);
+  cam.height = Get<int>(j, "height", w);
+  if (cam.width <= 0 || cam.height <= 0)
+    throw InputError(Concat(w, ": image size ", cam.width, "x", cam.height, " must be positive"));
+  cam.intrinsics.fx = Get<double>(j, "fx", w);
+  cam.intrinsics.fy = Get<double>(j, "fy", w);
+  cam.intrinsics.cx = Get<double>(j, "cx", w);
+  cam.intrinsics.cy = Get<double>(j, "cy", w);
+  cam.intrinsics.dist = Get<std::vector<double>>(j, "dist", w);
+  cam.intrinsics.Check(w);
+  const nlohmann::json& pose = Field(j, "cam_from_world", w);
+  const std::string pw = w + ": cam_from_world";
+  const bool old_name = pose.is_object() && !pose.contains("rotation_wxyz") && pose.contains("quaternion_wxyz");
+  const auto q = Numbers(pose, old_name ? "quaternion_wxyz" : "rotation_wxyz", 4, pw);
+  const auto t = Numbers(pose, "translation_mm", 3, pw);
+  const Eigen::Quaterniond quat(q[0], q[1], q[2], q[3]);
+  if (std::abs(quat.norm() - 1.0) > 1e-6)
+    throw InputError(Concat(pw, ": the rotation is not a unit quaternion (norm ", quat.norm(), ")"));
+  cam.cam_from_world.rotation = quat;
+  cam.cam_from_world.translation = Eigen::Vector3d(t[0], t[1], t[2]);
+  return cam;
 }
 
 }  // namespace hs

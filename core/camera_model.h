@@ -9,6 +9,7 @@
 //   std::optional<Eigen::Vector2d> px = cam.Project(p_world);   // nullopt behind the camera
 //   Eigen::Vector3d dir = cam.RayDirection(px);                 // world frame, unit length
 #include <Eigen/Core>
+#include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
 #include <vector>
@@ -49,5 +50,17 @@ struct CalibratedCamera {
   Eigen::Vector3d RayDirection(const Eigen::Vector2d& pixel) const;
   bool InImage(const Eigen::Vector2d& pixel, double margin = 0) const;
 };
+
+// One camera as JSON, the layout of the calibration file (capture/calibration/
+// calibration_file.h) and of the simulator's truth.json: id, width, height, fx,
+// fy, cx, cy, dist, cam_from_world {rotation_wxyz, translation_mm}, center_mm
+// (informative, not read back).
+nlohmann::json CameraToJson(const CalibratedCamera& camera);
+// InputError "<what>: ..." naming the missing, mistyped or impossible field.
+// Also reads the rotation as "quaternion_wxyz" (truth.json files written before
+// this layout was shared). The quaternion is taken as written (not renormalised:
+// the calibration file's content id depends on its exact bits), so it must be
+// of unit length to 1e-6.
+CalibratedCamera CameraFromJson(const nlohmann::json& j, const std::string& what);
 
 }  // namespace hs

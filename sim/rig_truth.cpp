@@ -60,38 +60,6 @@ std::string String(const json& j, const std::string& key, const std::string& wha
 
 }  // namespace
 
-json CameraToJson(const CalibratedCamera& c) {
-  const Eigen::Vector3d centre = c.Center();
-  json j = {{"id", c.id},
-            {"width", c.width},
-            {"height", c.height},
-            {"fx", c.intrinsics.fx},
-            {"fy", c.intrinsics.fy},
-            {"cx", c.intrinsics.cx},
-            {"cy", c.intrinsics.cy},
-            {"dist", c.intrinsics.dist},
-            {"cam_from_world", PoseToJson(c.cam_from_world)},
-            {"centre_mm", {centre.x(), centre.y(), centre.z()}}};
-  return j;
-}
-
-CalibratedCamera CameraFromJson(const json& j, const std::string& what) {
-  CalibratedCamera c;
-  c.id = String(j, "id", what);
-  const std::string w = what + " camera '" + c.id + "'";
-  c.width = static_cast<int>(Number(j, "width", w));
-  c.height = static_cast<int>(Number(j, "height", w));
-  c.intrinsics.fx = Number(j, "fx", w);
-  c.intrinsics.fy = Number(j, "fy", w);
-  c.intrinsics.cx = Number(j, "cx", w);
-  c.intrinsics.cy = Number(j, "cy", w);
-  c.intrinsics.dist = Numbers(j, "dist", w, 0);
-  c.intrinsics.Check(w);
-  if (c.width <= 0 || c.height <= 0) throw InputError(Concat(w, ": width and height must be > 0"));
-  c.cam_from_world = PoseFromJson(Field(j, "cam_from_world", w), w + ": cam_from_world");
-  return c;
-}
-
 const ExposureTruth* RigTruth::FindExposure(const std::string& camera_id) const {
   for (const auto& e : exposures)
     if (e.camera_id == camera_id) return &e;
@@ -187,7 +155,7 @@ RigTruth ReadRigTruth(const fs::path& folder) {
   t.world_from_hand = PoseFromJson(Field(j, "world_from_hand", what), what + ": world_from_hand");
   const json& cams = Field(j, "cameras", what);
   if (!cams.is_array() || cams.empty()) throw InputError(Concat(what, ": cameras must be a non-empty list"));
-  for (const json& c : cams) t.cameras.push_back(CameraFromJson(c, what));
+  for (const json& c : cams) t.cameras.push_back(CameraFromJson(c, what + ": cameras"));
   const json& exps = Field(j, "exposures", what);
   if (!exps.is_array()) throw InputError(Concat(what, ": exposures must be a list"));
   for (const json& e : exps) {

@@ -56,7 +56,4 @@ void WriteRigTruth(const std::filesystem::path& folder, const RigTruth& truth);
 // InputError naming the folder/file/field for a missing or malformed truth folder.
 RigTruth ReadRigTruth(const std::filesystem::path& folder);
 
-nlohmann::json CameraToJson(const CalibratedCamera& camera);
-CalibratedCamera CameraFromJson(const nlohmann::json& j, const std::string& what);
-
 }  // namespace hs::sim

@@ -15,31 +15,13 @@ namespace hs::capture {
 
 namespace {
 
-nlohmann::json CameraToJson(const CalibratedCamera& c, const CameraCalibrationStats* s) {
-  const Eigen::Quaterniond& q = c.cam_from_world.rotation;
-  const Eigen::Vector3d& t = c.cam_from_world.translation;
-  const Eigen::Vector3d centre = c.Center();
-  nlohmann::json j = {{"id", c.id},
-                      {"width", c.width},
-                      {"height", c.height},
-                      {"fx", c.intrinsics.fx},
-                      {"fy", c.intrinsics.fy},
-                      {"cx", c.intrinsics.cx},
-                      {"cy", c.intrinsics.cy},
-                      {"dist", c.intrinsics.dist},
-                      {"cam_from_world",
-                       {{"rotation_wxyz", {q.w(), q.x(), q.y(), q.z()}}, {"translation_mm", {t.x(), t.y(), t.z()}}}},
-                      {"center_mm", {centre.x(), centre.y(), centre.z()}}};
-  if (s) j["stats"] = s->ToJson();
-  return j;
-}
-
 // Everything but id and created_utc, in a fixed layout.
 nlohmann::json Content(const RigCalibration& c) {
   nlohmann::json cams = nlohmann::json::array();
   for (size_t i = 0; i < c.cameras.size(); ++i) {
-    nlohmann::json cam = CameraToJson(c.cameras[i], i < c.stats.size() ? &c.stats[i] : nullptr);
+    nlohmann::json cam = CameraToJson(c.cameras[i]);
     cam.erase("center_mm");
+    if (i < c.stats.size()) cam["stats"] = c.stats[i].ToJson();
     cams.push_back(cam);
   }
   return {{"rig_id", c.rig_id}, {"board", c.board.ToJson()}, {"rms_px", c.rms_px},
@@ -54,14 +36,6 @@ T Field(const nlohmann::json& j, const char* key, const std::string& what) {
   } catch (const nlohmann::json::exception&) {
     throw InputError(Concat(what, ": field '", key, "' has the wrong type (", j.at(key).dump(), ")"));
   }
-}
-
-std::vector<double> Numbers(const nlohmann::json& j, const char* key, size_t n, const std::string& what) {
-  const auto v = Field<std::vector<double>>(j, key, what);
-  if (v.size() != n) throw InputError(Concat(what, ": field '", key, "' needs ", n, " numbers (got ", v.size(), ")"));
-  for (double x : v)
-    if (!std::isfinite(x)) throw InputError(Concat(what, ": field '", key, "' holds a non-finite number"));
-  return v;
 }
 
 }  // namespace
@@ -125,31 +99,9 @@ RigCalibration CalibrationFromJson(const nlohmann::json& j, const std::string& w
   for (size_t i = 0; i < cams.size(); ++i) {
     const nlohmann::json& cj = cams[i];
     const std::string where = Concat(what, ": cameras[", i, "]");
-    CalibratedCamera cam;
-    cam.id = Field<std::string>(cj, "id", where);
+    const CalibratedCamera cam = CameraFromJson(cj, where);
+    if (!ids.insert(cam.id).second) throw InputError(Concat(where, ": field 'id': '", cam.id, "' is not unique"));
     const std::string cw = Concat(what, ": camera '", cam.id, "'");
-    if (cam.id.empty() || !ids.insert(cam.id).second)
-      throw InputError(Concat(where, ": field 'id': '", cam.id, "' is empty or not unique"));
-    cam.width = Field<int>(cj, "width", cw);
-    cam.height = Field<int>(cj, "height", cw);
-    if (cam.width <= 0 || cam.height <= 0)
-      throw InputError(Concat(cw, ": image size ", cam.width, "x", cam.height, " must be positive"));
-    cam.intrinsics.fx = Field<double>(cj, "fx", cw);
-    cam.intrinsics.fy = Field<double>(cj, "fy", cw);
-    cam.intrinsics.cx = Field<double>(cj, "cx", cw);
-    cam.intrinsics.cy = Field<double>(cj, "cy", cw);
-    cam.intrinsics.dist = Field<std::vector<double>>(cj, "dist", cw);
-    cam.intrinsics.Check(cw);
-    const auto pose = Field<nlohmann::json>(cj, "cam_from_world", cw);
-    const auto q = Numbers(pose, "rotation_wxyz", 4, cw + ": cam_from_world");
-    const auto t = Numbers(pose, "translation_mm", 3, cw + ": cam_from_world");
-    const Eigen::Quaterniond quat(q[0], q[1], q[2], q[3]);
-    if (std::abs(quat.norm() - 1.0) > 1e-6)
-      throw InputError(Concat(cw, ": cam_from_world: rotation_wxyz is not a unit quaternion (norm ", quat.norm(), ")"));
-    // Not through Rigid3d's constructor: renormalising would change the last
-    // bits and with them the content id.
-    cam.cam_from_world.rotation = quat;
-    cam.cam_from_world.translation = Eigen::Vector3d(t[0], t[1], t[2]);
     if (cj.contains("stats")) {
       const nlohmann::json& s = cj.at("stats");
       CameraCalibrationStats st;

@@ -79,5 +79,53 @@ TEST(CameraModel, CheckNamesTheProblem) {
   }
 }
 
+TEST(CameraModel, JsonRoundTripAndOldTruthFiles) {
+  const CalibratedCamera cam{"cam07", 1640, 1232, Lens({-0.05, 0.02, 0.001, -0.0005, 0.01}),
+                             Rigid3d(Eigen::Quaterniond(Eigen::AngleAxisd(0.7, Eigen::Vector3d(1, 2, 3).normalized())),
+                                     Eigen::Vector3d(10, -20, 300))};
+  const nlohmann::json j = CameraToJson(cam);
+  EXPECT_TRUE(j["cam_from_world"].contains("rotation_wxyz"));
+  EXPECT_EQ(j["center_mm"].size(), 3u);
+  const CalibratedCamera back = CameraFromJson(j, "test");
+  EXPECT_EQ(back.id, cam.id);
+  EXPECT_EQ(back.width, cam.width);
+  EXPECT_EQ(back.intrinsics.dist, cam.intrinsics.dist);
+  EXPECT_EQ(back.intrinsics.fy, cam.intrinsics.fy);
+  EXPECT_EQ(back.cam_from_world.rotation.coeffs(), cam.cam_from_world.rotation.coeffs());  // bit for bit
+  EXPECT_EQ(back.cam_from_world.translation, cam.cam_from_world.translation);
+  // truth.json before the shared layout: "quaternion_wxyz", "centre_mm".
+  nlohmann::json old = j;
+  old["cam_from_world"]["quaternion_wxyz"] = old["cam_from_world"]["rotation_wxyz"];
+  old["cam_from_world"].erase("rotation_wxyz");
+  old["centre_mm"] = old["center_mm"];
+  old.erase("center_mm");
+  EXPECT_EQ(CameraFromJson(old, "old").cam_from_world.rotation.coeffs(), cam.cam_from_world.rotation.coeffs());
+  const auto expect_error = [](nlohmann::json bad, const std::string& fragment) {
+    try {
+      CameraFromJson(bad, "file.json");
+      ADD_FAILURE() << "no error, expected '" << fragment << "'";
+    } catch (const InputError& e) {
+      EXPECT_NE(std::string(e.what()).find(fragment), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find("file.json"), std::string::npos) << e.what();
+    }
+  };
+  nlohmann::json bad = j;
+  bad.erase("cx");
+  expect_error(bad, "field 'cx' is missing");
+  bad = j;
+  bad["width"] = "wide";
+  expect_error(bad, "field 'width' has the wrong type");
+  bad = j;
+  bad["height"] = 0;
+  expect_error(bad, "must be positive");
+  bad = j;
+  bad["cam_from_world"]["translation_mm"] = {1, 2};
+  expect_error(bad, "needs 3 numbers");
+  bad = j;
+  bad["cam_from_world"]["rotation_wxyz"] = {1, 1, 0, 0};
+  expect_error(bad, "unit quaternion");
+  expect_error(nlohmann::json::array(), "field 'id' is missing");
+}
+
 }  // namespace
 }  // namespace hs
