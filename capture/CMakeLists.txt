@@ -15,6 +15,7 @@ hs_add_library(hs_capture
     rig.cpp
     capture_set.cpp
     quality_gate.cpp
+    hand_coverage.cpp
   PUBLIC_DEPS hs_core opencv_core opencv_imgproc opencv_imgcodecs Threads::Threads
   PRIVATE_DEPS yaml-cpp)
 

@@ -7,7 +7,6 @@ hs_add_library(hs_sim
     hand_posture.cpp
     hand_shape.cpp
     isosurface.cpp
-    hand_coverage.cpp
     render_preview.cpp
     rig_renderer.cpp
     rig_truth.cpp

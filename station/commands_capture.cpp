@@ -1,7 +1,9 @@
 // `handstation capture ...`: cameras, synchronised rig capture, quality gate.
 //   capture list                              cameras of every backend
 //   capture rig --rig FILE --out DIR [...]    one synchronised capture set
-//   capture check DIR [--json FILE]           quality gate: accept / retake
+//   capture check DIR [--json FILE] [--calibration C.json | --rig R.yaml]
+//                                             quality gate: accept / retake (with hand coverage
+//                                             per camera when the cameras are known)
 // Exit codes: 0 ok/accept, 1 retake or incomplete capture set, 2 bad input (main()).
 #include <CLI/CLI.hpp>
 #include <chrono>
@@ -11,7 +13,9 @@
 #include <memory>
 
 #include "capture/backends.h"
+#include "capture/calibration/calibration_file.h"
 #include "capture/capture_set.h"
+#include "capture/hand_coverage.h"
 #include "capture/quality_gate.h"
 #include "capture/rig.h"
 #include "station/commands.h"
@@ -81,13 +85,16 @@ void CaptureRig(const RigArgs& a) {
 }
 
 struct CheckArgs {
-  std::string dir, json;
+  std::string dir, json, calibration, rig;
   QualityGateOptions gate;
 };
 
 void CheckSet(const CheckArgs& a) {
   const CaptureSet set = ReadCaptureSet(a.dir);
-  const QualityReport report = CheckCaptureSet(set, a.gate);
+  QualityGateOptions gate = a.gate;
+  if (!a.calibration.empty()) gate.hand_coverage = MakeHandCoverage(ReadCalibration(a.calibration).cameras);
+  if (!a.rig.empty()) gate.hand_coverage = MakeHandCoverage(NominalCameras(LoadRigConfig(a.rig)));
+  const QualityReport report = CheckCaptureSet(set, gate);
   if (!a.json.empty()) WriteJson(a.json, report.ToJson());
   std::cout << set.path.string() << ": " << ToString(report.verdict) << " (" << set.cameras.size() << " images, "
             << set.missing.size() << " missing, skew " << report.sync_skew_ms << " ms)\n";
@@ -126,6 +133,13 @@ void RegisterCaptureCommands(CLI::App& app) {
   check->add_option("--max-latency-ms", check_args->gate.max_trigger_latency_ms, "trigger-to-exposure: late above")
       ->capture_default_str();
   check->add_option("--max-missing", check_args->gate.max_missing, "cameras allowed missing")->capture_default_str();
+  CLI::Option* calibration =
+      check->add_option("--calibration", check_args->calibration, "calibration file (capture calibrate): checks hand coverage");
+  check->add_option("--rig", check_args->rig, "rig file whose nominal cameras are used for the hand coverage")
+      ->excludes(calibration);
+  check->add_option("--min-hand-coverage", check_args->gate.min_hand_coverage,
+                    "fraction of the expected hand region a camera must see")
+      ->capture_default_str();
   check->callback([check_args] { CheckSet(*check_args); });
 }
 

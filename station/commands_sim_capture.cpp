@@ -11,11 +11,11 @@
 #include <memory>
 
 #include "capture/capture_set.h"
+#include "capture/hand_coverage.h"
 #include "capture/rig.h"
 #include "capture/sim_camera.h"
 #include "core/error.h"
 #include "core/file_util.h"
-#include "sim/hand_coverage.h"
 #include "sim/rig_renderer.h"
 #include "sim/rig_truth.h"
 #include "sim/subject_generator.h"
@@ -154,7 +154,7 @@ void SimCapture(const SimCaptureArgs& a) {
   for (const auto& c : shot.cameras) {
     if (!c.ok()) continue;
     const int i = renderer->CameraIndex(c.camera_id);
-    const double v = sim::HandCoverage(cameras[i], c.frame.image);
+    const double v = capture::HandCoverage(cameras[i], c.frame.image);
     coverage_min = std::min(coverage_min, v), coverage_sum += v, ++coverage_n;
   }
   const std::vector<double> per_camera = renderer->RenderSeconds();

@@ -7,14 +7,16 @@
 #include <opencv2/imgproc.hpp>
 #include <functional>
 #include <random>
+#include <unistd.h>
 
 #include "capture/capture_set.h"
+#include "capture/hand_coverage.h"
+#include "capture/quality_gate.h"
 #include "capture/rig.h"
 #include "capture/sim_camera.h"
 #include "core/error.h"
 #include "core/mesh_measures.h"
 #include "core/surface_distance.h"
-#include "sim/hand_coverage.h"
 #include "sim/hand_shape.h"
 #include "sim/rig_renderer.h"
 #include "sim/rig_truth.h"
@@ -579,7 +581,9 @@ TEST(RigTruthTest, RoundTripsAndRecordsTheHandPosePerExposure) {
   fs::remove_all(dir.parent_path());
 }
 
+// capture/hand_coverage on the rendered hand (it lives in capture/, the images come from here).
 TEST(HandCoverageTest, FractionOfTheExpectedHandRegionThatIsTexturedForeground) {
+  using capture::HandCoverage, capture::HandCoverageOptions, capture::MakeHandCoverage;
   const auto cams = TestCameras();
   RigRenderOptions o;
   o.speckle_grain_mm = 0.5;
@@ -605,6 +609,64 @@ TEST(HandCoverageTest, FractionOfTheExpectedHandRegionThatIsTexturedForeground) 
   CalibratedCamera turned = away;
   turned.cam_from_world = capture::LookAt({0, 0, 300}, {0, 0, 600}, {0, 1, 0});
   EXPECT_EQ(HandCoverage(turned, v.image, hc), 0.0);
+}
+
+// A lens cap: the camera sees a flat dark grey.
+class CoverOne : public capture::FrameSource {
+ public:
+  CoverOne(std::shared_ptr<capture::FrameSource> inner, std::string covered)
+      : inner_(std::move(inner)), covered_(std::move(covered)) {}
+  cv::Mat Render(const capture::FrameRequest& r) override {
+    cv::Mat image = inner_->Render(r);
+    if (r.camera_id == covered_) image.setTo(cv::Scalar(30));
+    return image;
+  }
+
+ private:
+  std::shared_ptr<capture::FrameSource> inner_;
+  std::string covered_;
+};
+
+// The quality gate with hand coverage on a rendered capture set: a covered
+// camera and one knocked to look away (its calibration still the old one) are
+// named in the verdict's reasons, the others are not.
+TEST(HandCoverageTest, QualityGateNamesCoveredAndTurnedCameras) {
+  const auto calibrated = TestCameras();
+  auto actual = calibrated;
+  actual[3].cam_from_world = capture::LookAt(actual[3].Center(), {0, 0, -600}, {0, 1, 0});  // cam3 looks away
+  RigRenderOptions o;
+  o.speckle_grain_mm = 0.5;
+  auto source = std::make_shared<CoverOne>(std::make_shared<RigRenderer>(actual, SharedScene(), o), "cam1");
+  capture::RigConfig config;
+  config.id = "test-5";
+  config.calibration_id = "nominal";
+  for (const auto& c : calibrated) {
+    capture::RigCameraConfig rc;
+    rc.id = rc.address = c.id;
+    rc.backend = "sim";
+    rc.settings = Settings(c);
+    config.cameras.push_back(rc);
+  }
+  capture::BackendRegistry registry;
+  registry.Register("sim", [source] { return std::make_unique<capture::SimBackend>(capture::SimBackendOptions{}, source); });
+  capture::Rig rig(config, registry);
+  const fs::path dir = fs::temp_directory_path() / ("hs_coverage_gate_" + std::to_string(::getpid()));
+  const auto written = capture::WriteCaptureSet(rig.Capture(), dir, "set");
+  ASSERT_TRUE(written.complete) << written.reason;
+  capture::QualityGateOptions gate;
+  gate.hand_coverage = capture::MakeHandCoverage(calibrated);
+  const capture::QualityReport report = capture::CheckCaptureSet(capture::ReadCaptureSet(written.path), gate);
+  fs::remove_all(dir);
+  EXPECT_EQ(report.verdict, capture::Verdict::kRetake);
+  const auto named = [&](const std::string& id) {
+    for (const auto& r : report.reasons)
+      if (r.find(id + ": sees") != std::string::npos) return true;
+    return false;
+  };
+  for (const auto& c : report.cameras) std::cout << c.id << " hand coverage " << c.hand_coverage << "\n";
+  EXPECT_TRUE(named("cam1")) << ::testing::PrintToString(report.reasons);
+  EXPECT_TRUE(named("cam3")) << ::testing::PrintToString(report.reasons);
+  for (const char* id : {"cam0", "cam2", "cam4"}) EXPECT_FALSE(named(id)) << ::testing::PrintToString(report.reasons);
 }
 
 }  // namespace

@@ -3,8 +3,6 @@
 // the fraction of the region where the hand is expected in a camera's image (the
 // rig's working volume projected with the calibration) that is foreground: bright
 // enough against the dark rig interior and textured (the projected speckle).
-// Needs only the calibration and the image, so it belongs with capture/ (which
-// must not depend on sim/); it lives here until capture/ takes it.
 //
 //   options.hand_coverage = MakeHandCoverage(cameras);   // then CheckCaptureSet(set, options)
 #include <Eigen/Geometry>
@@ -15,7 +13,7 @@
 #include "capture/capture_set.h"
 #include "core/camera_model.h"
 
-namespace hs::sim {
+namespace hs::capture {
 
 struct HandCoverageOptions {
   // Where a hand is expected, rig frame, mm (sim-50: the hand centred at the origin).
@@ -29,7 +27,7 @@ struct HandCoverageOptions {
 double HandCoverage(const CalibratedCamera& camera, const cv::Mat& image, const HandCoverageOptions& options = {});
 
 // The gate's hook: finds the camera by id (InputError naming an uncalibrated one).
-std::function<double(const capture::CaptureSetCamera&, const cv::Mat&)> MakeHandCoverage(
+std::function<double(const CaptureSetCamera&, const cv::Mat&)> MakeHandCoverage(
     std::vector<CalibratedCamera> cameras, HandCoverageOptions options = {});
 
-}  // namespace hs::sim
+}  // namespace hs::capture

@@ -1,10 +1,10 @@
-#include "sim/hand_coverage.h"
+#include "capture/hand_coverage.h"
 
 #include <opencv2/imgproc.hpp>
 
 #include "core/error.h"
 
-namespace hs::sim {
+namespace hs::capture {
 
 void HandCoverageOptions::Check() const {
   if (working_volume.isEmpty() || !(working_volume.volume() > 0))
@@ -55,14 +55,14 @@ double HandCoverage(const CalibratedCamera& camera, const cv::Mat& image, const 
   return static_cast<double>(cv::countNonZero(fg)) / expected;
 }
 
-std::function<double(const capture::CaptureSetCamera&, const cv::Mat&)> MakeHandCoverage(std::vector<CalibratedCamera> cameras,
-                                                                                          HandCoverageOptions options) {
+std::function<double(const CaptureSetCamera&, const cv::Mat&)> MakeHandCoverage(std::vector<CalibratedCamera> cameras,
+                                                                                 HandCoverageOptions options) {
   options.Check();
-  return [cameras = std::move(cameras), options](const capture::CaptureSetCamera& cam, const cv::Mat& image) {
+  return [cameras = std::move(cameras), options](const CaptureSetCamera& cam, const cv::Mat& image) {
     for (const auto& c : cameras)
       if (c.id == cam.id) return HandCoverage(c, image, options);
     throw InputError(Concat("hand coverage: no calibration for camera '", cam.id, "'"));
   };
 }
 
-}  // namespace hs::sim
+}  // namespace hs::capture
