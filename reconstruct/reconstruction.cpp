@@ -79,6 +79,27 @@ nlohmann::json ReconstructionReport::ToJson() const {
   return j;
 }
 
+std::vector<CalibratedCamera> CamerasForCaptureSet(const capture::CaptureSet& set,
+                                                   const std::vector<CalibratedCamera>& calibration,
+                                                   const std::string& source) {
+  const auto find = [&](const std::string& id) -> const CalibratedCamera* {
+    for (const auto& c : calibration)
+      if (c.id == id) return &c;
+    return nullptr;
+  };
+  std::vector<CalibratedCamera> out;
+  for (const auto& sc : set.cameras) {
+    const CalibratedCamera* c = find(sc.id);
+    if (!c)
+      throw InputError(Concat("capture set ", set.path.string(), ": camera '", sc.id, "' is not in the calibration ",
+                              source, " (", calibration.size(), " cameras)"));
+    out.push_back(*c);
+  }
+  for (const auto& m : set.missing)
+    if (const CalibratedCamera* c = find(m.id)) out.push_back(*c);
+  return out;
+}
+
 ReconstructionResult ReconstructCaptureSet(const capture::CaptureSet& set, const std::vector<CalibratedCamera>& cameras,
                                            const fs::path& workspace, const ReconstructionOptions& options) {
   options.Check();

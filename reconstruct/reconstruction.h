@@ -73,6 +73,15 @@ struct ReconstructionResult {
   ReconstructionReport report;
 };
 
+// The calibrated cameras of `set` (capture calibrate's file, or a rig file's
+// nominal cameras), matched by id: every camera with a frame in the set, then
+// those of set.missing the calibration has (so the report can name them).
+// InputError naming the first camera with a frame that `calibration` lacks;
+// `source` (the file) is named in the message.
+std::vector<CalibratedCamera> CamerasForCaptureSet(const capture::CaptureSet& set,
+                                                   const std::vector<CalibratedCamera>& calibration,
+                                                   const std::string& source);
+
 // `cameras`: the calibration (every camera of the set should be in it; others
 // are ignored and named in the report). InputError, with the reason, when the
 // set cannot give a usable mesh (too few cameras, too few points, COLMAP fails).

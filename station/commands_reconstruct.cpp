@@ -5,6 +5,7 @@
 #include <iostream>
 #include <memory>
 
+#include "capture/calibration/calibration_file.h"
 #include "capture/capture_set.h"
 #include "capture/rig.h"
 #include "core/error.h"
@@ -20,7 +21,7 @@ namespace fs = std::filesystem;
 namespace {
 
 struct ScanArgs {
-  std::string set, rig, out, truth, workspace;
+  std::string set, rig, calibration, out, truth, workspace;
   bool no_colmap = false, no_wrist_cut = false;
   double cell = 0.5, edge = 1.0, scale = 0.5;
   int min_cameras = 20;
@@ -50,8 +51,21 @@ void PrintAccuracy(const reconstruct::ScanAccuracy& a) {
 
 void Scan(const ScanArgs& a) {
   const capture::CaptureSet set = capture::ReadCaptureSet(a.set);
-  const capture::RigConfig rig = capture::LoadRigConfig(a.rig);
-  const std::vector<CalibratedCamera> cameras = capture::NominalCameras(rig);
+  std::vector<CalibratedCamera> cameras;
+  std::string rig_id, calibration_id = "nominal";
+  if (!a.calibration.empty()) {
+    const capture::RigCalibration calibration = capture::ReadCalibration(a.calibration);
+    cameras = reconstruct::CamerasForCaptureSet(set, calibration.cameras, a.calibration);
+    rig_id = calibration.rig_id;
+    calibration_id = calibration.id;
+    if (calibration.rig_id != set.rig_id)
+      std::cerr << "warning: " << a.calibration << " calibrates rig '" << calibration.rig_id << "', the set was taken with '"
+                << set.rig_id << "'\n";
+  } else {
+    const capture::RigConfig rig = capture::LoadRigConfig(a.rig);
+    cameras = capture::NominalCameras(rig);
+    rig_id = rig.id;
+  }
   reconstruct::ReconstructionOptions options;
   options.run_colmap = !a.no_colmap;
   options.cut_wrist = !a.no_wrist_cut;
@@ -63,7 +77,8 @@ void Scan(const ScanArgs& a) {
   const fs::path workspace = a.workspace.empty() ? fs::path(a.out) / "work" : fs::path(a.workspace);
   reconstruct::ReconstructionResult result = reconstruct::ReconstructCaptureSet(set, cameras, workspace, options);
   nlohmann::json report = result.report.ToJson();
-  report["rig"] = rig.id;
+  report["rig"] = rig_id;
+  report["calibration"] = calibration_id;
   WriteMesh(fs::path(a.out) / "scan.ply", result.mesh);
   WritePointCloud(fs::path(a.out) / "dense_points.ply", result.points);
   if (!a.truth.empty()) {
@@ -90,7 +105,9 @@ void RegisterReconstructCommands(CLI::App& app) {
   auto a = std::make_shared<ScanArgs>();
   CLI::App* scan = group->add_subcommand("scan", "reconstruct the scan mesh of one capture set");
   scan->add_option("--set", a->set, "capture set folder")->required();
-  scan->add_option("--rig", a->rig, "rig file whose cameras (nominal calibration) the set was taken with")->required();
+  CLI::Option* rig = scan->add_option("--rig", a->rig, "rig file whose cameras (nominal calibration) the set was taken with");
+  scan->add_option("--calibration", a->calibration, "calibration file (capture calibrate) instead of the rig's nominal cameras")
+      ->excludes(rig);
   scan->add_option("--out", a->out, "output folder: scan.ply, dense_points.ply, report.json")->required();
   scan->add_option("--truth", a->truth, "simulator truth folder (<set>.truth): adds the accuracy to the report");
   scan->add_option("--workspace", a->workspace, "COLMAP workspace (default <out>/work)");
@@ -100,7 +117,10 @@ void RegisterReconstructCommands(CLI::App& app) {
   scan->add_option("--edge", a->edge, "target edge length of the scan mesh, mm")->capture_default_str()->check(CLI::Range(0.2, 5.0));
   scan->add_option("--stereo-scale", a->scale, "image scale for dense matching")->capture_default_str()->check(CLI::Range(0.2, 1.0));
   scan->add_option("--min-cameras", a->min_cameras, "refuse below this many usable cameras")->capture_default_str()->check(CLI::Range(2, 1000));
-  scan->callback([a] { Scan(*a); });
+  scan->callback([a] {
+    if (a->rig.empty() && a->calibration.empty()) throw InputError("reconstruct scan: --rig or --calibration is needed");
+    Scan(*a);
+  });
 
   auto e = std::make_shared<std::pair<std::string, std::string>>();
   CLI::App* evaluate = group->add_subcommand("evaluate", "accuracy and completeness of a scan against the simulator's truth");
