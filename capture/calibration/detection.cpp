@@ -51,9 +51,9 @@ double SegmentDistance(const cv::Point2f& p, const cv::Point2f& a, const cv::Poi
 }
 
 // The ChArUco corners between the decoded markers. Not
-// cv::aruco::interpolateCornersCharuco: in OpenCV 4.6 its corners are up to
-// 5-12 px off in views of an oblique board (opencv_contrib#3301, #3367; see
-// docs/CALIBRATION.md for the measurement). Here each corner is predicted
+// cv::aruco::interpolateCornersCharuco: in OpenCV 4.6 its corners were up to
+// 12 px off in views of an oblique board (measured: docs/CALIBRATION.md;
+// misplacement in 4.6 is also reported in opencv_contrib#3301, #3367). Here each corner is predicted
 // from the homographies of its two adjacent markers, then refined by
 // cornerSubPix with the largest square window that stays clear of every
 // decoded marker. Left out: corners seen too obliquely (their markers' corners,
