@@ -6,6 +6,7 @@
 //                                             per camera when the cameras are known)
 // Exit codes: 0 ok/accept, 1 retake or incomplete capture set, 2 bad input (main()).
 #include <CLI/CLI.hpp>
+#include <algorithm>
 #include <chrono>
 #include <ctime>
 #include <iomanip>
@@ -92,8 +93,15 @@ struct CheckArgs {
 void CheckSet(const CheckArgs& a) {
   const CaptureSet set = ReadCaptureSet(a.dir);
   QualityGateOptions gate = a.gate;
-  if (!a.calibration.empty()) gate.hand_coverage = MakeHandCoverage(ReadCalibration(a.calibration).cameras);
-  if (!a.rig.empty()) gate.hand_coverage = MakeHandCoverage(NominalCameras(LoadRigConfig(a.rig)));
+  if (!a.calibration.empty() || !a.rig.empty()) {
+    const std::string source = a.calibration.empty() ? a.rig : a.calibration;
+    const std::vector<CalibratedCamera> cameras =
+        a.calibration.empty() ? NominalCameras(LoadRigConfig(a.rig)) : ReadCalibration(a.calibration).cameras;
+    for (const auto& c : set.cameras)
+      if (std::none_of(cameras.begin(), cameras.end(), [&](const CalibratedCamera& k) { return k.id == c.id; }))
+        throw InputError(Concat(set.path.string(), ": camera '", c.id, "' has no camera model in ", source));
+    gate.hand_coverage = MakeHandCoverage(cameras);
+  }
   const QualityReport report = CheckCaptureSet(set, gate);
   if (!a.json.empty()) WriteJson(a.json, report.ToJson());
   std::cout << set.path.string() << ": " << ToString(report.verdict) << " (" << set.cameras.size() << " images, "
