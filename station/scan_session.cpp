@@ -19,7 +19,7 @@
 #include "model/ssm_fit.h"
 #include "reconstruct/reconstruction.h"
 #include "register/registration.h"
-#include "sim/hand_coverage.h"
+#include "capture/hand_coverage.h"
 #include "sim/rig_truth.h"
 #include "station/model_bundle.h"
 #include "station/session_report.h"
@@ -296,7 +296,7 @@ json ScanSession::RunStage(SessionStage stage, const fs::path& out) {
     }
     case SessionStage::kQuality: {
       capture::QualityGateOptions options;
-      options.hand_coverage = sim::MakeHandCoverage(cameras());
+      options.hand_coverage = capture::MakeHandCoverage(cameras());
       const capture::QualityReport q = capture::CheckCaptureSet(capture::ReadCaptureSet(capture_dir / "set"), options);
       json r = q.ToJson();
       WriteJson(out / "report.json", r);
@@ -310,8 +310,11 @@ json ScanSession::RunStage(SessionStage stage, const fs::path& out) {
     case SessionStage::kReconstruct: {
       reconstruct::ReconstructionOptions options;
       options.run_colmap = config_.run_colmap;
-      const reconstruct::ReconstructionResult result =
-          reconstruct::ReconstructCaptureSet(capture::ReadCaptureSet(capture_dir / "set"), cameras(), out / "work", options);
+      const capture::CaptureSet set = capture::ReadCaptureSet(capture_dir / "set");
+      // With a calibration file every camera of the set must be in it (InputError naming the one missing).
+      const std::vector<CalibratedCamera> calibrated =
+          config_.calibration.empty() ? cameras() : reconstruct::CamerasForCaptureSet(set, cameras(), config_.calibration);
+      const reconstruct::ReconstructionResult result = reconstruct::ReconstructCaptureSet(set, calibrated, out / "work", options);
       const json r = WriteReconstructionOutputs(out, result, {{"rig", config_.rig}, {"calibration", config_.calibration}});
       return stage_summary({{"vertices", result.mesh.NumVertices()}, {"watertight", r["meshing"]["watertight"]},
                             {"cameras_used", r["cameras_used"]}, {"warnings", result.report.warnings.size()}},

@@ -9,7 +9,7 @@
 #include "capture/sim_camera.h"
 #include "core/error.h"
 #include "core/file_util.h"
-#include "sim/hand_coverage.h"
+#include "capture/hand_coverage.h"
 #include "sim/rig_renderer.h"
 #include "sim/rig_truth.h"
 #include "sim/subject_generator.h"
@@ -145,7 +145,7 @@ SimCaptureOutcome CaptureSimulatedHand(const SimCaptureSpec& spec, const model::
   int coverage_n = 0;
   for (const auto& c : shot.cameras) {
     if (!c.ok()) continue;
-    const double v = sim::HandCoverage(cameras[renderer->CameraIndex(c.camera_id)], c.frame.image);
+    const double v = capture::HandCoverage(cameras[renderer->CameraIndex(c.camera_id)], c.frame.image);
     coverage_min = std::min(coverage_min, v), coverage_sum += v, ++coverage_n;
   }
   const std::vector<double> per_camera = renderer->RenderSeconds();

@@ -182,8 +182,8 @@ class SimRigCalibration : public ::testing::Test {
     const sim::BoardRenderer renderer(kBoard);
     sim::BoardPoseOptions po;
     po.num_poses = 24;
-    const auto poses = sim::GenerateBoardPoses(*truth_, kBoard, po);
-    detections_ = new std::vector<BoardDetection>(RenderAndDetect(*truth_, renderer, poses.world_from_board));
+    poses_ = new std::vector<Rigid3d>(sim::GenerateBoardPoses(*truth_, kBoard, po).world_from_board);
+    detections_ = new std::vector<BoardDetection>(RenderAndDetect(*truth_, renderer, *poses_));
     std::vector<CalibrationCamera> input;
     for (const auto& c : *nominal_) input.push_back({c.id, c.width, c.height, c.intrinsics, c.cam_from_world});
     result_ = new RigCalibrationResult(CalibrateRig(input, kBoard, *detections_));
@@ -191,16 +191,19 @@ class SimRigCalibration : public ::testing::Test {
   static void TearDownTestSuite() {
     delete nominal_;
     delete truth_;
+    delete poses_;
     delete detections_;
     delete result_;
   }
   static std::vector<CalibratedCamera>* nominal_;
   static std::vector<CalibratedCamera>* truth_;
+  static std::vector<Rigid3d>* poses_;  // view "pose<i>" is poses_[i]
   static std::vector<BoardDetection>* detections_;
   static RigCalibrationResult* result_;
 };
 std::vector<CalibratedCamera>* SimRigCalibration::nominal_ = nullptr;
 std::vector<CalibratedCamera>* SimRigCalibration::truth_ = nullptr;
+std::vector<Rigid3d>* SimRigCalibration::poses_ = nullptr;
 std::vector<BoardDetection>* SimRigCalibration::detections_ = nullptr;
 RigCalibrationResult* SimRigCalibration::result_ = nullptr;
 
@@ -245,6 +248,36 @@ TEST_F(SimRigCalibration, RecoversTheTrueCameras) {
     EXPECT_GE(s.num_views, 3) << s.camera_id;
     EXPECT_LT(s.rms_px, 0.3) << s.camera_id;
   }
+}
+
+// Every view of every camera, oblique ones included (OpenCV 4.6's own ChArUco
+// corners were up to 12 px off in views of the board at 64 to 84 degrees).
+TEST_F(SimRigCalibration, EveryDetectedCornerMatchesProjectedTruth) {
+  const auto X = kBoard.CornerPositions();
+  int views = 0, corners = 0;
+  double sum_sq = 0, worst = 0;
+  for (const BoardDetection& d : *detections_) {
+    if (!d.Found()) continue;
+    const CalibratedCamera* cam = nullptr;
+    for (const auto& c : *truth_)
+      if (c.id == d.camera_id) cam = &c;
+    ASSERT_NE(cam, nullptr);
+    const Rigid3d& world_from_board = (*poses_)[std::stoi(d.view_id.substr(4))];
+    double view_sq = 0;
+    for (size_t i = 0; i < d.corner_ids.size(); ++i) {
+      const double e = (*cam->Project(world_from_board * X[d.corner_ids[i]]) - d.corners[i]).norm();
+      EXPECT_LT(e, 0.5) << d.camera_id << " " << d.view_id << " corner " << d.corner_ids[i];
+      view_sq += e * e;
+      worst = std::max(worst, e);
+    }
+    sum_sq += view_sq;
+    corners += static_cast<int>(d.corner_ids.size());
+    ++views;
+    EXPECT_LT(std::sqrt(view_sq / d.corner_ids.size()), 0.2) << d.camera_id << " " << d.view_id;
+  }
+  std::cout << views << " views, " << corners << " corners vs projected truth: rms " << std::sqrt(sum_sq / corners)
+            << " px, max " << worst << " px\n";
+  EXPECT_GT(views, 200);
 }
 
 TEST_F(SimRigCalibration, FileRoundTrip) {
@@ -328,6 +361,56 @@ TEST_F(SimRigCalibration, RejectsDetectionsOfUnknownCameras) {
   EXPECT_THROW(CalibrateRig(input, kBoard, d), InputError);
 }
 
+// The drift check on rendered board views (the detector's real errors, oblique
+// views included) against the calibration above: fresh board poses, the rig
+// unmoved, then one camera turned by 0.3 degrees, then one moved by 1 mm.
+TEST_F(SimRigCalibration, DriftCheckOnRenderedViews) {
+  const sim::BoardRenderer renderer(kBoard);
+  sim::BoardPoseOptions po;
+  po.num_poses = 8;
+  po.seed = 7;
+  const std::vector<Rigid3d> poses = sim::GenerateBoardPoses(*truth_, kBoard, po).world_from_board;
+  const std::vector<BoardDetection> unmoved = RenderAndDetect(*truth_, renderer, poses);
+  const DriftReport still = CheckDriftWithBoard(result_->cameras, kBoard, unmoved);
+  double worst = 0;
+  int outlier_views = 0;
+  for (const auto& c : still.cameras) worst = std::max(worst, c.rms_px), outlier_views += c.num_outlier_views;
+  std::cout << "unmoved rig: " << still.NumChecked() << " cameras checked, worst rms " << worst << " px, "
+            << outlier_views << " outlier views\n";
+  EXPECT_TRUE(still.Ok()) << still.Summary() << still.ToJson().dump(1);
+  EXPECT_EQ(still.NumChecked(), static_cast<int>(truth_->size()));
+
+  // The camera with the most views of these poses is the one knocked.
+  size_t k = 0;
+  for (size_t i = 0; i < still.cameras.size(); ++i)
+    if (still.cameras[i].num_views > still.cameras[k].num_views) k = i;
+  ASSERT_EQ(still.cameras[k].camera_id, (*truth_)[k].id);
+  const auto knock = [&](const CalibratedCamera& knocked, const std::string& what) {
+    std::vector<BoardDetection> detections;
+    for (const auto& d : unmoved)
+      if (d.camera_id != knocked.id) detections.push_back(d);
+    for (const auto& d : RenderAndDetect({knocked}, renderer, poses)) detections.push_back(d);
+    const DriftReport r = CheckDriftWithBoard(result_->cameras, kBoard, detections);
+    double others = 0;
+    for (const auto& c : r.cameras)
+      if (c.camera_id != knocked.id) others = std::max(others, c.rms_px);
+    std::cout << what << ": " << r.Summary() << "  worst other camera " << others << " px\n";
+    ASSERT_EQ(r.moved.size(), 1u) << what << ": " << r.Summary();
+    EXPECT_EQ(r.moved[0], knocked.id) << what;
+  };
+  CalibratedCamera turned = (*truth_)[k];
+  const Eigen::Vector3d centre = turned.Center();
+  turned.cam_from_world.rotation =
+      Eigen::Quaterniond(Eigen::AngleAxisd(0.3 * M_PI / 180, Eigen::Vector3d::UnitY())) * turned.cam_from_world.rotation;
+  turned.cam_from_world.translation = -(turned.cam_from_world.rotation * centre);
+  knock(turned, "turned by 0.3 deg");
+  for (const Eigen::Vector3d dir : {Eigen::Vector3d::UnitX(), Eigen::Vector3d::UnitY(), Eigen::Vector3d::UnitZ()}) {
+    CalibratedCamera moved = (*truth_)[k];
+    moved.cam_from_world.translation = -(moved.cam_from_world.rotation * (centre + dir));
+    knock(moved, Concat("moved by 1 mm along (", dir.transpose(), ")"));
+  }
+}
+
 // Drift check: board corners seen by the rig as it is now, against the calibration.
 class DriftCheck : public ::testing::Test {
  protected:
@@ -392,6 +475,24 @@ TEST_F(DriftCheck, FlagsACameraRotatedByATenthOfADegree) {
   const DriftReport r = CheckDriftWithBoard(cameras_, kBoard, Observe(actual));
   ASSERT_EQ(r.moved.size(), 1u) << r.Summary();
   EXPECT_EQ(r.moved[0], turned.id);
+}
+
+// A bad detection (half of one view's corners 3.6 px off, as OpenCV 4.6's
+// ChArUco interpolation gave on oblique boards) is not a move; the camera's
+// other views agree that it stayed.
+TEST_F(DriftCheck, ABadDetectionInOneViewIsNotAMove) {
+  std::vector<BoardDetection> observed = Observe(cameras_);
+  BoardDetection* bad = nullptr;
+  for (auto& d : observed)
+    if (d.camera_id == cameras_[5].id && d.corner_ids.size() >= 20) bad = &d;
+  ASSERT_NE(bad, nullptr);
+  for (size_t i = 0; i < bad->corners.size(); i += 2) bad->corners[i] += Eigen::Vector2d(3.0, -2.0);
+  const DriftReport r = CheckDriftWithBoard(cameras_, kBoard, observed);
+  EXPECT_TRUE(r.Ok()) << r.Summary() << r.ToJson().dump(1);
+  EXPECT_EQ(r.cameras[5].num_outlier_views, 1) << r.ToJson().dump(1);
+  EXPECT_LT(r.cameras[5].rms_px, 0.3);
+  EXPECT_NE(r.cameras[5].note.find("left out as bad detections"), std::string::npos) << r.cameras[5].note;
+  for (const auto& c : r.cameras) EXPECT_LT(c.rms_px, 0.3) << c.camera_id;
 }
 
 TEST_F(DriftCheck, KnownPoints) {
