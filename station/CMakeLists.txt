@@ -6,6 +6,7 @@ hs_add_library(hs_station
     commands_sim_capture.cpp
     sim_capture.cpp
     model_bundle.cpp
+    model_rebuild.cpp
     stage_outputs.cpp
     sim_evaluation.cpp
     scan_session.cpp

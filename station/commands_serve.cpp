@@ -13,6 +13,7 @@
 #include "core/file_util.h"
 #include "station/commands.h"
 #include "station/model_bundle.h"
+#include "station/model_rebuild.h"
 #include "station/scan_session.h"
 #include "station/sim_capture.h"
 #include "web/server.h"
@@ -81,6 +82,21 @@ web::CaptureStage ScanChainStage(const fs::path& rig_file, const fs::path& model
   };
 }
 
+// The rebuild stage with a model: a PCA model of the training scans' registered meshes,
+// posture-corrected with the station model's template and weights (station/model_rebuild.h).
+web::RebuildStage ModelRebuildStage(const fs::path& model_file) {
+  auto base = std::make_shared<const ModelBundle>(LoadModelBundle(model_file.string()));
+  return [base](const web::StageContext& ctx, const std::vector<catalogue::Scan>& scans, const fs::path& out) {
+    std::vector<RebuildScan> inputs;
+    for (const catalogue::Scan& s : scans) {
+      if (s.mesh_path.empty()) throw InputError(Concat("scan ", s.opaque_id, " has no registered mesh (capture only)"));
+      const fs::path mesh = ctx.data_dir / s.mesh_path;
+      inputs.push_back({s.opaque_id, mesh, RegisteredLeft(mesh)});
+    }
+    return RebuildModel(*base, inputs, out, ctx.progress);
+  };
+}
+
 struct ServeArgs {
   std::string data, ui = HS_WEB_STATIC_DIR, bind = "127.0.0.1", rig, model;
   bool no_colmap = false;
@@ -103,7 +119,12 @@ void Serve(const ServeArgs& a) {
   if (!a.test_stages) {
     if (a.rig.empty()) throw InputError("--rig: needed unless --test-stages (e.g. config/rigs/sim-50.yaml)");
     capture::RegisterAvailableBackends();
-    stages.capture = a.model.empty() ? RigCaptureStage(a.rig) : ScanChainStage(a.rig, a.model, !a.no_colmap);
+    if (a.model.empty()) {
+      stages.capture = RigCaptureStage(a.rig);
+    } else {
+      stages.capture = ScanChainStage(a.rig, a.model, !a.no_colmap);
+      stages.rebuild = ModelRebuildStage(a.model);
+    }
   }
   // Block the stop signals before any thread starts, so only sigwait sees them.
   sigset_t stop;

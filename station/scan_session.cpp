@@ -146,8 +146,13 @@ struct ScanSession::Cache {
 ScanSession::ScanSession(fs::path folder, ScanSessionConfig config, json state)
     : folder_(std::move(folder)), config_(std::move(config)), state_(std::move(state)) {}
 
-ScanSession ScanSession::Create(const fs::path& folder, const ScanSessionConfig& config) {
-  config.Check();
+ScanSession ScanSession::Create(const fs::path& folder, const ScanSessionConfig& given) {
+  given.Check();
+  // Absolute paths, so that the session resumes from any working directory.
+  ScanSessionConfig config = given;
+  for (std::string* p : {&config.model, &config.capture_set, &config.rig, &config.calibration})
+    if (!p->empty()) *p = fs::absolute(*p).lexically_normal().string();
+  if (config.sim) config.sim->rig = fs::absolute(config.sim->rig).lexically_normal().string();
   if (fs::exists(folder / "session.json"))
     throw InputError(Concat(folder.string(), ": holds a session already; resume it (without a new configuration) ",
                             "or choose another folder"));
