@@ -18,7 +18,7 @@ hs_add_library(hs_reconstruct
     surface_meshing.cpp
     wrist_cut.cpp
   PUBLIC_DEPS hs_capture hs_core opencv_core
-  PRIVATE_DEPS SQLite::SQLite3 opencv_imgproc opencv_calib3d CGAL::CGAL ${PCL_LIBRARIES})
+  PRIVATE_DEPS SQLite::SQLite3 opencv_imgproc opencv_imgcodecs opencv_calib3d CGAL::CGAL ${PCL_LIBRARIES})
 # PCL exports include dirs and definitions rather than targets.
 target_include_directories(hs_reconstruct SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})
 target_compile_definitions(hs_reconstruct PRIVATE ${PCL_DEFINITIONS})

@@ -28,7 +28,11 @@ cv::Mat ToGrey(const cv::Mat& image) {
 
 SparseOptions ReconstructionOptions::DefaultSparse() {
   SparseOptions s;
-  s.max_image_size = 800;  // sparse points only check the calibration and bound the volume
+  // Sparse points only check the calibration and bound the volume. SIFT from
+  // the image's own pixels at 1100 px costs a third of SIFT on an 800 px image
+  // doubled first (COLMAP's default), with keypoints from finer real detail.
+  s.max_image_size = 1100;
+  s.first_octave = 0;
   s.max_num_features = 2048;
   s.neighbours = 3;
   return s;
@@ -148,7 +152,7 @@ ReconstructionResult ReconstructCaptureSet(const capture::CaptureSet& set, const
         else {
           use.used = true;
           views.push_back({*it->second, image});
-          rig_images.push_back({*it->second, sc.file});
+          rig_images.push_back({*it->second, sc.file, image});
         }
       }
     }

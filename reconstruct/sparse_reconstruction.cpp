@@ -4,6 +4,8 @@
 #include <chrono>
 #include <cmath>
 #include <map>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 #include <set>
 #include <sstream>
 #include <thread>
@@ -14,9 +16,65 @@
 
 namespace hs::reconstruct {
 namespace fs = std::filesystem;
+namespace {
+
+// COLMAP's default pixel thresholds (matching's RANSAC, track merge and completion).
+constexpr double kColmapDefaultMaxErrorPx = 4;
+
+struct ScaledImage {
+  int width = 0, height = 0;
+};
+
+// Writes every image with its longest side at most `max_size` into `dir` under
+// its own name (PNG, fast compression), in parallel: COLMAP would decode the
+// full-size files on its reader thread and downscale them itself, which was
+// most of feature_extractor's time.
+std::vector<ScaledImage> WriteDownscaledImages(const fs::path& image_dir, const std::vector<RigImage>& images,
+                                               const fs::path& dir, int max_size) {
+  for (const auto& im : images) EnsureDirectory((dir / im.file).parent_path());
+  std::vector<ScaledImage> sizes(images.size());
+  std::vector<std::string> errors(images.size());
+  cv::parallel_for_(cv::Range(0, static_cast<int>(images.size())), [&](const cv::Range& range) {
+    for (int i = range.start; i < range.end; ++i) {
+      const RigImage& im = images[i];
+      const cv::Mat image = im.image.empty() ? cv::imread((image_dir / im.file).string(), cv::IMREAD_UNCHANGED) : im.image;
+      if (image.empty()) {
+        errors[i] = Concat("sparse: camera ", im.camera.id, ": image ", (image_dir / im.file).string(), " does not decode");
+        continue;
+      }
+      const double s = std::min(1.0, static_cast<double>(max_size) / std::max(image.cols, image.rows));
+      cv::Mat small = image;
+      if (s < 1) cv::resize(image, small, cv::Size(std::lround(image.cols * s), std::lround(image.rows * s)), 0, 0, cv::INTER_AREA);
+      if (!cv::imwrite((dir / im.file).string(), small, {cv::IMWRITE_PNG_COMPRESSION, 1}))
+        errors[i] = Concat("sparse: cannot write ", (dir / im.file).string());
+      sizes[i] = {small.cols, small.rows};
+    }
+  });
+  for (const auto& e : errors)
+    if (!e.empty()) throw InputError(e);
+  return sizes;
+}
+
+// `camera` (full size) for its image downscaled to width x height. COLMAP's
+// continuous pixel coordinates (the top-left pixel spans [0, 1]) scale by the
+// plain ratio, as INTER_AREA's do; the distortion is in normalised coordinates.
+ColmapCamera ScaledColmapCamera(const CalibratedCamera& camera, int camera_id, int width, int height) {
+  ColmapCamera c = ToColmapCamera(camera, camera_id);
+  const double sx = static_cast<double>(width) / c.width, sy = static_cast<double>(height) / c.height;
+  c.params[0] *= sx;
+  c.params[1] *= sy;
+  c.params[2] *= sx;
+  c.params[3] *= sy;
+  c.width = width;
+  c.height = height;
+  return c;
+}
+
+}  // namespace
 
 void SparseOptions::Check() const {
   if (max_image_size < 100) throw InputError(Concat("sparse: max_image_size must be >= 100 (got ", max_image_size, ")"));
+  if (first_octave < -1) throw InputError(Concat("sparse: first_octave must be >= -1 (got ", first_octave, ")"));
   if (max_num_features < 100) throw InputError(Concat("sparse: max_num_features must be >= 100 (got ", max_num_features, ")"));
   if (neighbours < 1) throw InputError(Concat("sparse: neighbours must be >= 1 (got ", neighbours, ")"));
   if (!(max_pair_angle_degrees > 0 && max_pair_angle_degrees <= 180))
@@ -28,6 +86,7 @@ nlohmann::json SparseResult::ToJson() const {
   nlohmann::json j;
   j["points"] = points.NumPoints();
   j["mean_reprojection_error_px"] = mean_reprojection_error;
+  j["downscale_seconds"] = downscale_seconds;
   j["seconds"] = seconds;
   for (const auto& s : steps) j["steps"].push_back({{"command", s.command}, {"seconds", s.seconds}, {"log", s.log.string()}});
   for (const auto& [name, n] : keypoints_per_image) j["keypoints"][name] = n;
@@ -74,32 +133,44 @@ SparseResult TriangulateKnownRig(const ColmapRunner& colmap, const fs::path& ima
   WriteTextAtomically(workspace / "image_list.txt", list.str());
 
   SparseResult result;
+  const fs::path scaled_dir = workspace / "images";
+  const std::vector<ScaledImage> sizes = WriteDownscaledImages(image_dir, images, scaled_dir, options.max_image_size);
+  result.downscale_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  // COLMAP measures in the downscaled images' pixels; thresholds and errors are kept in full-size ones.
+  double pixel_scale = 0;
+  for (size_t i = 0; i < images.size(); ++i) pixel_scale += static_cast<double>(sizes[i].width) / images[i].camera.width;
+  pixel_scale /= images.size();
+  const auto scaled_px = [&](double full_px) { return std::to_string(full_px * pixel_scale); };
+
   result.steps.push_back(colmap.Run("feature_extractor",
                                     {{"database_path", db.string()},
-                                     {"image_path", image_dir.string()},
+                                     {"image_path", scaled_dir.string()},
                                      {"image_list_path", (workspace / "image_list.txt").string()},
                                      {"ImageReader.camera_model", "OPENCV"},
                                      {"SiftExtraction.use_gpu", "0"},
                                      {"SiftExtraction.num_threads", threads},
                                      {"SiftExtraction.max_image_size", std::to_string(options.max_image_size)},
+                                     {"SiftExtraction.first_octave", std::to_string(options.first_octave)},
                                      {"SiftExtraction.max_num_features", std::to_string(options.max_num_features)}},
                                     logs));
 
   // Our calibrated cameras into the database, and a known-pose model with its ids.
-  std::map<std::string, const RigImage*> by_name;
-  for (const auto& im : images) by_name[im.file] = &im;
+  std::map<std::string, size_t> by_name;
+  for (size_t i = 0; i < images.size(); ++i) by_name[images[i].file] = i;
   ColmapModel known;
   for (const auto& row : ReadDatabaseImages(db)) {
     const auto it = by_name.find(row.name);
     if (it == by_name.end()) continue;
-    ColmapCamera cam = ToColmapCamera(it->second->camera, row.camera_id);
+    const RigImage& rig_image = images[it->second];
+    const ColmapCamera cam =
+        ScaledColmapCamera(rig_image.camera, row.camera_id, sizes[it->second].width, sizes[it->second].height);
     WriteDatabaseCamera(db, cam);
     known.cameras[row.camera_id] = cam;
     ColmapImage image;
     image.image_id = row.image_id;
     image.camera_id = row.camera_id;
     image.name = row.name;
-    image.cam_from_world = it->second->camera.cam_from_world;
+    image.cam_from_world = rig_image.camera.cam_from_world;
     known.images[row.image_id] = image;
     result.keypoints_per_image.emplace_back(row.name, row.num_keypoints);
   }
@@ -118,22 +189,24 @@ SparseResult TriangulateKnownRig(const ColmapRunner& colmap, const fs::path& ima
                                     {{"database_path", db.string()},
                                      {"match_list_path", (workspace / "pairs.txt").string()},
                                      {"match_type", "pairs"},
+                                     {"SiftMatching.max_error", scaled_px(kColmapDefaultMaxErrorPx)},
                                      {"SiftMatching.use_gpu", "0"},
                                      {"SiftMatching.num_threads", threads}},
                                     logs));
 
   const fs::path triangulated = workspace / "triangulated";
   EnsureDirectory(triangulated);
-  const std::string max_err = std::to_string(options.max_reprojection_error);
   result.steps.push_back(colmap.Run("point_triangulator",
                                     {{"database_path", db.string()},
-                                     {"image_path", image_dir.string()},
+                                     {"image_path", scaled_dir.string()},
                                      {"input_path", (workspace / "known").string()},
                                      {"output_path", triangulated.string()},
                                      {"Mapper.ba_refine_focal_length", "0"},
                                      {"Mapper.ba_refine_principal_point", "0"},
                                      {"Mapper.ba_refine_extra_params", "0"},
-                                     {"Mapper.filter_max_reproj_error", max_err},
+                                     {"Mapper.filter_max_reproj_error", scaled_px(options.max_reprojection_error)},
+                                     {"Mapper.tri_merge_max_reproj_error", scaled_px(kColmapDefaultMaxErrorPx)},
+                                     {"Mapper.tri_complete_max_reproj_error", scaled_px(kColmapDefaultMaxErrorPx)},
                                      {"Mapper.num_threads", threads}},
                                     logs));
   fs::path final_model = triangulated;
@@ -170,7 +243,7 @@ SparseResult TriangulateKnownRig(const ColmapRunner& colmap, const fs::path& ima
     err += p.error;
     for (const auto& t : p.track) ++observations[t.image_id];
   }
-  result.mean_reprojection_error = result.model.points.empty() ? 0 : err / result.model.points.size();
+  result.mean_reprojection_error = result.model.points.empty() ? 0 : err / result.model.points.size() / pixel_scale;
   for (const auto& [id, im] : result.model.images) result.observations_per_image.emplace_back(im.name, observations[id]);
   result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return result;

@@ -7,6 +7,7 @@
 //   SparseResult sparse = TriangulateKnownRig(colmap, images, cameras, workspace, {});
 #include <filesystem>
 #include <nlohmann/json.hpp>
+#include <opencv2/core.hpp>
 #include <string>
 #include <vector>
 
@@ -20,16 +21,18 @@ namespace hs::reconstruct {
 struct RigImage {
   CalibratedCamera camera;
   std::string file;  // image file name inside the image folder
+  cv::Mat image;     // optional: the image already decoded (else `file` is read)
 };
 
 struct SparseOptions {
-  int max_image_size = 2000;      // SIFT on images downscaled to this longest side
+  int max_image_size = 2000;      // SIFT on images downscaled (by us) to this longest side
+  int first_octave = -1;          // SIFT's first octave: -1 (COLMAP's default) doubles the image first, 0 starts at its pixels
   int max_num_features = 8192;    // per image
   int neighbours = 6;             // each camera is matched with its nearest cameras by viewing direction...
   double max_pair_angle_degrees = 50;  // ...whose optical axes differ by at most this
   bool refine_poses = false;      // bundle adjustment of the poses after triangulation (drifted rig)
   int num_threads = -1;           // COLMAP threads, -1: all cores
-  double max_reprojection_error = 2.0;  // px, triangulation filter
+  double max_reprojection_error = 2.0;  // full-size px, triangulation filter
   void Check() const;
 };
 
@@ -37,9 +40,10 @@ struct SparseResult {
   ColmapModel model;            // the triangulated model (poses refined if asked)
   std::vector<ColmapStep> steps;
   PointCloud points;            // world frame, mm
-  double mean_reprojection_error = 0;  // px over all points
+  double mean_reprojection_error = 0;  // full-size px, over all points
   std::vector<std::pair<std::string, int>> keypoints_per_image;
   std::vector<std::pair<std::string, int>> observations_per_image;  // triangulated observations
+  double downscale_seconds = 0;  // writing the downscaled images COLMAP reads
   double seconds = 0;
   nlohmann::json ToJson() const;
 };
@@ -49,7 +53,9 @@ struct SparseResult {
 std::vector<std::pair<int, int>> SelectImagePairs(const std::vector<CalibratedCamera>& cameras, int neighbours,
                                                   double max_angle_degrees);
 
-// Runs feature_extractor, the database camera edit, matches_importer,
+// Writes the images downscaled to max_image_size into `workspace`/images
+// (COLMAP sees cameras of that size; pixel thresholds and the reported
+// reprojection error stay in full-size pixels), then runs feature_extractor, the database camera edit, matches_importer,
 // point_triangulator (and bundle_adjuster), model_converter in `workspace`.
 // InputError (with COLMAP's log tail) when a step fails.
 SparseResult TriangulateKnownRig(const ColmapRunner& colmap, const std::filesystem::path& image_dir,

@@ -9,6 +9,7 @@
 #include "core/file_util.h"
 #include "reconstruct/colmap_model.h"
 #include "reconstruct/colmap_runner.h"
+#include "reconstruct/reconstruction.h"
 #include "reconstruct/sparse_reconstruction.h"
 #include "tests/reconstruct/synthetic_scene.h"
 
@@ -142,29 +143,42 @@ TEST(ColmapSparse, TriangulatesATexturedSphereWithKnownPoses) {
     images.push_back({cam, cam.id + ".png"});
   }
   const ColmapRunner colmap;
-  SparseOptions options;
-  options.neighbours = 5;
-  const SparseResult sparse = TriangulateKnownRig(colmap, dir / "images", images, dir / "work", options);
-  ASSERT_GT(sparse.points.NumPoints(), 500);
-  double sum = 0;
-  int near = 0;
-  for (int i = 0; i < sparse.points.NumPoints(); ++i) {
-    const double e = std::abs((sparse.points.positions.row(i).transpose() - scene.center).norm() - scene.radius);
-    sum += e;
-    near += e < 0.3;
-  }
-  const double mean = sum / sparse.points.NumPoints();
-  EXPECT_LT(mean, 0.1) << "mean distance of COLMAP's points to the sphere, mm";
-  EXPECT_GT(near, 0.95 * sparse.points.NumPoints());
-  EXPECT_LT(sparse.mean_reprojection_error, 1.0);
-  EXPECT_EQ(sparse.observations_per_image.size(), 6u);
-  std::cout << "sparse: " << sparse.points.NumPoints() << " points, mean |r - R| " << mean << " mm, reprojection "
-            << sparse.mean_reprojection_error << " px, " << sparse.seconds << " s\n";
-  // Poses stay the known ones.
-  for (const auto& im : images) {
-    const ColmapImage* got = sparse.model.FindImage(im.file);
-    ASSERT_NE(got, nullptr);
-    EXPECT_LT((got->cam_from_world.translation - im.camera.cam_from_world.translation).norm(), 1e-6);
+  // Full-size images, images we downscale to 800 px (COLMAP's cameras scaled
+  // with them; errors still in full-size pixels), and the scan's defaults.
+  SparseOptions full;
+  full.neighbours = 5;
+  SparseOptions downscaled = full;
+  downscaled.max_image_size = 800;
+  SparseOptions scan = ReconstructionOptions::DefaultSparse();
+  scan.neighbours = 5;
+  for (const SparseOptions& options : {full, downscaled, scan}) {
+    SCOPED_TRACE(Concat("max_image_size ", options.max_image_size, ", first_octave ", options.first_octave));
+    const fs::path work = dir / Concat("work", options.max_image_size, "_", options.first_octave);
+    const SparseResult sparse = TriangulateKnownRig(colmap, dir / "images", images, work, options);
+    const cv::Mat written = cv::imread((work / "images" / images[0].file).string(), cv::IMREAD_UNCHANGED);
+    EXPECT_EQ(std::max(written.cols, written.rows), std::min(options.max_image_size, std::max(all[0].width, all[0].height)));
+    ASSERT_GT(sparse.points.NumPoints(), 500);
+    double sum = 0;
+    int near = 0;
+    for (int i = 0; i < sparse.points.NumPoints(); ++i) {
+      const double e = std::abs((sparse.points.positions.row(i).transpose() - scene.center).norm() - scene.radius);
+      sum += e;
+      near += e < 0.3;
+    }
+    const double mean = sum / sparse.points.NumPoints();
+    EXPECT_LT(mean, 0.1) << "mean distance of COLMAP's points to the sphere, mm";
+    EXPECT_GT(near, 0.95 * sparse.points.NumPoints());
+    EXPECT_LT(sparse.mean_reprojection_error, 1.0);
+    EXPECT_EQ(sparse.observations_per_image.size(), 6u);
+    std::cout << "sparse at " << options.max_image_size << " px, first octave " << options.first_octave << ": " << sparse.points.NumPoints() << " points, mean |r - R| "
+              << mean << " mm, reprojection " << sparse.mean_reprojection_error << " full-size px, " << sparse.seconds
+              << " s\n";
+    // Poses stay the known ones.
+    for (const auto& im : images) {
+      const ColmapImage* got = sparse.model.FindImage(im.file);
+      ASSERT_NE(got, nullptr);
+      EXPECT_LT((got->cam_from_world.translation - im.camera.cam_from_world.translation).norm(), 1e-6);
+    }
   }
 }
 
