@@ -513,6 +513,21 @@ void Server::Routes() {
     for (const auto& m : catalogue_->ListModels()) out.push_back(ToJson(m));
     return out;
   }));
+  // A model version's files (model.hsm, evaluation.json, curves.csv, the three plots).
+  http.Get(R"(/api/models/(\d+)/files/([A-Za-z0-9_][A-Za-z0-9_.-]{0,127}))", wrap(kCurator, false, [this](Request& r) {
+    const int64_t version = PathId(r.http);
+    const std::string name = r.http.matches[2];
+    for (const auto& m : catalogue_->ListModels()) {
+      if (m.version != version) continue;
+      const fs::path file = options_.data_dir / m.path / name;
+      if (name.find("..") != std::string::npos || !fs::is_regular_file(file)) throw ApiError(404, "no such file");
+      catalogue_->Audit(r.who(), "view.model_file", 0, Concat("model v", version, ": ", name));
+      r.res.status = 200;
+      r.res.set_content(ReadTextFile(file), MimeType(file));
+      return nullptr;
+    }
+    throw ApiError(404, "no such model");
+  }));
   http.Post("/api/models/rebuild", wrap(kCurator, true, [this](Request& r) {
     if (catalogue_->TrainingSet().empty()) throw ApiError(409, "the training set is empty: add consented scans first");
     const catalogue::Job job = catalogue_->CreateJob("rebuild", json::object(), r.who(), 0);

@@ -258,6 +258,14 @@ TEST(WebServer, SessionScanTrainingRebuildRetireExport) {
   ASSERT_EQ(models.size(), 1u);
   EXPECT_EQ(models[0]["status"], "current");
   EXPECT_TRUE(fs::exists(s.dir.path / "data" / models[0]["path"].get<std::string>() / "model.json"));
+  // The version's files, to curators; one file name, nothing outside the version's folder.
+  const auto model_file = s.Get(cur, "/api/models/1/files/model.json");
+  ASSERT_EQ(model_file->status, 200) << model_file->body;
+  EXPECT_EQ(model_file->get_header_value("Content-Type"), "application/json");
+  ExpectJsonError(s.Get(cur, "/api/models/1/files/compactness.png"), 404, "no such file");
+  ExpectJsonError(s.Get(cur, "/api/models/7/files/model.json"), 404, "no such model");
+  ExpectJsonError(s.Get(cur, "/api/models/1/files/..%2F..%2Fcatalogue.sqlite"), 404, "no such route");
+  ExpectJsonError(s.Get(tech, "/api/models/1/files/model.json"), 403, "");
 
   const auto retire = s.Post(cur, "/api/scans/" + std::to_string(scan_ids[0]) + "/retire", {{"reason", "consent withdrawn"}});
   ASSERT_EQ(retire->status, 200) << retire->body;
@@ -281,7 +289,7 @@ TEST(WebServer, SessionScanTrainingRebuildRetireExport) {
   const json audit = json::parse(s.Get(admin, "/api/audit")->body);
   std::set<std::string> actions;
   for (const auto& a : audit) actions.insert(a["actor"].get<std::string>() + ":" + a["action"].get<std::string>());
-  for (const std::string want : {"tech1:session.start", "tech1:view.session", "tech1:view.session_file", "cur:scan.training_add", "cur:scan.retire",
+  for (const std::string want : {"tech1:session.start", "tech1:view.session", "tech1:view.session_file", "cur:scan.training_add", "cur:scan.retire", "cur:view.model_file",
                                  "cur:model.rebuild", "cur:export.training_set"})
     EXPECT_TRUE(actions.count(want)) << want;
 }

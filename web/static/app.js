@@ -118,12 +118,20 @@ async function refreshTechnician() {
   $('sessions-empty').hidden = sessions.length > 0;
 }
 
+// Links to a model version's evaluation plots, when its rebuild wrote them.
+function modelFiles(m) {
+  const files = (m.parameters && m.parameters.files) || [];
+  return ['compactness.png', 'generalization.png', 'specificity.png'].filter((f) => files.includes(f)).map((f) =>
+    el('a', { class: 'small', href: `/api/models/${m.version}/files/${f}`, target: '_blank', 'data-action': 'curve' },
+      f.replace('.png', ' ')));
+}
+
 async function refreshCurator() {
   const [subjects, scans, models, jobs] = await Promise.all([
     api('GET', '/api/subjects'), api('GET', '/api/scans'), api('GET', '/api/models'), api('GET', '/api/jobs')]);
   $('models-table').tBodies[0].replaceChildren(...models.map((m) => el('tr', { 'data-version': String(m.version) },
     el('td', { class: 'mono' }, `v${m.version}`), el('td', {}, badge(m.status)), el('td', {}, m.scan_ids.length),
-    el('td', {}, utc(m.created_utc)), el('td', {}, m.status_reason))));
+    el('td', {}, utc(m.created_utc)), el('td', {}, m.status_reason), el('td', {}, ...modelFiles(m)))));
   $('models-empty').hidden = models.length > 0;
 
   $('scans-table').tBodies[0].replaceChildren(...scans.map((s) => {
