@@ -15,6 +15,20 @@ namespace hs::reg {
 using model::kBones;
 using model::kNumBones;
 
+namespace {
+
+// Swing-twist decomposition R = swing * twist (twist about `axis`, unit): the swing.
+Eigen::Matrix3d WithoutTwist(const Eigen::Matrix3d& R, const Eigen::Vector3d& axis) {
+  const Eigen::Quaterniond q(R);
+  const Eigen::Vector3d along = q.vec().dot(axis) * axis;
+  Eigen::Quaterniond twist(q.w(), along.x(), along.y(), along.z());
+  if (twist.norm() < 1e-12) return R;  // a half turn about a perpendicular axis: no twist part
+  twist.normalize();
+  return (q * twist.conjugate()).toRotationMatrix();
+}
+
+}  // namespace
+
 void ArticulatedPoseOptions::Check() const {
   HS_CHECK(sweeps >= 1 && iterations_per_bone >= 1, "sweeps ", sweeps, " iterations ", iterations_per_bone);
   HS_CHECK(start_distance_mm >= end_distance_mm && end_distance_mm > 0, "distances ", start_distance_mm, " ",
@@ -30,7 +44,8 @@ nlohmann::json ArticulatedPose::ToJson() const {
 ArticulatedPose FitArticulatedPose(const model::HandTemplate& t, const model::SkinningWeights& weights,
                                    const SurfaceQuery& query, const Vertices& face_normals,
                                    const Vertices& scan_vertices, const Vertices& scan_vertex_normals,
-                                   const std::vector<bool>& wrist_cap, const ArticulatedPoseOptions& o) {
+                                   const std::vector<bool>& wrist_cap, const ArticulatedPoseOptions& o,
+                                   const std::vector<Eigen::Affine3d>* initial) {
   o.Check();
   const auto start = std::chrono::steady_clock::now();
   const int nv = t.mesh.NumVertices();
@@ -82,6 +97,13 @@ ArticulatedPose FitArticulatedPose(const model::HandTemplate& t, const model::Sk
     Eigen::Vector3d operator*(const Eigen::Vector3d& v) const { return A * v + t; }
   };
   std::vector<Motion> T(kNumBones);
+  if (initial) {
+    HS_CHECK(static_cast<int>(initial->size()) == kNumBones, "initial bone transforms ", initial->size());
+    for (int b = 0; b < kNumBones; ++b) {
+      T[b].A = (*initial)[b].linear();
+      T[b].t = (*initial)[b].translation();
+    }
+  }
   std::vector<double> relative_scale(kNumBones, 1.0);
   Eigen::Vector3d root_axis_scale = Eigen::Vector3d::Ones();
   const double cos_max = std::cos(o.max_normal_angle_deg * M_PI / 180.0);
@@ -240,6 +262,11 @@ ArticulatedPose FitArticulatedPose(const model::HandTemplate& t, const model::Sk
           Eigen::Matrix3d D = Eigen::Matrix3d::Identity();
           D(2, 2) = (svd.matrixV() * svd.matrixU().transpose()).determinant() < 0 ? -1.0 : 1.0;
           R = svd.matrixV() * D * svd.matrixU().transpose();
+          if (!o.twist) {
+            const int to = kBones[b].to;
+            const Eigen::Vector3d axis = T[b].A * Eigen::Vector3d((J0.row(to) - J0.row(from)).transpose());
+            if (axis.norm() > 1e-9) R = WithoutTwist(R, axis.normalized());
+          }
           if (o.bone_scale && xx > 0) {
             sigma = (svd.singularValues().asDiagonal() * D).trace() / xx;
             const double lo = 1.0 / o.max_bone_scale, hi = o.max_bone_scale;

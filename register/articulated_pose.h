@@ -37,6 +37,10 @@ struct ArticulatedPoseOptions {
   double root_proximal_band_mm = 0.0;    // palm vertices this close to the wrist plane are left out of the root fit
   bool bone_scale = true;                // digit bones may scale their subtree about their joint
   double max_bone_scale = 1.25;          // bound on a bone's scale relative to its parent's (and the root's)
+  // false: a digit bone's rotation keeps no twist about its own axis (finger joints are
+  // hinges and saddles; on a near-cylindrical phalanx the twist is unconstrained by the
+  // surface and lets the skin turn about the finger).
+  bool twist = true;
   int reverse_samples = 6000;            // scan vertices matched to the template per sweep (0: none)
   int vertex_stride = 3;                 // every n-th vertex of a part is matched
   void Check() const;
@@ -57,9 +61,12 @@ struct ArticulatedPose {
 // scan_query, scan_face_normals: the scan in the hand frame (outward faces), #F x 3 normals;
 // scan_vertices, scan_vertex_normals: its vertices and their normals (#V(scan) x 3).
 // wrist_cap: WristCapVertices(template). Weights: the template's skinning weights.
+// initial: kNumBones bone transforms to start from (rigid when root_scale or bone_scale
+// is on: the scales restart from 1); null: the identity (the template as it lies).
 ArticulatedPose FitArticulatedPose(const model::HandTemplate& hand_template, const model::SkinningWeights& weights,
                                    const SurfaceQuery& scan_query, const Vertices& scan_face_normals,
                                    const Vertices& scan_vertices, const Vertices& scan_vertex_normals,
-                                   const std::vector<bool>& wrist_cap, const ArticulatedPoseOptions& options = {});
+                                   const std::vector<bool>& wrist_cap, const ArticulatedPoseOptions& options = {},
+                                   const std::vector<Eigen::Affine3d>* initial = nullptr);
 
 }  // namespace hs::reg

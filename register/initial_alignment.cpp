@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <memory>
 
 #include "core/error.h"
 #include "core/mesh_measures.h"
@@ -70,9 +71,20 @@ struct Candidate {
   double fitness = 0, rmse = 0;
 };
 
-// Trimmed ICP of the samples (P, N) onto the scan, from scan_from_model.
+// Scan -> model matches: scan samples (P, N, scan frame) to the model's surface (hand
+// frame, mirrored for a left candidate), the wrist cap's faces left out.
+struct ReverseTerm {
+  const SurfaceQuery* model_query = nullptr;
+  Vertices model_face_normals;
+  std::vector<bool> cap_face;
+  Vertices P, N;
+};
+
+// Trimmed ICP of the samples (P, N) onto the scan, from scan_from_model; with `reverse`,
+// the scan samples distal of the model's wrist plane pull the model too.
 Candidate RunIcp(const SurfaceQuery& query, const Vertices& face_normals, const Vertices& P, const Vertices& N,
-                 Sim3d scan_from_model, int iterations, bool estimate_scale, const InitialAlignmentOptions& o) {
+                 Sim3d scan_from_model, int iterations, bool estimate_scale, const InitialAlignmentOptions& o,
+                 const ReverseTerm* reverse = nullptr) {
   const double cos_max = std::cos(o.max_normal_angle_deg * M_PI / 180.0);
   const double cap = 2.0 * o.inlier_distance_mm;
   const int n = static_cast<int>(P.rows());
@@ -81,6 +93,8 @@ Candidate RunIcp(const SurfaceQuery& query, const Vertices& face_normals, const 
   Candidate c;
   for (int it = 0; it <= iterations; ++it) {
     const double threshold = std::max(o.inlier_distance_mm, 40.0 * std::pow(0.75, it));
+    hits.conservativeResize(n, 3);
+    weight.conservativeResize(n);
     const Eigen::Matrix3d R = scan_from_model.rotation.toRotationMatrix();
     for (int k = 0; k < n; ++k) {
       const Eigen::Vector3d p = scan_from_model * Eigen::Vector3d(P.row(k).transpose());
@@ -106,7 +120,31 @@ Candidate RunIcp(const SurfaceQuery& query, const Vertices& face_normals, const 
     c.fitness = static_cast<double>(inliers) / std::max(1, n);
     c.rmse = inliers > 0 ? std::sqrt(sq / inliers) : 0.0;
     if (it == iterations || weight.sum() < 3) break;
-    const Vertices model = P;
+    Vertices model = P;
+    if (reverse) {
+      const int nr = static_cast<int>(reverse->P.rows());
+      Vertices model_r(nr, 3), scan_r(nr, 3);
+      Eigen::VectorXd weight_r = Eigen::VectorXd::Zero(nr);
+      const Sim3d model_from_scan = scan_from_model.Inverse();
+      for (int k = 0; k < nr; ++k) {
+        const Eigen::Vector3d p = model_from_scan * Eigen::Vector3d(reverse->P.row(k).transpose());
+        if (p.y() < 0) continue;
+        const SurfaceQuery::Hit h = reverse->model_query->Closest(p);
+        if (h.distance >= threshold || reverse->cap_face[h.face]) continue;
+        if ((R.transpose() * reverse->N.row(k).transpose()).dot(reverse->model_face_normals.row(h.face).transpose()) <
+            cos_max)
+          continue;
+        model_r.row(k) = h.point.transpose();
+        scan_r.row(k) = reverse->P.row(k);
+        weight_r(k) = 1.0;
+      }
+      model.conservativeResize(n + nr, 3);
+      model.bottomRows(nr) = model_r;
+      hits.conservativeResize(n + nr, 3);
+      hits.bottomRows(nr) = scan_r;
+      weight.conservativeResize(n + nr);
+      weight.tail(nr) = weight_r;
+    }
     if (estimate_scale) {
       scan_from_model = FitSimilarity(model, hits, weight);
     } else {
@@ -136,6 +174,7 @@ void InitialAlignmentOptions::Check() const {
   HS_CHECK(candidate_iterations >= 1 && refine_iterations >= 1, "iterations ", candidate_iterations, " ",
            refine_iterations);
   HS_CHECK(num_refined >= 1, "num_refined ", num_refined);
+  HS_CHECK(reverse_samples >= 0, "reverse_samples ", reverse_samples);
   HS_CHECK(inlier_distance_mm > 0, "inlier_distance_mm ", inlier_distance_mm);
   HS_CHECK(max_normal_angle_deg > 0 && max_normal_angle_deg <= 180, "max_normal_angle_deg ", max_normal_angle_deg);
 }
@@ -265,13 +304,39 @@ InitialAlignment AlignTemplateToScan(const model::HandTemplate& hand_template, c
   for (size_t j = 0; j < order.size(); ++j) order[j] = static_cast<int>(j);
   std::sort(order.begin(), order.end(), [&](int x, int y) { return results[x].score < results[y].score; });
   const int num_refined = std::min<int>(options.num_refined, static_cast<int>(order.size()));
+  std::array<std::unique_ptr<SurfaceQuery>, 2> model_queries;
+  std::array<ReverseTerm, 2> reverse;
+  if (options.reverse_samples > 0) {
+    const std::vector<bool> cap = WristCapVertices(hand_template);
+    const Vertices scan_normals = VertexNormals(oriented);
+    const int stride = std::max(1, oriented.NumVertices() / options.reverse_samples);
+    const int count = (oriented.NumVertices() + stride - 1) / stride;
+    for (int ch = 0; ch < num_chiralities; ++ch) {
+      TriangleMesh model;
+      model.V = ch == 1 ? MirrorX(hand_template.mesh.V) : hand_template.mesh.V;
+      model.F = ch == 1 ? FlipFaces(hand_template.mesh.F) : hand_template.mesh.F;
+      model_queries[ch] = std::make_unique<SurfaceQuery>(model);
+      ReverseTerm& r = reverse[ch];
+      r.model_query = model_queries[ch].get();
+      r.model_face_normals = FaceNormals(model);
+      r.cap_face.resize(model.NumFaces());
+      for (int f = 0; f < model.NumFaces(); ++f) r.cap_face[f] = cap[model.F(f, 0)] || cap[model.F(f, 1)] || cap[model.F(f, 2)];
+      r.P.resize(count, 3);
+      r.N.resize(count, 3);
+      for (int k = 0; k < count; ++k) {
+        r.P.row(k) = oriented.V.row(k * stride);
+        r.N.row(k) = scan_normals.row(k * stride);
+      }
+    }
+  }
   std::vector<Candidate> refined_results(num_refined);
 #pragma omp parallel for schedule(dynamic)
   for (int k = 0; k < num_refined; ++k) {
     const int j = order[k];
-    const Samples& m = fine_models[jobs[j].chirality];
+    const int ch = jobs[j].chirality;
+    const Samples& m = fine_models[ch];
     refined_results[k] = RunIcp(query, face_normals, m.P, m.N, results[j].scan_from_model, options.refine_iterations,
-                                options.estimate_scale, options);
+                                options.estimate_scale, options, options.reverse_samples > 0 ? &reverse[ch] : nullptr);
   }
   std::array<double, 2> best_score = {std::numeric_limits<double>::infinity(),
                                       std::numeric_limits<double>::infinity()};

@@ -64,6 +64,10 @@ struct InitialAlignmentOptions {
   int candidate_iterations = 12;        // trimmed ICP iterations per candidate
   int refine_iterations = 30;           // for the best candidates, with all samples
   int num_refined = 4;                  // how many of the best candidates are refined
+  // Scan -> template matches in the refinement (scan vertices distal of the template's
+  // wrist plane, about this many; 0: none): a template shorter or longer than the hand is
+  // then pulled to its middle instead of sliding along the forearm.
+  int reverse_samples = 1500;
   double inlier_distance_mm = 5.0;      // a match closer than this counts for fitness / rmse
   double max_normal_angle_deg = 60.0;   // between template and scan normals for a match
   void Check() const;

@@ -86,6 +86,7 @@ void RegistrationOptions::Check() const {
   alignment.Check();
   pose.Check();
   nicp.Check();
+  shape_prior_fit.Check();
   HS_CHECK(min_fitness >= 0 && min_fitness <= 1, "min_fitness ", min_fitness);
   HS_CHECK(min_alignment_fitness >= 0 && min_alignment_fitness <= 1, "min_alignment_fitness ", min_alignment_fitness);
   HS_CHECK(unexplained_mm > 0 && bridge_mm > 0 && min_bridge_vertices >= 1, "fused finger parameters ",
@@ -151,6 +152,12 @@ RegistrationResult RegisterScan(const model::HandTemplate& t, const model::Skinn
     m.V = options.preparation.scale * initial->V;
     m.F = t.mesh.F;
     V_init = ToHandFrame(r.alignment, m).V;
+  } else if (options.skeleton_pose && options.shape_prior) {
+    r.shape_fit = FitShapePrior(t, weights, *options.shape_prior, query, scan_normals, scan_hand,
+                                VertexNormals(scan_hand), cap, options.shape_prior_fit);
+    r.pose = r.shape_fit.pose;
+    V_init = r.pose.V;
+    fitness = r.pose.fitness;
   } else if (options.skeleton_pose) {
     r.pose = FitArticulatedPose(t, weights, query, scan_normals, scan_hand.V, VertexNormals(scan_hand), cap,
                                 options.pose);
@@ -276,6 +283,7 @@ nlohmann::json RegistrationResult::ToJson() const {
           {"scan_components", scan_components},
           {"alignment", alignment.ToJson()},
           {"pose", pose.bone_transforms.empty() ? nlohmann::json(nullptr) : pose.ToJson()},
+          {"shape_prior", shape_fit.coefficients.size() > 0 ? shape_fit.ToJson() : nlohmann::json(nullptr)},
           {"nicp", nicp.ToJson()},
           {"residual_matched_mm", hs::ToJson(residual_matched)},
           {"residual_all_mm", hs::ToJson(residual_all)},

@@ -26,6 +26,7 @@
 #include "register/articulated_pose.h"
 #include "register/initial_alignment.h"
 #include "register/nonrigid_icp.h"
+#include "register/shape_prior.h"
 
 namespace hs::reg {
 
@@ -44,6 +45,10 @@ struct RegistrationOptions {
   InitialAlignmentOptions alignment;
   bool skeleton_pose = true;  // false: NICP starts from the rigidly aligned template
   ArticulatedPoseOptions pose;
+  // Optional population shape prior (register/shape_prior.h; not owned, must outlive the
+  // call): replaces the pose step's free bone scales by a fit in the prior's shape space.
+  const ShapePrior* shape_prior = nullptr;
+  ShapePriorOptions shape_prior_fit;
   NicpOptions nicp;
   // Below this fitness of the pose step (fraction of template samples matched within
   // its last threshold) the scan does not look like a hand: InputError, unless
@@ -82,6 +87,7 @@ struct RegistrationResult {
   Chirality chirality = Chirality::kRight;
   InitialAlignment alignment;    // includes hand_from_scan (of the mirrored scan for a left hand)
   ArticulatedPose pose;          // empty bone transforms when not run
+  ShapePriorFit shape_fit;       // empty coefficients when no shape prior was given
   NicpResult nicp;
   DistanceStats residual_matched;  // over matched vertices
   DistanceStats residual_all;

@@ -157,6 +157,21 @@ void WriteSubject(const fs::path& folder, const Subject& s) {
   WriteJson(folder / "subject.json", s.ToJson());
 }
 
+model::ShapeModel PopulationShapeModel(const model::HandTemplate& hand_template, int count, std::uint64_t seed,
+                                       int max_components, const PopulationOptions& population) {
+  if (count < 2) throw InputError(Concat("a shape model needs at least 2 hands, got ", count));
+  SubjectOptions o;
+  o.write_scan = false;
+  o.population = population;
+  const SubjectGenerator generator(hand_template, o);
+  Eigen::MatrixXd X(3 * hand_template.mesh.NumVertices(), count);
+#pragma omp parallel for schedule(dynamic, 1)
+  for (int i = 0; i < count; ++i) X.col(i) = FlattenVertices(generator.Generate(seed, i).standard.V);
+  model::SsmOptions so;
+  so.max_components = max_components;
+  return model::FitShapeModel(X, so);
+}
+
 PopulationSummary WritePopulation(const SubjectGenerator& generator, int count, std::uint64_t seed,
                                   const fs::path& out) {
   if (count < 1) throw InputError(Concat("population size must be at least 1, got ", count));

@@ -11,6 +11,7 @@
 
 #include "core/transform.h"
 #include "model/hand_template.h"
+#include "model/ssm.h"
 #include "sim/correspondence.h"
 #include "sim/hand_body.h"
 #include "sim/scan_artefacts.h"
@@ -60,6 +61,13 @@ class SubjectGenerator {
   HandBody template_body_;
   TemplateCorrespondence correspondence_;
 };
+
+// A PCA of `count` simulated hands in the template posture (Subject::standard, hand
+// frame; subjects Generate(seed, 0 .. count - 1), no scans made): the registration's
+// population shape prior in tests and benchmarks (register/shape_prior.h). Keep `seed`
+// apart from the seeds of the subjects it is tested on. max_components 0: all (count - 1).
+model::ShapeModel PopulationShapeModel(const model::HandTemplate& hand_template, int count, std::uint64_t seed,
+                                       int max_components = 0, const PopulationOptions& population = {});
 
 // Joints of a template-topology mesh by the template's vertex sets (#21 x 3).
 JointMatrix JointsFromVertexSets(const model::HandTemplate& hand_template, const Vertices& V);

@@ -11,6 +11,7 @@
 #include "model/bbw.h"
 #include "model/hand_template.h"
 #include "model/hand_topology.h"
+#include "model/model_file.h"
 #include "register/registration.h"
 #include "station/commands.h"
 #include "station/data_paths.h"
@@ -23,7 +24,8 @@ using nlohmann::json;
 namespace {
 
 struct RegisterArgs {
-  std::string scan, template_dir, weights, out, method = "nicp", preset = "standard", initial;
+  std::string scan, template_dir, weights, out, method = "nicp", preset = "standard", initial, shape_model;
+  int shape_components = 0;
   double scale = 1.0;
   bool allow_low_confidence = false;
 };
@@ -36,6 +38,8 @@ reg::RegistrationOptions OptionsFor(const RegisterArgs& a) {
   if (a.preset == "wide") {
     o.pose.sweeps = 12;
     o.pose.start_distance_mm = 30.0;
+    o.shape_prior_fit.first_pose.sweeps = 12;
+    o.shape_prior_fit.first_pose.start_distance_mm = 30.0;
   } else if (a.preset != "standard") {
     throw InputError(Concat("--preset '", a.preset, "' is not one of standard, wide"));
   }
@@ -46,8 +50,21 @@ reg::RegistrationOptions OptionsFor(const RegisterArgs& a) {
 }
 
 void RunRegister(const RegisterArgs& a) {
-  const reg::RegistrationOptions options = OptionsFor(a);
+  reg::RegistrationOptions options = OptionsFor(a);
   const model::HandTemplate t = LoadTemplateOrBuild(a.template_dir);
+  std::optional<reg::ShapePrior> prior;
+  if (!a.shape_model.empty()) {
+    // Any template id: a model built on this template's topology (checked by vertex count).
+    const model::ModelFile file = model::ReadModelFile(a.shape_model);
+    if (file.faces != t.mesh.F)
+      throw InputError(Concat(a.shape_model, ": the model's faces differ from the template's (another topology)"));
+    try {
+      prior = reg::ShapePriorFromModel(file.model, t, a.shape_components);
+    } catch (const InputError& e) {
+      throw InputError(Concat(a.shape_model, ": ", e.what()));
+    }
+    options.shape_prior = &*prior;
+  }
   model::SkinningWeights weights;
   if (!a.weights.empty()) {
     weights = model::ReadSkinningWeights(a.weights);
@@ -86,6 +103,7 @@ void RunRegister(const RegisterArgs& a) {
   report["scan"] = a.scan;
   report["template_id"] = t.id;
   report["preset"] = a.preset;
+  report["shape_model"] = a.shape_model.empty() ? json(nullptr) : json(a.shape_model);
   WriteJson(out / "report.json", report);
   std::cout << "registered " << a.scan << " (" << reg::ChiralityName(r.chirality) << " hand): residual mean "
             << r.residual_matched.mean << " mm over matched vertices, " << r.seconds.total << " s, "
@@ -108,6 +126,11 @@ void RegisterModelRegisterCommands(CLI::App& model_group) {
   cmd->add_option("--initial", args->initial,
                   "template-topology vertices on the scan from another method (e.g. the spherical map), refined by NICP");
   cmd->add_option("--preset", args->preset, "standard | wide (flexed fingers)")->capture_default_str();
+  cmd->add_option("--shape-model", args->shape_model,
+                  "population shape prior (.hsm, a PCA in template topology, e.g. the previous hand model) "
+                  "fitted before NICP");
+  cmd->add_option("--shape-components", args->shape_components,
+                  "use the prior's first n components (0: all)")->capture_default_str();
   cmd->add_option("--scale", args->scale, "multiply scan coordinates first (1000 for a scan in metres)")
       ->capture_default_str();
   cmd->add_flag("--allow-low-confidence", args->allow_low_confidence,

@@ -10,6 +10,7 @@
 #include "model/bbw.h"
 #include "register/registration.h"
 #include "sim/subject_generator.h"
+#include "tests/register/shape_prior_fixture.h"
 #include "tests/sim/sim_test_fixture.h"
 
 namespace hs::reg {
@@ -24,7 +25,22 @@ TEST(RegistrationDev, DISABLED_Stages) {
   const sim::Subject s = sim::SubjectGenerator(t, so).Generate(seed, 0);
   RegistrationOptions o;
   if (std::getenv("NOPOSE")) o.skeleton_pose = false;
+  if (std::getenv("PRIOR")) o.shape_prior = &testing::SharedShapePrior(std::atoi(std::getenv("PRIOR")),
+                                                                           std::getenv("KPRIOR") ? std::atoi(std::getenv("KPRIOR")) : 0);
+  if (std::getenv("NOTWIST")) o.pose.twist = o.shape_prior_fit.first_pose.twist = o.shape_prior_fit.repose.twist = false;
+  if (std::getenv("TWIST")) o.pose.twist = o.shape_prior_fit.first_pose.twist = o.shape_prior_fit.repose.twist = true;
+  if (std::getenv("ROUNDS")) o.shape_prior_fit.rounds = std::atoi(std::getenv("ROUNDS"));
+  if (std::getenv("REVALIGN")) o.alignment.reverse_samples = std::atoi(std::getenv("REVALIGN"));
+  if (std::getenv("NOISE")) o.shape_prior_fit.noise_mm = std::atof(std::getenv("NOISE"));
+  if (std::getenv("WIDE")) {
+    o.pose.sweeps = 12;
+    o.pose.start_distance_mm = 30.0;
+    o.shape_prior_fit.first_pose.sweeps = 12;
+    o.shape_prior_fit.first_pose.start_distance_mm = 30.0;
+  }
   const RegistrationResult r = RegisterScan(t, w, s.scan, o);
+  std::printf("seconds: align %.2f pose %.2f nicp %.2f total %.2f\n", r.seconds.align, r.seconds.pose,
+              r.seconds.nicp, r.seconds.total);
   auto corr = [&](const Vertices& V_hand) {
     const DistanceStats c = Summarize(VertexErrors(FromHandFrame(r.alignment, V_hand), s.posed.V));
     return c;
@@ -88,8 +104,29 @@ TEST(RegistrationDev, DISABLED_Stages) {
     }
   }
   std::printf("joints %.3f\n", (r.joints - s.joints).rowwise().norm().mean());
+  {
+    std::printf("joint errors:");
+    for (int j = 0; j < 21; ++j) std::printf(" %d:%.1f", j, (r.joints.row(j) - s.joints.row(j)).norm());
+    std::printf("\n");
+    if (r.pose.V.rows() > 0) {
+      const Eigen::VectorXd ep = VertexErrors(FromHandFrame(r.alignment, r.pose.V), s.posed.V);
+      std::array<double, 16> ps{};
+      std::array<int, 16> pc{};
+      for (int i = 0; i < ep.size(); ++i) {
+        ps[t.mesh.labels[i]] += ep(i);
+        ++pc[t.mesh.labels[i]];
+      }
+      std::printf("pose-stage parts:");
+      for (int p = 0; p < 16; ++p) std::printf(" %d:%.2f", p, ps[p] / std::max(1, pc[p]));
+      std::printf("\n");
+    }
+    std::printf("artefacts: %s\n", s.artefacts.ToJson().dump().c_str());
+    std::printf("posture: %s\n", s.posture.ToJson().dump().c_str());
+  }
   for (const auto& wmsg : r.warnings) std::printf("  warning: %s\n", wmsg.c_str());
-  if (r.pose.V.rows() > 0) EXPECT_LT(corr(r.pose.V).mean, rigid.mean);
+  if (r.pose.V.rows() > 0) {
+    EXPECT_LT(corr(r.pose.V).mean, rigid.mean);
+  }
   EXPECT_LT(n.mean, r.pose.V.rows() > 0 ? corr(r.pose.V).mean : rigid.mean);
 }
 

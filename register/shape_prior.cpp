@@ -1,0 +1,310 @@
+#include "register/shape_prior.h"
+
+#include <Eigen/Cholesky>
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <numeric>
+
+#include "core/error.h"
+#include "core/mesh_measures.h"
+#include "core/transform.h"
+#include "model/hand_topology.h"
+#include "model/skeleton.h"
+#include "register/nonrigid_icp.h"
+
+namespace hs::reg {
+
+using model::kBones;
+using model::kNumBones;
+
+namespace {
+
+Vertices RestVertices(const ShapePrior& prior, const Eigen::VectorXd& b) {
+  const Eigen::VectorXd x = prior.mean + prior.components * b;
+  return Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor>>(x.data(), prior.NumVertices(), 3);
+}
+
+Vertices FaceNormalsOf(const Vertices& V, const Faces& F) {
+  Vertices N(F.rows(), 3);
+  for (int f = 0; f < F.rows(); ++f) {
+    const Eigen::Vector3d a = V.row(F(f, 0)), b = V.row(F(f, 1)), c = V.row(F(f, 2));
+    const Eigen::Vector3d n = (b - a).cross(c - a);
+    N.row(f) = n.norm() > 0 ? Eigen::RowVector3d(n.normalized().transpose()) : Eigen::RowVector3d::Zero();
+  }
+  return N;
+}
+
+// A data term: a combination of template vertices (one for a template -> scan match, a
+// face's corners for a scan -> template match) that should lie on `target`.
+struct Match {
+  std::array<int, 3> vertex{-1, -1, -1};
+  Eigen::Vector3d weight = Eigen::Vector3d::Zero();
+  Eigen::Vector3d target;
+};
+
+// Matches of the posed hand V (hand frame) with the scan.
+std::vector<Match> FindMatches(const model::HandTemplate& t, const Vertices& V, const SurfaceQuery& scan_query,
+                               const Vertices& scan_face_normals, const TriangleMesh& scan,
+                               const Vertices& scan_vertex_normals, const BoundaryTest& boundary,
+                               const std::vector<bool>& wrist_cap, double max_distance_mm,
+                               const ShapePriorOptions& o) {
+  const int nv = static_cast<int>(V.rows());
+  const double cos_max = std::cos(o.max_normal_angle_deg * M_PI / 180.0);
+  TriangleMesh current;
+  current.V = V;
+  current.F = t.mesh.F;
+  const Vertices normals = VertexNormals(current);
+  const int nf = (nv + o.vertex_stride - 1) / o.vertex_stride;
+  std::vector<Match> forward(nf);
+  std::vector<char> ok(nf, 0);
+#pragma omp parallel for schedule(static)
+  for (int k = 0; k < nf; ++k) {
+    const int i = k * o.vertex_stride;
+    if (wrist_cap[i]) continue;
+    const SurfaceQuery::Hit h = scan_query.Closest(V.row(i).transpose());
+    if (h.distance > max_distance_mm) continue;
+    if (normals.row(i).dot(scan_face_normals.row(h.face)) < cos_max) continue;
+    if (boundary.OnBoundary(h.face, h.barycentric)) continue;
+    forward[k].vertex = {i, i, i};
+    forward[k].weight = Eigen::Vector3d(1, 0, 0);
+    forward[k].target = h.point;
+    ok[k] = 1;
+  }
+  std::vector<Match> matches;
+  for (int k = 0; k < nf; ++k)
+    if (ok[k]) matches.push_back(forward[k]);
+  if (o.reverse_samples <= 0) return matches;
+
+  // Scan -> template: scan vertices distal of the current wrist plane.
+  Eigen::Vector3d wrist = Eigen::Vector3d::Zero(), palm = Eigen::Vector3d::Zero();
+  for (int v : t.joint_vertices[model::kWrist]) wrist += V.row(v).transpose();
+  for (int v : t.joint_vertices[model::kPalmCentre]) palm += V.row(v).transpose();
+  wrist /= std::max<size_t>(1, t.joint_vertices[model::kWrist].size());
+  palm /= std::max<size_t>(1, t.joint_vertices[model::kPalmCentre].size());
+  const Eigen::Vector3d axis = (palm - wrist).normalized();
+  const SurfaceQuery template_query(current);
+  const Vertices template_face_normals = FaceNormalsOf(V, t.mesh.F);
+  const int ns = scan.NumVertices();
+  const int stride = std::max(1, ns / o.reverse_samples);
+  const int nr = (ns + stride - 1) / stride;
+  std::vector<Match> reverse(nr);
+  ok.assign(nr, 0);
+#pragma omp parallel for schedule(static)
+  for (int k = 0; k < nr; ++k) {
+    const int s = k * stride;
+    const Eigen::Vector3d p = scan.V.row(s).transpose();
+    if ((p - wrist).dot(axis) < 0) continue;
+    const SurfaceQuery::Hit h = template_query.Closest(p);
+    if (h.distance > max_distance_mm) continue;
+    if (scan_vertex_normals.row(s).dot(template_face_normals.row(h.face)) < cos_max) continue;
+    bool on_cap = false;
+    for (int c = 0; c < 3; ++c) on_cap = on_cap || wrist_cap[t.mesh.F(h.face, c)];
+    if (on_cap) continue;
+    for (int c = 0; c < 3; ++c) reverse[k].vertex[c] = t.mesh.F(h.face, c);
+    reverse[k].weight = h.barycentric;
+    reverse[k].target = p;
+    ok[k] = 1;
+  }
+  for (int k = 0; k < nr; ++k)
+    if (ok[k]) matches.push_back(reverse[k]);
+  return matches;
+}
+
+// Per vertex, the skinned map x = M v + c of the bone transforms.
+struct SkinnedMaps {
+  std::vector<Eigen::Matrix3d> M;
+  std::vector<Eigen::Vector3d> c;
+};
+
+SkinnedMaps Skin(const model::SkinningWeights& w, const std::vector<Eigen::Affine3d>& T) {
+  const int nv = w.NumVertices();
+  SkinnedMaps s;
+  s.M.assign(nv, Eigen::Matrix3d::Zero());
+  s.c.assign(nv, Eigen::Vector3d::Zero());
+  for (int i = 0; i < nv; ++i)
+    for (Eigen::SparseMatrix<double, Eigen::RowMajor>::InnerIterator it(w.W, i); it; ++it) {
+      s.M[i] += it.value() * T[it.col()].linear();
+      s.c[i] += it.value() * T[it.col()].translation();
+    }
+  return s;
+}
+
+// The shape step: coefficients b and a translation t minimising the matches' squared
+// misfit / noise^2 plus sum (b_k / sd_k)^2, with the bone transforms fixed.
+Eigen::VectorXd SolveShape(const ShapePrior& prior, const SkinnedMaps& skin, const std::vector<Match>& matches,
+                           double noise_mm, Eigen::Vector3d* translation) {
+  const int K = prior.NumComponents();
+  const int n = K + 3;
+  Eigen::MatrixXd A = Eigen::MatrixXd::Zero(n, n);
+  Eigen::VectorXd rhs = Eigen::VectorXd::Zero(n);
+  const double inv_noise2 = 1.0 / (noise_mm * noise_mm);
+#pragma omp parallel
+  {
+    Eigen::MatrixXd A_local = Eigen::MatrixXd::Zero(n, n);
+    Eigen::VectorXd rhs_local = Eigen::VectorXd::Zero(n);
+    Eigen::MatrixXd J(3, n);
+#pragma omp for schedule(static) nowait
+    for (int k = 0; k < static_cast<int>(matches.size()); ++k) {
+      const Match& m = matches[k];
+      J.setZero();
+      Eigen::Vector3d y = m.target;
+      for (int c = 0; c < 3; ++c) {
+        const double w = m.weight(c);
+        if (w == 0) continue;
+        const int v = m.vertex[c];
+        J.leftCols(K) += w * skin.M[v] * prior.components.middleRows(3 * v, 3);
+        y -= w * (skin.M[v] * prior.mean.segment<3>(3 * v) + skin.c[v]);
+      }
+      J.rightCols(3) = Eigen::Matrix3d::Identity();
+      A_local.noalias() += J.transpose() * J;
+      rhs_local.noalias() += J.transpose() * y;
+    }
+#pragma omp critical
+    {
+      A += A_local;
+      rhs += rhs_local;
+    }
+  }
+  A *= inv_noise2;
+  rhs *= inv_noise2;
+  for (int k = 0; k < K; ++k) A(k, k) += 1.0 / (prior.sd(k) * prior.sd(k));
+  A.diagonal().tail(3).array() += 1e-9;
+  const Eigen::VectorXd x = A.ldlt().solve(rhs);
+  *translation = x.tail(3);
+  return x.head(K);
+}
+
+// Bone transforms moved onto new rest joints: every bone keeps its rotation and is
+// re-attached at its pivot where its parent carries that pivot (forward kinematics).
+std::vector<Eigen::Affine3d> Repivot(const std::vector<Eigen::Affine3d>& T, const model::HandTemplate& rest) {
+  const model::KeyPoints J = model::EstimateKeyPoints(rest, rest.mesh.V);
+  std::vector<Eigen::Affine3d> out = T;
+  for (int b = 1; b < kNumBones; ++b) {
+    Eigen::Vector3d p = J.row(kBones[b].from).transpose();
+    if (b == 1 && rest.thumb_cmc) p = *rest.thumb_cmc;
+    out[b].translation() = out[kBones[b].parent_bone] * p - out[b].linear() * p;
+  }
+  return out;
+}
+
+}  // namespace
+
+ShapePrior ShapePriorFromModel(const model::ShapeModel& model, const model::HandTemplate& t, int max_components) {
+  if (!model.sub.IsLinear())
+    throw InputError(Concat("shape prior: the model's method is ", model::SsmMethodName(model.method()),
+                            "; the registration prior needs a linear one (pca or ica)"));
+  const int nv = t.mesh.NumVertices();
+  if (model.NumVertices() != nv)
+    throw InputError(Concat("shape prior: the model has ", model.NumVertices(), " vertices, the template ", nv,
+                            ": built on another template"));
+  if (model.NumComponents() < 1) throw InputError("shape prior: the model has no components");
+  HS_CHECK(max_components >= 0, "max_components ", max_components);
+  const int K = max_components > 0 ? std::min(max_components, model.NumComponents()) : model.NumComponents();
+  const Eigen::MatrixXd C = model.Components().leftCols(K);
+  const Vertices mean = Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor>>(
+      model.mean.data(), nv, 3);
+  // The model's frame onto the template's hand frame.
+  const Rigid3d hand_from_model = FitRigid(mean, t.mesh.V);
+  const Eigen::Matrix3d R = hand_from_model.rotation.toRotationMatrix();
+  ShapePrior p;
+  p.mean.resize(3 * nv);
+  p.components.resize(3 * nv, K);
+  const Vertices moved = Transform(hand_from_model, mean);
+  for (int i = 0; i < nv; ++i) {
+    p.mean.segment<3>(3 * i) = moved.row(i).transpose();
+    p.components.middleRows(3 * i, 3) = R * C.middleRows(3 * i, 3);
+  }
+  p.sd = model.variances().head(K).cwiseMax(1e-12).cwiseSqrt();
+  return p;
+}
+
+ShapePriorOptions::ShapePriorOptions() {
+  first_pose.bone_scale = false;
+  first_pose.root_scale = false;
+  repose = first_pose;
+  repose.sweeps = 3;
+  repose.start_distance_mm = 8.0;
+  repose.end_distance_mm = 4.0;
+}
+
+void ShapePriorOptions::Check() const {
+  HS_CHECK(rounds >= 0 && shape_iterations >= 1, "rounds ", rounds, " shape_iterations ", shape_iterations);
+  HS_CHECK(noise_mm > 0 && max_distance_mm > 0, "noise_mm ", noise_mm, " max_distance_mm ", max_distance_mm);
+  HS_CHECK(max_normal_angle_deg > 0 && max_normal_angle_deg <= 180, "max_normal_angle_deg ", max_normal_angle_deg);
+  HS_CHECK(vertex_stride >= 1 && reverse_samples >= 0, "vertex_stride ", vertex_stride, " reverse_samples ",
+           reverse_samples);
+  first_pose.Check();
+  repose.Check();
+}
+
+nlohmann::json ShapePriorFit::ToJson() const {
+  return {{"num_components", coefficients.size()},
+          {"coefficients", std::vector<double>(coefficients.data(), coefficients.data() + coefficients.size())},
+          {"pose", pose.ToJson()},
+          {"seconds", seconds}};
+}
+
+model::HandTemplate WithRestShape(const model::HandTemplate& t, const Vertices& rest) {
+  HS_CHECK(rest.rows() == t.mesh.NumVertices(), "rest shape rows ", rest.rows());
+  model::HandTemplate out = t;
+  out.mesh.V = rest;
+  if (t.mesh.HasNormals()) out.mesh.normals = VertexNormals(out.mesh);
+  if (t.thumb_cmc) {
+    // The pivot moves with the 100 template vertices nearest to it.
+    const int nv = t.mesh.NumVertices();
+    std::vector<std::pair<double, int>> d(nv);
+    for (int i = 0; i < nv; ++i) d[i] = {(t.mesh.V.row(i).transpose() - *t.thumb_cmc).squaredNorm(), i};
+    const int k = std::min(100, nv);
+    std::partial_sort(d.begin(), d.begin() + k, d.end());
+    Eigen::Vector3d shift = Eigen::Vector3d::Zero();
+    for (int j = 0; j < k; ++j) shift += (rest.row(d[j].second) - t.mesh.V.row(d[j].second)).transpose();
+    out.thumb_cmc = *t.thumb_cmc + shift / k;
+  }
+  return out;
+}
+
+ShapePriorFit FitShapePrior(const model::HandTemplate& t, const model::SkinningWeights& weights,
+                            const ShapePrior& prior, const SurfaceQuery& scan_query, const Vertices& scan_face_normals,
+                            const TriangleMesh& scan, const Vertices& scan_vertex_normals,
+                            const std::vector<bool>& wrist_cap, const ShapePriorOptions& o) {
+  o.Check();
+  const auto start = std::chrono::steady_clock::now();
+  const int nv = t.mesh.NumVertices();
+  if (prior.NumVertices() != nv)
+    throw InputError(Concat("shape prior has ", prior.NumVertices(), " vertices, the template ", nv));
+  const BoundaryTest boundary(scan);
+
+  ShapePriorFit fit;
+  fit.coefficients = Eigen::VectorXd::Zero(prior.NumComponents());
+  fit.rest = RestVertices(prior, fit.coefficients);
+  // One shape step: coefficients and a translation for the bone transforms T (updated),
+  // fit.rest and the posed vertices.
+  auto ShapeStep = [&](std::vector<Eigen::Affine3d>& T, Vertices& posed, double distance) {
+    const std::vector<Match> matches = FindMatches(t, posed, scan_query, scan_face_normals, scan, scan_vertex_normals,
+                                                   boundary, wrist_cap, distance, o);
+    if (matches.size() < 100) return;
+    const SkinnedMaps skin = Skin(weights, T);
+    Eigen::Vector3d shift;
+    fit.coefficients = SolveShape(prior, skin, matches, o.noise_mm, &shift);
+    for (Eigen::Affine3d& Tb : T) Tb.pretranslate(shift);
+    fit.rest = RestVertices(prior, fit.coefficients);
+    for (int i = 0; i < nv; ++i) posed.row(i) = (skin.M[i] * fit.rest.row(i).transpose() + skin.c[i] + shift).transpose();
+  };
+  model::HandTemplate rest = WithRestShape(t, fit.rest);
+  fit.pose = FitArticulatedPose(rest, weights, scan_query, scan_face_normals, scan.V, scan_vertex_normals, wrist_cap,
+                                o.first_pose);
+  for (int round = 0; round < o.rounds; ++round) {
+    std::vector<Eigen::Affine3d> T = fit.pose.bone_transforms;
+    Vertices posed = fit.pose.V;
+    for (int it = 0; it < o.shape_iterations; ++it) ShapeStep(T, posed, o.max_distance_mm);
+    rest = WithRestShape(t, fit.rest);
+    const std::vector<Eigen::Affine3d> start_pose = Repivot(T, rest);
+    fit.pose = FitArticulatedPose(rest, weights, scan_query, scan_face_normals, scan.V, scan_vertex_normals, wrist_cap,
+                                  o.repose, &start_pose);
+  }
+  fit.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return fit;
+}
+
+}  // namespace hs::reg

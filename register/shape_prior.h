@@ -1,0 +1,82 @@
+#pragma once
+// A population shape prior for the registration's initial pose: a linear shape space in
+// template topology and template posture (mean + components, e.g. a PCA built by
+// model/ssm.h), posed by the template's skeleton with linear blend skinning. Fitted to
+// the scan before NICP, it gives the palm length and breadth and the digit proportions
+// a population agrees with, instead of free per-bone scales (the palm's proximal end is
+// hidden where the scan goes on into the forearm).
+//
+// Fit (FitShapePrior), alternating, after the rigid alignment:
+//   pose    articulated ICP (FitArticulatedPose, no bone scales) of the current rest shape
+//   shape   with the bone transforms fixed, the skinned vertex x_i = M_i (m_i + P_i b) + c_i + t
+//           is linear in the coefficients b and a translation t: one small regularised
+//           least-squares solve, E = sum |x_i - u_i|^2 / noise^2 + sum (b_k / sd_k)^2, over
+//           template -> scan matches and scan -> template matches (scan vertices distal
+//           of the wrist plane, so uncovered scan fingertips pull the hand distally)
+//   repose  the bones re-pivoted on the new rest joints (forward kinematics), then a short
+//           articulated ICP from there
+//
+// Bootstrap: for real scans the prior is the previous version of the hand model (built
+// by `handstation model build` from registered, posture-corrected scans); in tests and
+// benchmarks a PCA of simulated hands (seeds disjoint from the test seeds).
+#include <nlohmann/json.hpp>
+#include <vector>
+
+#include "core/mesh.h"
+#include "core/surface_distance.h"
+#include "model/hand_template.h"
+#include "model/skinning.h"
+#include "model/ssm.h"
+#include "register/articulated_pose.h"
+
+namespace hs::reg {
+
+// The shape space in the template's hand frame.
+struct ShapePrior {
+  Eigen::VectorXd mean;        // 3#V, FlattenVertices order (x0 y0 z0 x1 ...)
+  Eigen::MatrixXd components;  // 3#V x K, orthonormal columns
+  Eigen::VectorXd sd;          // K, standard deviation of each component's coefficient (mm)
+  int NumVertices() const { return static_cast<int>(mean.size() / 3); }
+  int NumComponents() const { return static_cast<int>(sd.size()); }
+};
+
+// From a linear shape model (PCA or ICA; the first max_components, 0: all) built on meshes
+// of this template's topology, rigidly moved onto the template's hand frame (a model built
+// on Procrustes-aligned shapes lives in its own frame). InputError when the model is not
+// linear, has another vertex count or no components.
+ShapePrior ShapePriorFromModel(const model::ShapeModel& model, const model::HandTemplate& hand_template,
+                               int max_components = 0);
+
+struct ShapePriorOptions {
+  int rounds = 3;                   // shape + repose rounds after the first pose
+  int shape_iterations = 2;         // match-and-solve rounds per shape step
+  double noise_mm = 1.0;            // expected misfit of a match; smaller trusts the data more
+  double max_distance_mm = 5.0;     // matches farther than this are left out
+  double max_normal_angle_deg = 60.0;
+  int vertex_stride = 3;            // every n-th template vertex is matched
+  int reverse_samples = 6000;       // scan vertices matched to the template per shape step (0: none)
+  ArticulatedPoseOptions first_pose;   // the pose of the prior's mean (bone scales off)
+  ArticulatedPoseOptions repose;       // the short pose refits after each shape step
+  ShapePriorOptions();
+  void Check() const;
+};
+
+struct ShapePriorFit {
+  Eigen::VectorXd coefficients;  // K
+  Vertices rest;                 // #V x 3: the fitted shape in the template posture (hand frame)
+  ArticulatedPose pose;          // of `rest`; pose.V is the posed, fitted hand (hand frame)
+  double seconds = 0.0;
+  nlohmann::json ToJson() const;
+};
+
+// The template with its rest shape replaced (same topology, labels and joint vertex sets;
+// normals recomputed; the thumb's CMC pivot moved with its surroundings).
+model::HandTemplate WithRestShape(const model::HandTemplate& hand_template, const Vertices& rest);
+
+// Arguments as for FitArticulatedPose (the scan in the hand frame); prior: ShapePriorFromModel.
+ShapePriorFit FitShapePrior(const model::HandTemplate& hand_template, const model::SkinningWeights& weights,
+                            const ShapePrior& prior, const SurfaceQuery& scan_query, const Vertices& scan_face_normals,
+                            const TriangleMesh& scan, const Vertices& scan_vertex_normals,
+                            const std::vector<bool>& wrist_cap, const ShapePriorOptions& options = {});
+
+}  // namespace hs::reg
