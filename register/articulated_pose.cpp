@@ -27,6 +27,21 @@ Eigen::Matrix3d WithoutTwist(const Eigen::Matrix3d& R, const Eigen::Vector3d& ax
   return (q * twist.conjugate()).toRotationMatrix();
 }
 
+// The rotation about `axis` (unit) nearest to R: the twist of its swing-twist decomposition.
+Eigen::Matrix3d TwistAbout(const Eigen::Matrix3d& R, const Eigen::Vector3d& axis) {
+  const Eigen::Quaterniond q(R);
+  const Eigen::Vector3d along = q.vec().dot(axis) * axis;
+  Eigen::Quaterniond twist(q.w(), along.x(), along.y(), along.z());
+  if (twist.norm() < 1e-12) return Eigen::Matrix3d::Identity();
+  return twist.normalized().toRotationMatrix();
+}
+
+// PIP, DIP and the thumb's IP: bones whose parent is itself a digit bone past the MCP.
+bool IsInterphalangeal(int b) {
+  const int parent = kBones[b].parent_bone;
+  return parent > 0 && kBones[parent].part != model::kPalm && kBones[parent].part != model::kThumbMetacarpal;
+}
+
 }  // namespace
 
 void ArticulatedPoseOptions::Check() const {
@@ -35,6 +50,8 @@ void ArticulatedPoseOptions::Check() const {
            end_distance_mm);
   HS_CHECK(max_normal_angle_deg > 0 && max_normal_angle_deg <= 180, "max_normal_angle_deg ", max_normal_angle_deg);
   HS_CHECK(vertex_stride >= 1, "vertex_stride ", vertex_stride);
+  HS_CHECK(joint_slack_mm >= 0, "joint_slack_mm ", joint_slack_mm);
+  HS_CHECK(max_reverse_distance_mm > 0, "max_reverse_distance_mm ", max_reverse_distance_mm);
 }
 
 nlohmann::json ArticulatedPose::ToJson() const {
@@ -115,6 +132,14 @@ ArticulatedPose FitArticulatedPose(const model::HandTemplate& t, const model::Sk
   const Vertices& SV = scan_vertices;
   const int stride = o.reverse_samples > 0 ? std::max<int>(1, static_cast<int>(SV.rows()) / o.reverse_samples) : 0;
   std::vector<bool> in_subtree_vertex(nv);
+  // Flexion axis of a bone as posed now: across its rest direction, in the palm's plane.
+  auto HingeAxis = [&](int b) {
+    const Eigen::Vector3d dir = (J0.row(kBones[b].to) - J0.row(kBones[b].from)).transpose();
+    Eigen::Vector3d axis = dir.cross(Eigen::Vector3d::UnitZ());
+    if (axis.norm() < 1e-9) axis = Eigen::Vector3d::UnitX();
+    axis = T[b].A * axis.normalized();
+    return Eigen::Vector3d(axis.normalized());
+  };
   for (int sweep = 0; sweep < o.sweeps; ++sweep) {
     const double f = o.sweeps > 1 ? static_cast<double>(sweep) / (o.sweeps - 1) : 1.0;
     const double threshold = o.start_distance_mm * std::pow(o.end_distance_mm / o.start_distance_mm, f);
@@ -140,9 +165,9 @@ ArticulatedPose FitArticulatedPose(const model::HandTemplate& t, const model::Sk
 #pragma omp parallel for schedule(static)
       for (int k = 0; k < count; ++k) {
         const Eigen::Vector3d p = SV.row(k * stride).transpose();
-        if ((p - wrist).dot(axis) < 0) continue;
+        if ((p - wrist).dot(axis) < o.root_proximal_band_mm) continue;
         const SurfaceQuery::Hit h = tq.Closest(p);
-        if (h.distance > threshold) continue;
+        if (h.distance > std::min(threshold, o.max_reverse_distance_mm)) continue;
         int corner;
         h.barycentric.maxCoeff(&corner);
         const int v = t.mesh.F(h.face, corner);
@@ -183,7 +208,7 @@ ArticulatedPose FitArticulatedPose(const model::HandTemplate& t, const model::Sk
         for (int k = 0; k < nr; ++k) {
           X.row(n + k) = Posed(rev[k].first).transpose();
           C.row(n + k) = SV.row(rev[k].second);
-          w(n + k) = (X.row(n + k) - C.row(n + k)).norm() < threshold ? 1.0 : 0.0;
+          w(n + k) = (X.row(n + k) - C.row(n + k)).norm() < std::min(threshold, o.max_reverse_distance_mm) ? 1.0 : 0.0;
         }
         const double inliers = w.head(n).sum();
         if (it == o.iterations_per_bone - 1) {
@@ -262,18 +287,51 @@ ArticulatedPose FitArticulatedPose(const model::HandTemplate& t, const model::Sk
           Eigen::Matrix3d D = Eigen::Matrix3d::Identity();
           D(2, 2) = (svd.matrixV() * svd.matrixU().transpose()).determinant() < 0 ? -1.0 : 1.0;
           R = svd.matrixV() * D * svd.matrixU().transpose();
-          if (!o.twist) {
+          if (o.hinge_interphalangeal && IsInterphalangeal(b)) {
+            R = TwistAbout(R, HingeAxis(b));
+            sigma = 1.0;
+          } else if (!o.twist) {
             const int to = kBones[b].to;
             const Eigen::Vector3d axis = T[b].A * Eigen::Vector3d((J0.row(to) - J0.row(from)).transpose());
             if (axis.norm() > 1e-9) R = WithoutTwist(R, axis.normalized());
           }
-          if (o.bone_scale && xx > 0) {
+          if (o.bone_scale && xx > 0 && !(o.hinge_interphalangeal && IsInterphalangeal(b))) {
             sigma = (svd.singularValues().asDiagonal() * D).trace() / xx;
             const double lo = 1.0 / o.max_bone_scale, hi = o.max_bone_scale;
             sigma = std::clamp(relative_scale[b] * sigma, lo, hi) / relative_scale[b];
             relative_scale[b] *= sigma;
           }
           tr = p - sigma * (R * p);
+          if (o.joint_slack_mm > 0 && !o.bone_scale) {
+            // Free rigid fit of the subtree, then its joint kept within the slack of p.
+            Eigen::Vector3d cx = Eigen::Vector3d::Zero(), cc = Eigen::Vector3d::Zero();
+            double ws = 0;
+            for (int k = 0; k < n + nr; ++k)
+              if (w(k) > 0) {
+                cx += X.row(k).transpose();
+                cc += C.row(k).transpose();
+                ws += 1;
+              }
+            cx /= ws;
+            cc /= ws;
+            Eigen::Matrix3d Hc = Eigen::Matrix3d::Zero();
+            for (int k = 0; k < n + nr; ++k)
+              if (w(k) > 0) Hc += (X.row(k).transpose() - cx) * (C.row(k).transpose() - cc).transpose();
+            Eigen::JacobiSVD<Eigen::Matrix3d> svdc(Hc, Eigen::ComputeFullU | Eigen::ComputeFullV);
+            Eigen::Matrix3d Dc = Eigen::Matrix3d::Identity();
+            Dc(2, 2) = (svdc.matrixV() * svdc.matrixU().transpose()).determinant() < 0 ? -1.0 : 1.0;
+            R = svdc.matrixV() * Dc * svdc.matrixU().transpose();
+            if (!o.twist) {
+              const Eigen::Vector3d axis = T[b].A * Eigen::Vector3d((J0.row(kBones[b].to) - J0.row(from)).transpose());
+              if (axis.norm() > 1e-9) R = WithoutTwist(R, axis.normalized());
+            }
+            if (o.hinge_interphalangeal && IsInterphalangeal(b)) R = TwistAbout(R, HingeAxis(b));
+            tr = cc - R * cx;
+            const Eigen::Vector3d q = T[b] * p0;  // the joint as this bone carries it
+            const Eigen::Vector3d moved = R * q + tr;
+            const Eigen::Vector3d off = moved - p;
+            if (off.norm() > o.joint_slack_mm) tr += p + off.normalized() * o.joint_slack_mm - moved;
+          }
         }
         // Applied to every bone of the subtree: x = s_c R_c v + t_c becomes
         // sigma R x + tr = (sigma s_c)(R R_c) v + sigma R t_c + tr.

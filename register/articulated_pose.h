@@ -37,10 +37,20 @@ struct ArticulatedPoseOptions {
   double root_proximal_band_mm = 0.0;    // palm vertices this close to the wrist plane are left out of the root fit
   bool bone_scale = true;                // digit bones may scale their subtree about their joint
   double max_bone_scale = 1.25;          // bound on a bone's scale relative to its parent's (and the root's)
+  // > 0: a digit bone may also move its joint off the pivot its parent carries, by at most
+  // this (mm): the template's joint (the centroid of its skin ring) is not the anatomical
+  // centre of rotation, so a flexed finger turned about it ends too long or too short.
+  double joint_slack_mm = 0.0;
+  // true: the interphalangeal joints (PIP, DIP, the thumb's IP) are hinges: those bones
+  // turn only about their flexion axis (across the finger, in the palm's plane).
+  bool hinge_interphalangeal = false;
   // false: a digit bone's rotation keeps no twist about its own axis (finger joints are
   // hinges and saddles; on a near-cylindrical phalanx the twist is unconstrained by the
   // surface and lets the skin turn about the finger).
   bool twist = true;
+  // Scan -> template matches farther than this are left out even when the sweep's
+  // threshold is larger (tissue bridging fused fingers pulls them together otherwise).
+  double max_reverse_distance_mm = 1e9;
   int reverse_samples = 6000;            // scan vertices matched to the template per sweep (0: none)
   int vertex_stride = 3;                 // every n-th vertex of a part is matched
   void Check() const;

@@ -181,7 +181,14 @@ RegistrationResult RegisterScan(const model::HandTemplate& t, const model::Skinn
   regions.excluded = cap;
   regions.wrist_ring = t.joint_vertices[model::kWrist];
   regions.palm_centre = t.joint_vertices[model::kPalmCentre];
-  r.nicp = NonRigidIcp(V_init, t.mesh.F, scan_hand, query, options.nicp, regions);
+  if (r.shape_fit.bridge_faces > 0) {
+    // NICP sees the scan without the tissue bridging fused fingers, as the prior fit did.
+    const SurfaceQuery cut_query(r.shape_fit.scan);
+    r.nicp = NonRigidIcp(V_init, t.mesh.F, r.shape_fit.scan, cut_query, options.nicp, regions);
+    r.nicp.residual = query.Distances(r.nicp.V);
+  } else {
+    r.nicp = NonRigidIcp(V_init, t.mesh.F, scan_hand, query, options.nicp, regions);
+  }
   r.seconds.nicp = Since(t0);
 
   t0 = Clock::now();

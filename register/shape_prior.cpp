@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <memory>
 #include <numeric>
 
 #include "core/error.h"
@@ -61,7 +62,7 @@ std::vector<Match> FindMatches(const model::HandTemplate& t, const Vertices& V, 
 #pragma omp parallel for schedule(static)
   for (int k = 0; k < nf; ++k) {
     const int i = k * o.vertex_stride;
-    if (wrist_cap[i]) continue;
+    if (wrist_cap[i] || t.mesh.V(i, 1) < o.proximal_band_mm) continue;
     const SurfaceQuery::Hit h = scan_query.Closest(V.row(i).transpose());
     if (h.distance > max_distance_mm) continue;
     if (normals.row(i).dot(scan_face_normals.row(h.face)) < cos_max) continue;
@@ -94,9 +95,9 @@ std::vector<Match> FindMatches(const model::HandTemplate& t, const Vertices& V, 
   for (int k = 0; k < nr; ++k) {
     const int s = k * stride;
     const Eigen::Vector3d p = scan.V.row(s).transpose();
-    if ((p - wrist).dot(axis) < 0) continue;
+    if ((p - wrist).dot(axis) < o.proximal_band_mm) continue;
     const SurfaceQuery::Hit h = template_query.Closest(p);
-    if (h.distance > max_distance_mm) continue;
+    if (h.distance > std::min(max_distance_mm, o.max_reverse_distance_mm)) continue;
     if (scan_vertex_normals.row(s).dot(template_face_normals.row(h.face)) < cos_max) continue;
     bool on_cap = false;
     for (int c = 0; c < 3; ++c) on_cap = on_cap || wrist_cap[t.mesh.F(h.face, c)];
@@ -188,6 +189,67 @@ std::vector<Eigen::Affine3d> Repivot(const std::vector<Eigen::Affine3d>& T, cons
   return out;
 }
 
+// Scan faces with a vertex on tissue bridging two neighbouring digits of the posed hand V.
+std::vector<bool> BridgeFaces(const model::HandTemplate& t, const Vertices& V, const TriangleMesh& scan,
+                              const ShapePriorOptions& o) {
+  TriangleMesh hand;
+  hand.V = V;
+  hand.F = t.mesh.F;
+  const SurfaceQuery hand_query(hand);
+  std::array<std::unique_ptr<SurfaceQuery>, model::kNumDigits> digit;
+  for (int d = 1; d < model::kNumDigits; ++d) {  // fingers only: the thumb is never bridged
+    std::vector<int> faces;
+    for (int f = 0; f < hand.NumFaces(); ++f) {
+      bool all = true;
+      for (int k = 0; k < 3; ++k) all = all && t.mesh.labels[hand.F(f, k)] > 0 && (t.mesh.labels[hand.F(f, k)] - 1) / 3 == d;
+      if (all) faces.push_back(f);
+    }
+    TriangleMesh m;
+    m.V = V;
+    m.F.resize(static_cast<int>(faces.size()), 3);
+    for (size_t k = 0; k < faces.size(); ++k) m.F.row(static_cast<int>(k)) = hand.F.row(faces[k]);
+    if (!faces.empty()) digit[d] = std::make_unique<SurfaceQuery>(m);
+  }
+  const int ns = scan.NumVertices();
+  std::vector<char> bridge(ns, 0);
+#pragma omp parallel for schedule(static)
+  for (int s = 0; s < ns; ++s) {
+    const Eigen::Vector3d p = scan.V.row(s).transpose();
+    if (p.y() < 0 || hand_query.Closest(p).distance < o.bridge_unexplained_mm) continue;
+    for (int d = 1; d + 1 < model::kNumDigits; ++d)
+      if (digit[d] && digit[d + 1] && digit[d]->Closest(p).distance < o.bridge_mm &&
+          digit[d + 1]->Closest(p).distance < o.bridge_mm)
+        bridge[s] = 1;
+  }
+  std::vector<bool> faces(scan.NumFaces(), false);
+  for (int f = 0; f < scan.NumFaces(); ++f)
+    faces[f] = bridge[scan.F(f, 0)] || bridge[scan.F(f, 1)] || bridge[scan.F(f, 2)];
+  return faces;
+}
+
+// The mesh without the marked faces and without the vertices no face uses any more.
+TriangleMesh WithoutFaces(const TriangleMesh& m, const std::vector<bool>& remove) {
+  std::vector<int> remap(m.NumVertices(), -1);
+  int nv = 0, nf = 0;
+  for (int f = 0; f < m.NumFaces(); ++f)
+    if (!remove[f]) {
+      ++nf;
+      for (int k = 0; k < 3; ++k)
+        if (remap[m.F(f, k)] < 0) remap[m.F(f, k)] = nv++;
+    }
+  TriangleMesh out;
+  out.V.resize(nv, 3);
+  for (int i = 0; i < m.NumVertices(); ++i)
+    if (remap[i] >= 0) out.V.row(remap[i]) = m.V.row(i);
+  out.F.resize(nf, 3);
+  for (int f = 0, r = 0; f < m.NumFaces(); ++f)
+    if (!remove[f]) {
+      for (int k = 0; k < 3; ++k) out.F(r, k) = remap[m.F(f, k)];
+      ++r;
+    }
+  return out;
+}
+
 }  // namespace
 
 ShapePrior ShapePriorFromModel(const model::ShapeModel& model, const model::HandTemplate& t, int max_components) {
@@ -222,6 +284,8 @@ ShapePrior ShapePriorFromModel(const model::ShapeModel& model, const model::Hand
 ShapePriorOptions::ShapePriorOptions() {
   first_pose.bone_scale = false;
   first_pose.root_scale = false;
+  first_pose.joint_slack_mm = 3.0;
+  first_pose.hinge_interphalangeal = true;
   repose = first_pose;
   repose.sweeps = 3;
   repose.start_distance_mm = 8.0;
@@ -232,6 +296,7 @@ void ShapePriorOptions::Check() const {
   HS_CHECK(rounds >= 0 && shape_iterations >= 1, "rounds ", rounds, " shape_iterations ", shape_iterations);
   HS_CHECK(noise_mm > 0 && max_distance_mm > 0, "noise_mm ", noise_mm, " max_distance_mm ", max_distance_mm);
   HS_CHECK(max_normal_angle_deg > 0 && max_normal_angle_deg <= 180, "max_normal_angle_deg ", max_normal_angle_deg);
+  HS_CHECK(bridge_unexplained_mm > 0 && bridge_mm > 0, "bridge distances ", bridge_unexplained_mm, " ", bridge_mm);
   HS_CHECK(vertex_stride >= 1 && reverse_samples >= 0, "vertex_stride ", vertex_stride, " reverse_samples ",
            reverse_samples);
   first_pose.Check();
@@ -242,6 +307,7 @@ nlohmann::json ShapePriorFit::ToJson() const {
   return {{"num_components", coefficients.size()},
           {"coefficients", std::vector<double>(coefficients.data(), coefficients.data() + coefficients.size())},
           {"pose", pose.ToJson()},
+          {"bridge_faces_cut", bridge_faces},
           {"seconds", seconds}};
 }
 
@@ -273,16 +339,32 @@ ShapePriorFit FitShapePrior(const model::HandTemplate& t, const model::SkinningW
   const int nv = t.mesh.NumVertices();
   if (prior.NumVertices() != nv)
     throw InputError(Concat("shape prior has ", prior.NumVertices(), " vertices, the template ", nv));
-  const BoundaryTest boundary(scan);
-
+  // The scan as the rounds see it; replaced when bridges are cut out.
+  struct ScanView {
+    const TriangleMesh* mesh;
+    const SurfaceQuery* query;
+    const Vertices* face_normals;
+    const Vertices* vertex_normals;
+  };
+  ScanView view{&scan, &scan_query, &scan_face_normals, &scan_vertex_normals};
+  std::unique_ptr<SurfaceQuery> cut_query;
+  Vertices cut_face_normals, cut_vertex_normals;
   ShapePriorFit fit;
+  fit.scan = scan;
+  auto boundary = std::make_unique<BoundaryTest>(scan);
+
   fit.coefficients = Eigen::VectorXd::Zero(prior.NumComponents());
+  if (o.initial_coefficients.size() > 0) {
+    HS_CHECK(o.initial_coefficients.size() == prior.NumComponents(), "initial coefficients ",
+             o.initial_coefficients.size());
+    fit.coefficients = o.initial_coefficients;
+  }
   fit.rest = RestVertices(prior, fit.coefficients);
   // One shape step: coefficients and a translation for the bone transforms T (updated),
   // fit.rest and the posed vertices.
-  auto ShapeStep = [&](std::vector<Eigen::Affine3d>& T, Vertices& posed, double distance) {
-    const std::vector<Match> matches = FindMatches(t, posed, scan_query, scan_face_normals, scan, scan_vertex_normals,
-                                                   boundary, wrist_cap, distance, o);
+  auto ShapeStep = [&](std::vector<Eigen::Affine3d>& T, Vertices& posed) {
+    const std::vector<Match> matches = FindMatches(t, posed, *view.query, *view.face_normals, *view.mesh,
+                                                   *view.vertex_normals, *boundary, wrist_cap, o.max_distance_mm, o);
     if (matches.size() < 100) return;
     const SkinnedMaps skin = Skin(weights, T);
     Eigen::Vector3d shift;
@@ -295,13 +377,25 @@ ShapePriorFit FitShapePrior(const model::HandTemplate& t, const model::SkinningW
   fit.pose = FitArticulatedPose(rest, weights, scan_query, scan_face_normals, scan.V, scan_vertex_normals, wrist_cap,
                                 o.first_pose);
   for (int round = 0; round < o.rounds; ++round) {
+    if (round == 1 && o.remove_bridges) {
+      const std::vector<bool> cut = BridgeFaces(t, fit.pose.V, scan, o);
+      fit.bridge_faces = static_cast<int>(std::count(cut.begin(), cut.end(), true));
+      if (fit.bridge_faces > 0) {
+        fit.scan = WithoutFaces(scan, cut);
+        cut_query = std::make_unique<SurfaceQuery>(fit.scan);
+        cut_face_normals = FaceNormalsOf(fit.scan.V, fit.scan.F);
+        cut_vertex_normals = VertexNormals(fit.scan);
+        boundary = std::make_unique<BoundaryTest>(fit.scan);
+        view = {&fit.scan, cut_query.get(), &cut_face_normals, &cut_vertex_normals};
+      }
+    }
     std::vector<Eigen::Affine3d> T = fit.pose.bone_transforms;
     Vertices posed = fit.pose.V;
-    for (int it = 0; it < o.shape_iterations; ++it) ShapeStep(T, posed, o.max_distance_mm);
+    for (int it = 0; it < o.shape_iterations; ++it) ShapeStep(T, posed);
     rest = WithRestShape(t, fit.rest);
     const std::vector<Eigen::Affine3d> start_pose = Repivot(T, rest);
-    fit.pose = FitArticulatedPose(rest, weights, scan_query, scan_face_normals, scan.V, scan_vertex_normals, wrist_cap,
-                                  o.repose, &start_pose);
+    fit.pose = FitArticulatedPose(rest, weights, *view.query, *view.face_normals, view.mesh->V, *view.vertex_normals,
+                                  wrist_cap, o.repose, &start_pose);
   }
   fit.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return fit;

@@ -48,14 +48,28 @@ ShapePrior ShapePriorFromModel(const model::ShapeModel& model, const model::Hand
                                int max_components = 0);
 
 struct ShapePriorOptions {
+  Eigen::VectorXd initial_coefficients;  // where the fit starts (empty: the prior's mean)
   int rounds = 3;                   // shape + repose rounds after the first pose
   int shape_iterations = 2;         // match-and-solve rounds per shape step
   double noise_mm = 1.0;            // expected misfit of a match; smaller trusts the data more
   double max_distance_mm = 5.0;     // matches farther than this are left out
+  double max_reverse_distance_mm = 5.0;  // ... scan -> template matches
+  // Template vertices closer than this to the wrist plane (rest y), and scan vertices
+  // this close distal of it, are not matched: the scan goes on into a forearm there.
+  double proximal_band_mm = 0.0;
   double max_normal_angle_deg = 60.0;
   int vertex_stride = 3;            // every n-th template vertex is matched
+  // Fused fingers: after the first round, scan vertices farther than bridge_unexplained_mm
+  // from the fitted hand and within bridge_mm of two neighbouring digits are tissue
+  // bridging them; their faces are cut out of the scan for the later rounds and NICP.
+  bool remove_bridges = true;
+  double bridge_unexplained_mm = 2.0;
+  double bridge_mm = 6.0;
   int reverse_samples = 6000;       // scan vertices matched to the template per shape step (0: none)
-  ArticulatedPoseOptions first_pose;   // the pose of the prior's mean (bone scales off)
+  // The pose of the prior's mean: bone scales off (the shape space sizes the bones),
+  // joint slack 3 mm, hinged interphalangeal joints (measured on seeds 11..14: 0.1 to
+  // 0.4 mm less mean correspondence error than without either).
+  ArticulatedPoseOptions first_pose;
   ArticulatedPoseOptions repose;       // the short pose refits after each shape step
   ShapePriorOptions();
   void Check() const;
@@ -65,6 +79,8 @@ struct ShapePriorFit {
   Eigen::VectorXd coefficients;  // K
   Vertices rest;                 // #V x 3: the fitted shape in the template posture (hand frame)
   ArticulatedPose pose;          // of `rest`; pose.V is the posed, fitted hand (hand frame)
+  TriangleMesh scan;             // the scan the last round saw (hand frame): bridges cut out
+  int bridge_faces = 0;          // scan faces cut out as bridges between fingers
   double seconds = 0.0;
   nlohmann::json ToJson() const;
 };

@@ -31,6 +31,23 @@ TEST(RegistrationDev, DISABLED_Stages) {
   if (std::getenv("TWIST")) o.pose.twist = o.shape_prior_fit.first_pose.twist = o.shape_prior_fit.repose.twist = true;
   if (std::getenv("ROUNDS")) o.shape_prior_fit.rounds = std::atoi(std::getenv("ROUNDS"));
   if (std::getenv("REVALIGN")) o.alignment.reverse_samples = std::atoi(std::getenv("REVALIGN"));
+  if (std::getenv("BAND")) {
+    const double b = std::atof(std::getenv("BAND"));
+    o.shape_prior_fit.proximal_band_mm = o.shape_prior_fit.first_pose.root_proximal_band_mm =
+        o.shape_prior_fit.repose.root_proximal_band_mm = b;
+  }
+  if (std::getenv("REVD")) {
+    const double d = std::atof(std::getenv("REVD"));
+    o.shape_prior_fit.max_reverse_distance_mm = o.shape_prior_fit.repose.max_reverse_distance_mm = d;
+  }
+  if (std::getenv("SLACK")) {
+    const double d = std::atof(std::getenv("SLACK"));
+    o.pose.joint_slack_mm = o.shape_prior_fit.first_pose.joint_slack_mm = o.shape_prior_fit.repose.joint_slack_mm = d;
+  }
+  if (std::getenv("HINGE"))
+    o.pose.hinge_interphalangeal = o.shape_prior_fit.first_pose.hinge_interphalangeal =
+        o.shape_prior_fit.repose.hinge_interphalangeal = true;
+  if (std::getenv("NOBRIDGE")) o.shape_prior_fit.remove_bridges = false;
   if (std::getenv("NOISE")) o.shape_prior_fit.noise_mm = std::atof(std::getenv("NOISE"));
   if (std::getenv("WIDE")) {
     o.pose.sweeps = 12;
@@ -38,7 +55,19 @@ TEST(RegistrationDev, DISABLED_Stages) {
     o.shape_prior_fit.first_pose.sweeps = 12;
     o.shape_prior_fit.first_pose.start_distance_mm = 30.0;
   }
-  const RegistrationResult r = RegisterScan(t, w, s.scan, o);
+  if (o.shape_prior) {
+    const ShapePrior& p = *o.shape_prior;
+    const Eigen::VectorXd x = FlattenVertices(s.standard.V);
+    const Eigen::VectorXd b = p.components.transpose() * (x - p.mean);
+    const Eigen::VectorXd e = x - p.mean - p.components * b;
+    double sum = 0;
+    for (int i = 0; i < p.NumVertices(); ++i) sum += e.segment<3>(3 * i).norm();
+    if (std::getenv("ORACLE")) o.shape_prior_fit.initial_coefficients = b;
+    std::printf("prior: truth's standard shape outside the prior %.3f mm mean; template to truth standard %.3f\n",
+                sum / p.NumVertices(), Summarize(VertexErrors(t.mesh.V, s.standard.V)).mean);
+  }
+  const RegistrationResult r = RegisterScan(t, w, std::getenv("TRUTHSCAN") ? s.posed : s.scan, o);
+  std::printf("bridge faces cut %d\n", r.shape_fit.bridge_faces);
   std::printf("seconds: align %.2f pose %.2f nicp %.2f total %.2f\n", r.seconds.align, r.seconds.pose,
               r.seconds.nicp, r.seconds.total);
   auto corr = [&](const Vertices& V_hand) {
