@@ -11,8 +11,10 @@
 #include "core/transform.h"
 #include "core/surface_distance.h"
 #include "model/bbw.h"
+#include "model/ssm.h"
 #include "register/registration.h"
 #include "sim/subject_generator.h"
+#include "tests/register/shape_prior_fixture.h"
 #include "tests/sim/sim_test_fixture.h"
 
 namespace hs::reg {
@@ -21,23 +23,48 @@ namespace {
 using sim::testing::SharedTemplate;
 
 // What the method reaches today (measured, docs/REGISTRATION.md), NOT the issue's
-// acceptance (correspondence mean 1.0 / p95 2.5 mm, joints 2 mm). Worst measured on the
-// standard seeds below: seed 14, mean 5.71, p95 9.57, joints 3.99 mm (seed 12: 2.25 / 4.76 /
-// 1.27); left hand seed 21: 1.83 / 3.89 / 1.76; turned seed 31: 1.73 / 4.42 / 1.35.
-constexpr double kReachedCorrMean = 6.0;   // mm
-constexpr double kReachedCorrP95 = 10.0;   // mm
-constexpr double kReachedJoints = 4.5;     // mm, standard seeds
+// acceptance (correspondence mean 1.0 / p95 2.5 mm, joints 2 mm).
+// With the population shape prior, standard seeds 11, 12, 13: 1.44 / 2.43 / 1.18,
+// 0.65 / 1.35 / 0.44 and 2.43 / 5.96 / 1.50 mm (mean / p95 / joints; seed 13 has its index
+// and middle fingers fused).
+constexpr double kPriorCorrMean = 2.6;     // mm
+constexpr double kPriorCorrP95 = 6.2;      // mm
+constexpr double kPriorJoints = 1.6;       // mm
+// Without the prior (free per-bone scales): standard seed 12 1.27 / 2.81 / 0.79, the
+// turned seed 31 1.64 / 4.36 / 1.30.
+constexpr double kFreeCorrMean = 1.8;      // mm
+constexpr double kFreeCorrP95 = 4.6;       // mm
+constexpr double kFreeJoints = 1.4;        // mm
+// The left hand (seed 21, without the prior): 1.76 / 3.66 / 1.67.
+constexpr double kLeftCorrMean = 2.0;      // mm
+constexpr double kLeftCorrP95 = 3.9;       // mm
+constexpr double kLeftJoints = 1.8;        // mm
 // Met as specified by the issue on every scan measured.
 constexpr double kSurfaceMatched = 0.2;    // mm
-// The left and turned scans do better than the worst standard seed and reach the
-// issue's joint figure; asserted there with a margin over what they measured.
-constexpr double kGoodCorrMean = 3.0;      // mm
-constexpr double kGoodCorrP95 = 6.5;       // mm
-constexpr double kJoints = 2.0;            // mm
+constexpr double kJoints = 2.0;            // mm, the issue's joint figure
+// Loose bound for the scans registered only to check another behaviour (scale, components).
+constexpr double kAnyCorrMean = 6.0;       // mm
+
+// Fewer sweeps and solves, for registrations that check plumbing (scale, components,
+// low confidence), not accuracy.
+RegistrationOptions QuickOptions() {
+  RegistrationOptions o;
+  o.alignment.refine_iterations = 15;
+  o.pose.sweeps = 4;
+  o.nicp.stiffness = {20, 5};
+  o.nicp.fine_iterations = 1;
+  return o;
+}
 
 const model::SkinningWeights& SharedWeights() {
   static const model::SkinningWeights w = model::ComputeSkinningWeights(SharedTemplate());
   return w;
+}
+
+RegistrationOptions WithPrior() {
+  RegistrationOptions o;
+  o.shape_prior = &testing::SharedShapePrior();
+  return o;
 }
 
 sim::Subject MakeSubject(std::uint64_t seed, sim::PosturePreset preset = sim::PosturePreset::kStandard,
@@ -60,61 +87,85 @@ Figures Measure(const RegistrationResult& r, const Vertices& posed, const sim::J
   f.surface_matched = r.residual_matched.mean;
   f.surface_all = r.residual_all.mean;
   f.joints = (r.joints - joints).rowwise().norm().mean();
-  std::printf("  corr mean %.3f p95 %.3f | surface matched %.3f all %.3f | joints %.3f | %.2f s (pose %.2f nicp %.2f)\n",
-              f.corr_mean, f.corr_p95, f.surface_matched, f.surface_all, f.joints, r.seconds.total, r.seconds.pose,
-              r.seconds.nicp);
+  std::printf("  corr mean %.3f p95 %.3f | surface matched %.3f all %.3f | joints %.3f | %.2f s (align %.2f pose %.2f nicp %.2f)\n",
+              f.corr_mean, f.corr_p95, f.surface_matched, f.surface_all, f.joints, r.seconds.total, r.seconds.align,
+              r.seconds.pose, r.seconds.nicp);
   return f;
 }
 
+struct Registered {
+  sim::Subject subject;
+  RegistrationResult result;
+  Figures figures;
+};
+
+// One registration per standard-preset (seed, prior) case, shared by the tests that look
+// at it (a registration is the expensive part of every test here).
+const Registered& Standard(std::uint64_t seed, bool prior) {
+  static std::map<std::pair<std::uint64_t, bool>, Registered> cache;
+  auto it = cache.find({seed, prior});
+  if (it != cache.end()) return it->second;
+  Registered c;
+  c.subject = MakeSubject(seed);
+  c.result = RegisterScan(SharedTemplate(), SharedWeights(), c.subject.scan, prior ? WithPrior() : RegistrationOptions{});
+  std::printf("seed %llu, %s:", static_cast<unsigned long long>(seed), prior ? "shape prior" : "free scales");
+  c.figures = Measure(c.result, c.subject.posed.V, c.subject.joints);
+  return cache.emplace(std::make_pair(seed, prior), std::move(c)).first->second;
+}
+
 // The issue's acceptance figures on the standard preset. NOT MET yet (docs/REGISTRATION.md:
-// correspondence mean about 2.3 mm, p95 about 5 mm; surface distance and joints are met),
-// so disabled; run with --gtest_also_run_disabled_tests.
+// seed 12 meets them with the shape prior, seeds 11 and 13 do not: fused fingers and the
+// palm's place along the forearm), so disabled; run with --gtest_also_run_disabled_tests.
 TEST(Registration, DISABLED_StandardPresetMeetsAcceptance) {
   for (std::uint64_t seed : {11u, 12u, 13u}) {
-    const sim::Subject s = MakeSubject(seed);
-    const RegistrationResult r = RegisterScan(SharedTemplate(), SharedWeights(), s.scan);
-    std::printf("seed %llu:", static_cast<unsigned long long>(seed));
-    const Figures f = Measure(r, s.posed.V, s.joints);
-    EXPECT_EQ(r.chirality, Chirality::kRight);
-    EXPECT_LT(f.corr_mean, 1.0) << "seed " << seed;
-    EXPECT_LT(f.corr_p95, 2.5) << "seed " << seed;
-    EXPECT_LT(f.surface_matched, 0.2) << "seed " << seed;
-    EXPECT_LT(f.joints, 2.0) << "seed " << seed;
+    const Registered& c = Standard(seed, /*prior=*/true);
+    EXPECT_EQ(c.result.chirality, Chirality::kRight);
+    EXPECT_LT(c.figures.corr_mean, 1.0) << "seed " << seed;
+    EXPECT_LT(c.figures.corr_p95, 2.5) << "seed " << seed;
+    EXPECT_LT(c.figures.surface_matched, 0.2) << "seed " << seed;
+    EXPECT_LT(c.figures.joints, 2.0) << "seed " << seed;
   }
 }
 
-
-
-TEST(Registration, StandardPresetReachedLevel) {
-  for (std::uint64_t seed : {12u, 14u}) {
-    const sim::Subject s = MakeSubject(seed);
-    const RegistrationResult r = RegisterScan(SharedTemplate(), SharedWeights(), s.scan);
-    std::printf("seed %llu:", static_cast<unsigned long long>(seed));
-    const Figures f = Measure(r, s.posed.V, s.joints);
-    EXPECT_EQ(r.chirality, Chirality::kRight);
-    EXPECT_LT(f.corr_mean, kReachedCorrMean) << "seed " << seed;
-    EXPECT_LT(f.corr_p95, kReachedCorrP95) << "seed " << seed;
-    EXPECT_LT(f.surface_matched, kSurfaceMatched) << "seed " << seed;
-    EXPECT_LT(f.joints, kReachedJoints) << "seed " << seed;
-    // The report carries what it measured.
-    const nlohmann::json j = r.ToJson();
+TEST(Registration, StandardPresetWithShapePriorReachedLevel) {
+  for (std::uint64_t seed : {11u, 12u, 13u}) {
+    const Registered& c = Standard(seed, /*prior=*/true);
+    EXPECT_EQ(c.result.chirality, Chirality::kRight);
+    EXPECT_LT(c.figures.corr_mean, kPriorCorrMean) << "seed " << seed;
+    EXPECT_LT(c.figures.corr_p95, kPriorCorrP95) << "seed " << seed;
+    EXPECT_LT(c.figures.surface_matched, kSurfaceMatched) << "seed " << seed;
+    EXPECT_LT(c.figures.joints, kPriorJoints) << "seed " << seed;
+    const nlohmann::json j = c.result.ToJson();
     EXPECT_EQ(j.at("method"), "nicp");
-    EXPECT_EQ(j.at("chirality"), "right");
+    ASSERT_FALSE(j.at("shape_prior").is_null());
+    EXPECT_EQ(j.at("shape_prior").at("num_components").get<int>(), testing::SharedShapePrior().NumComponents());
     EXPECT_GT(j.at("matched_vertices").get<int>(), SharedTemplate().mesh.NumVertices() / 2);
   }
+}
+
+TEST(Registration, StandardPresetWithoutPriorReachedLevel) {
+  const Registered& c = Standard(12, /*prior=*/false);
+  EXPECT_EQ(c.result.chirality, Chirality::kRight);
+  EXPECT_LT(c.figures.corr_mean, kFreeCorrMean);
+  EXPECT_LT(c.figures.corr_p95, kFreeCorrP95);
+  EXPECT_LT(c.figures.surface_matched, kSurfaceMatched);
+  EXPECT_LT(c.figures.joints, kFreeJoints);
+  EXPECT_TRUE(c.result.ToJson().at("shape_prior").is_null());
+  // The prior is what brings the palm and the digit proportions closer.
+  EXPECT_LT(Standard(12, true).figures.corr_mean, c.figures.corr_mean);
 }
 
 TEST(Registration, LeftHandIsDetectedAndRegistered) {
   const sim::Subject s = MakeSubject(21, sim::PosturePreset::kStandard, /*left=*/true);
   ASSERT_TRUE(s.left);
   const RegistrationResult r = RegisterScan(SharedTemplate(), SharedWeights(), s.scan);
-  std::printf("left hand (margin %.2f mm^2):", r.alignment.chirality_margin);
+  std::printf("left hand (margin %.2f mm^2), free scales:", r.alignment.chirality_margin);
   const Figures f = Measure(r, s.posed.V, s.joints);
   EXPECT_EQ(r.chirality, Chirality::kLeft);
   EXPECT_GT(r.alignment.chirality_margin, 0.0);
-  EXPECT_LT(f.corr_mean, kGoodCorrMean);
-  EXPECT_LT(f.corr_p95, kGoodCorrP95);
-  EXPECT_LT(f.joints, kJoints);
+  EXPECT_LT(f.corr_mean, kLeftCorrMean);
+  EXPECT_LT(f.corr_p95, kLeftCorrP95);
+  EXPECT_LT(f.joints, kLeftJoints);
   // Outward faces on the mirrored result too.
   EXPECT_GT(SignedVolume(r.registered), 0.0);
 }
@@ -127,15 +178,33 @@ TEST(Registration, ArbitraryOrientationIsHandled) {
   TriangleMesh scan = s.scan;
   scan.V = Transform(turn, scan.V);
   const RegistrationResult r = RegisterScan(SharedTemplate(), SharedWeights(), scan);
-  std::printf("turned 180 deg:");
+  std::printf("turned 180 deg, free scales:");
   const sim::JointMatrix joints = Transform(turn, Vertices(s.joints));
   const Figures f = Measure(r, Transform(turn, s.posed.V), joints);
   EXPECT_EQ(r.chirality, Chirality::kRight);
-  EXPECT_LT(f.corr_mean, kGoodCorrMean);
-  EXPECT_LT(f.corr_p95, kGoodCorrP95);
-  EXPECT_LT(f.joints, kJoints);
+  EXPECT_LT(f.corr_mean, kFreeCorrMean);
+  EXPECT_LT(f.corr_p95, kFreeCorrP95);
+  EXPECT_LT(f.joints, kFreeJoints);
 }
 
+TEST(Registration, ShapePriorFromModelRejectsOtherModels) {
+  Eigen::MatrixXd X = Eigen::MatrixXd::Random(30, 4);
+  const model::ShapeModel small = model::FitShapeModel(X, {});
+  try {
+    ShapePriorFromModel(small, SharedTemplate());
+    ADD_FAILURE() << "a 10-vertex model was accepted";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("vertices"), std::string::npos) << e.what();
+  }
+  model::SsmOptions kpca;
+  kpca.method = model::SsmMethod::kKpcaRbf;
+  try {
+    ShapePriorFromModel(model::FitShapeModel(X, kpca), SharedTemplate());
+    ADD_FAILURE() << "a kernel model was accepted";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("linear"), std::string::npos) << e.what();
+  }
+}
 
 // A closed box of the given size (mm), 12 triangles, split finer so it has enough vertices.
 TriangleMesh Box(const Eigen::Vector3d& size, int splits) {
@@ -215,10 +284,10 @@ TEST(Registration, BadScansGiveClearErrors) {
   EXPECT_NE(m.find("metres"), std::string::npos) << m;
   EXPECT_NE(m.find("--scale 1000"), std::string::npos) << m;
   // ... and with the documented scale option it registers.
-  RegistrationOptions scaled;
+  RegistrationOptions scaled = QuickOptions();
   scaled.preparation.scale = 1000.0;
   const RegistrationResult r = RegisterScan(t, w, metres, scaled);
-  EXPECT_LT(Summarize(VertexErrors(r.registered.V, s.posed.V)).mean, kReachedCorrMean);
+  EXPECT_LT(Summarize(VertexErrors(r.registered.V, s.posed.V)).mean, kAnyCorrMean);
 
   TriangleMesh huge = s.scan;
   huge.V *= 50.0;
@@ -230,7 +299,7 @@ TEST(Registration, BadScansGiveClearErrors) {
   const std::string box = InputErrorMessage([&] { RegisterScan(t, w, Box(Eigen::Vector3d(180, 90, 30), 40)); });
   EXPECT_NE(box.find("does not look like a hand"), std::string::npos) << box;
   // With allow_low_confidence the verdict is a flag instead of an error.
-  RegistrationOptions lenient;
+  RegistrationOptions lenient = QuickOptions();
   lenient.allow_low_confidence = true;
   EXPECT_TRUE(RegisterScan(t, w, Sphere(80), lenient).low_confidence);
 }
@@ -249,11 +318,11 @@ TEST(Registration, SeveralComponents) {
     return m;
   };
   // A small far blob (dust, a marker) is dropped with a warning; the hand registers.
-  const RegistrationResult r = RegisterScan(t, w, with_blob(Sphere(5)));
+  const RegistrationResult r = RegisterScan(t, w, with_blob(Sphere(5)), QuickOptions());
   EXPECT_EQ(r.scan_components, 2);
   ASSERT_FALSE(r.warnings.empty());
   EXPECT_NE(r.warnings[0].find("components"), std::string::npos);
-  EXPECT_LT(Summarize(VertexErrors(r.registered.V, s.posed.V)).mean, kReachedCorrMean);
+  EXPECT_LT(Summarize(VertexErrors(r.registered.V, s.posed.V)).mean, kAnyCorrMean);
   // A second large object is ambiguous: an error naming it.
   TriangleMesh big = s.scan;
   const std::string m = InputErrorMessage([&] { RegisterScan(t, w, with_blob(big)); });
