@@ -41,7 +41,6 @@ constexpr double kLeftCorrP95 = 3.9;       // mm
 constexpr double kLeftJoints = 1.8;        // mm
 // Met as specified by the issue on every scan measured.
 constexpr double kSurfaceMatched = 0.2;    // mm
-constexpr double kJoints = 2.0;            // mm, the issue's joint figure
 // Loose bound for the scans registered only to check another behaviour (scale, components).
 constexpr double kAnyCorrMean = 6.0;       // mm
 
