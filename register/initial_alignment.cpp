@@ -123,7 +123,7 @@ Candidate RunIcp(const SurfaceQuery& query, const Vertices& face_normals, const 
     Vertices model = P;
     if (reverse) {
       const int nr = static_cast<int>(reverse->P.rows());
-      Vertices model_r(nr, 3), scan_r(nr, 3);
+      Vertices model_r = Vertices::Zero(nr, 3), scan_r = Vertices::Zero(nr, 3);  // unmatched rows: weight 0
       Eigen::VectorXd weight_r = Eigen::VectorXd::Zero(nr);
       const Sim3d model_from_scan = scan_from_model.Inverse();
       for (int k = 0; k < nr; ++k) {
