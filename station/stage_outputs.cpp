@@ -27,6 +27,8 @@ reg::RegistrationOptions RegistrationOptionsForPreset(const std::string& preset)
   if (preset == "wide") {
     o.pose.sweeps = 12;
     o.pose.start_distance_mm = 30.0;
+    o.shape_prior_fit.first_pose.sweeps = 12;
+    o.shape_prior_fit.first_pose.start_distance_mm = 30.0;
   } else if (preset != "standard") {
     throw InputError(Concat("registration preset '", preset, "' is not one of standard, wide"));
   }
