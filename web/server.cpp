@@ -248,6 +248,10 @@ void Server::RunJob(int64_t job_id) {
       const std::string checksum = catalogue::ChecksumPath(options_.data_dir / out.path);
       const catalogue::Scan scan = catalogue_->AddScan(job->session_id, out.path, checksum, out.mesh_path);
       catalogue_->SetStageState(job->session_id, "capture", "done");
+      if (!out.mesh_path.empty() && out.report.value("stage", "") == "scan") {  // the whole chain ran (serve --model)
+        catalogue_->SetStageState(job->session_id, "reconstruct", "done");
+        catalogue_->SetStageState(job->session_id, "register", "done");
+      }
       catalogue_->UpdateJob(job_id, "done", 1, "scan " + scan.opaque_id,
                             {{"scan_id", scan.id}, {"opaque_id", scan.opaque_id}, {"report", out.report}});
     } else if (job->kind == "rebuild") {
