@@ -47,9 +47,9 @@ web::CaptureStage RigCaptureStage(const fs::path& rig_file) {
 // The scan stage with a model: the whole chain as a scan session (station/scan_session.h)
 // at <data>/<out_rel>; a simulated rig images a simulated subject (seed 1000 + session id).
 // A resumed job continues the session where the interrupted attempt stopped.
+// `model_file` is checked by the caller (Serve loads it once at start).
 web::CaptureStage ScanChainStage(const fs::path& rig_file, const fs::path& model_file, bool run_colmap) {
   const bool simulated = IsSimulatedRig(capture::LoadRigConfig(rig_file));
-  LoadModelBundle(model_file.string());  // fail at start, not on the first job
   return [=](const web::StageContext& ctx, const std::string& out_rel) {
     const fs::path folder = ctx.data_dir / out_rel;
     std::optional<ScanSession> session;
@@ -84,8 +84,7 @@ web::CaptureStage ScanChainStage(const fs::path& rig_file, const fs::path& model
 
 // The rebuild stage with a model: a PCA model of the training scans' registered meshes,
 // posture-corrected with the station model's template and weights (station/model_rebuild.h).
-web::RebuildStage ModelRebuildStage(const fs::path& model_file) {
-  auto base = std::make_shared<const ModelBundle>(LoadModelBundle(model_file.string()));
+web::RebuildStage ModelRebuildStage(std::shared_ptr<const ModelBundle> base) {
   return [base](const web::StageContext& ctx, const std::vector<catalogue::Scan>& scans, const fs::path& out) {
     std::vector<RebuildScan> inputs;
     for (const catalogue::Scan& s : scans) {
@@ -122,8 +121,10 @@ void Serve(const ServeArgs& a) {
     if (a.model.empty()) {
       stages.capture = RigCaptureStage(a.rig);
     } else {
+      // Loaded once: a bad model file fails here, not on the first job.
+      auto base = std::make_shared<const ModelBundle>(LoadModelBundle(a.model));
       stages.capture = ScanChainStage(a.rig, a.model, !a.no_colmap);
-      stages.rebuild = ModelRebuildStage(a.model);
+      stages.rebuild = ModelRebuildStage(std::move(base));
     }
   }
   // Block the stop signals before any thread starts, so only sigwait sees them.

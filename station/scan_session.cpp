@@ -255,7 +255,7 @@ void ScanSession::Run(const ProgressCallback& progress, std::optional<SessionSta
 // Stages
 
 json ScanSession::RunStage(SessionStage stage, const fs::path& out) {
-  auto bundle = [&]() -> Cache& { return *cache_; };  // loaded by Run()
+  Cache& cache = *cache_;  // loaded by Run()
   const fs::path capture_dir = StageFolder(SessionStage::kCapture);
   auto cameras = [&] {
     if (!config_.calibration.empty()) return capture::ReadCalibration(config_.calibration).cameras;
@@ -272,7 +272,7 @@ json ScanSession::RunStage(SessionStage stage, const fs::path& out) {
   switch (stage) {
     case SessionStage::kCapture: {
       if (config_.sim) {
-        const SimCaptureOutcome c = CaptureSimulatedHand(*config_.sim, bundle().bundle.hand_template, out, "set");
+        const SimCaptureOutcome c = CaptureSimulatedHand(*config_.sim, cache.bundle.hand_template, out, "set");
         WriteJson(out / "report.json", c.report);
         if (!c.complete) throw InputError(Concat("capture incomplete: ", c.reason));
         return stage_summary({{"cameras", c.report["cameras_ok"]}, {"seconds", c.report["seconds"]["total"]}},
@@ -327,24 +327,22 @@ json ScanSession::RunStage(SessionStage stage, const fs::path& out) {
                                   result.report.warnings.size(), " warnings"));
     }
     case SessionStage::kRegister: {
-      Cache& c = bundle();
       const TriangleMesh scan = ReadMesh(StageFolder(SessionStage::kReconstruct) / "scan.ply");
-      const reg::RegistrationResult r = reg::RegisterScan(c.bundle.hand_template, c.bundle.weights, scan,
+      const reg::RegistrationResult r = reg::RegisterScan(cache.bundle.hand_template, cache.bundle.weights, scan,
                                                           RegistrationOptionsForPreset(config_.registration_preset));
-      WriteRegistrationOutputs(out, r, {{"preset", config_.registration_preset}, {"template_id", c.bundle.hand_template.id}});
+      WriteRegistrationOutputs(out, r, {{"preset", config_.registration_preset}, {"template_id", cache.bundle.hand_template.id}});
       return stage_summary({{"chirality", reg::ChiralityName(r.chirality)}, {"residual_mean_mm", r.residual_matched.mean},
                             {"warnings", r.warnings}},
                            Concat(reg::ChiralityName(r.chirality), " hand, residual ", r.residual_matched.mean,
                                   " mm over matched vertices, ", r.warnings.size(), " warnings"));
     }
     case SessionStage::kCorrect: {
-      Cache& c = bundle();
       // The model is of right hands: a left hand is corrected and fitted mirrored.
       const bool left = left_hand();
       Vertices V = ReadMesh(StageFolder(SessionStage::kRegister) / "registered.ply").V;
       if (left) V = Mirrored(V);
-      const model::PostureCorrectionResult corrected = c.corrector->Correct(V);
-      WriteMesh(out / "corrected.ply", WithTemplateTopology(c.bundle.hand_template, corrected.V));
+      const model::PostureCorrectionResult corrected = cache.corrector->Correct(V);
+      WriteMesh(out / "corrected.ply", WithTemplateTopology(cache.bundle.hand_template, corrected.V));
       json r = corrected.ReportJson();
       r["corrected_from_posed"] = model::BoneTransformsToJson(corrected.corrected_from_posed);
       r["mirrored"] = left;
@@ -353,14 +351,13 @@ json ScanSession::RunStage(SessionStage stage, const fs::path& out) {
                            Concat("largest bone correction ", corrected.max_correction_deg, " deg"));
     }
     case SessionStage::kFit: {
-      Cache& c = bundle();
       model::FitOptions options;
       options.num_components = config_.components;
       const model::FitResult fit =
-          model::SsmFitter(c.bundle.file.model, options).Fit(ReadMesh(StageFolder(SessionStage::kCorrect) / "corrected.ply").V);
-      WriteMesh(out / "fitted_standard.ply", WithTemplateTopology(c.bundle.hand_template, fit.fitted_in_input));
+          model::SsmFitter(cache.bundle.file.model, options).Fit(ReadMesh(StageFolder(SessionStage::kCorrect) / "corrected.ply").V);
+      WriteMesh(out / "fitted_standard.ply", WithTemplateTopology(cache.bundle.hand_template, fit.fitted_in_input));
       const json coefficients = {{"model", config_.model},
-                                 {"template_id", c.bundle.hand_template.id},
+                                 {"template_id", cache.bundle.hand_template.id},
                                  {"components", fit.coefficients.size()},
                                  {"coefficients", std::vector<double>(fit.coefficients.data(),
                                                                       fit.coefficients.data() + fit.coefficients.size())}};
@@ -372,14 +369,13 @@ json ScanSession::RunStage(SessionStage stage, const fs::path& out) {
       return stage_summary(r, Concat(fit.coefficients.size(), " components, RMSE ", fit.rmse_mm, " mm"));
     }
     case SessionStage::kRestore: {
-      Cache& c = bundle();
       const json correction = ReadJson(StageFolder(SessionStage::kCorrect) / "report.json");
       const auto transforms = model::BoneTransformsFromJson(correction.at("corrected_from_posed"), "correct/report.json");
       Vertices restored =
-          c.corrector->Restore(ReadMesh(StageFolder(SessionStage::kFit) / "fitted_standard.ply").V, transforms);
+          cache.corrector->Restore(ReadMesh(StageFolder(SessionStage::kFit) / "fitted_standard.ply").V, transforms);
       const bool left = correction.value("mirrored", false);
       if (left) restored = Mirrored(restored);
-      const TriangleMesh mesh = WithTemplateTopology(c.bundle.hand_template, restored, left);
+      const TriangleMesh mesh = WithTemplateTopology(cache.bundle.hand_template, restored, left);
       WriteMesh(out / "fitted_restored.ply", mesh);
       // Deviation of the fit from the scan, where the template meets the scan (the wrist
       // cap lies inside the forearm stub and is left out by the registration's confidence).
@@ -397,9 +393,8 @@ json ScanSession::RunStage(SessionStage stage, const fs::path& out) {
       return stage_summary(r, Concat("fit vs scan: mean ", stats.mean, " mm, p95 ", stats.p95, " mm"));
     }
     case SessionStage::kMeasure: {
-      Cache& c = bundle();
       const model::HandMeasurements m =
-          model::MeasureHand(c.bundle.hand_template, ReadMesh(StageFolder(SessionStage::kFit) / "fitted_standard.ply").V);
+          model::MeasureHand(cache.bundle.hand_template, ReadMesh(StageFolder(SessionStage::kFit) / "fitted_standard.ply").V);
       json r = m.ToJson();
       r["measured_on"] = "fitted model, standard posture";
       WriteJson(out / "measurements.json", r);
@@ -408,14 +403,12 @@ json ScanSession::RunStage(SessionStage stage, const fs::path& out) {
                                   m.wrist_circumference_mm, " mm"));
     }
     case SessionStage::kEvaluate: {
-      Cache& c = bundle();
-      const json r = EvaluateSessionAgainstTruth(folder_, c.bundle.hand_template);
+      const json r = EvaluateSessionAgainstTruth(folder_, cache.bundle.hand_template);
       WriteJson(out / "evaluation.json", r);
       return stage_summary(r["summary"], r["summary"].value("line", ""));
     }
     case SessionStage::kExport: {
-      Cache& c = bundle();
-      const json r = ExportSession(folder_, c.bundle.hand_template, out, config_.pdf);
+      const json r = ExportSession(folder_, cache.bundle.hand_template, out, config_.pdf);
       return stage_summary(r, Concat("report ", (StageFolder(SessionStage::kExport) / "report.html").string()));
     }
   }

@@ -4,6 +4,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <utility>
 #include <cstdlib>
 #include <fstream>
 #include <iomanip>
@@ -290,12 +291,10 @@ json ExportSession(const fs::path& session, const model::HandTemplate& t, const 
   picture("fitted_standard.png", sim::RenderPreview(Rotated(standard, TemplateFromMesh(t, standard.V)), dorsal));
   picture("deviation_dorsal.png", sim::RenderPreview(Rotated(restored, R), dorsal, bgr));
   picture("deviation_palmar.png", sim::RenderPreview(Rotated(restored, R), palmar, bgr));
-  for (const char* f : {"coefficients.json"}) {
-    fs::copy_file(session / "fit" / f, out / f, fs::copy_options::overwrite_existing);
+  for (const auto& [stage, f] : {std::pair{"fit", "coefficients.json"}, std::pair{"measure", "measurements.json"}}) {
+    fs::copy_file(session / stage / f, out / f, fs::copy_options::overwrite_existing);
     files.push_back(f);
   }
-  fs::copy_file(session / "measure" / "measurements.json", out / "measurements.json", fs::copy_options::overwrite_existing);
-  files.push_back("measurements.json");
 
   json written = {{"files", files}};
   WriteTextAtomically(out / "report.html", ReportHtml(session, written));

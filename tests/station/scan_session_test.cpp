@@ -136,8 +136,8 @@ TEST(ScanSession, SimulatedScanToFittedModelResumesAndRecovers) {
   EXPECT_TRUE(ReadMesh(out / "deviation.ply").HasColors());
   EXPECT_EQ(json::parse(ReadTextFile(out / "coefficients.json"))["components"], 8);
 
-  // Against the simulator's truth. Registration sets the level (docs/REGISTRATION.md: 1.7
-  // to 5.7 mm per vertex on the simulator's scan-like meshes; 2.8 mm measured on this hand).
+  // Against the simulator's truth. Registration sets the level (1.88 mm per vertex measured in
+  // this setting; 2.05 to 2.82 mm in full sessions with COLMAP on this hand).
   const json e = ReadJson(session.StageFolder(SessionStage::kEvaluate) / "evaluation.json");
   std::printf("%s\n", e["summary"]["line"].get<std::string>().c_str());
   EXPECT_LT(e["truth_consistency_mm"].get<double>(), 0.5);
