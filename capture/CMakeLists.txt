@@ -51,7 +51,7 @@ if(HS_CAPTURE_LIBCAMERA)
 endif()
 if(LIBCAMERA_FOUND)
   hs_add_library(hs_capture_libcamera
-    SOURCES libcamera/libcamera_camera.cpp
+    SOURCES libcamera/libcamera_camera.cpp libcamera/libcamera_io.cpp
     PUBLIC_DEPS hs_capture
     PRIVATE_DEPS PkgConfig::LIBCAMERA)
 else()

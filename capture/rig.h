@@ -15,7 +15,8 @@
 //              intrinsics: {fx:, fy:, cx:, cy:, dist: [k1, k2, p1, p2, k3]}}
 //   cameras:
 //     - id: cam00                  # unique
-//       address: cam00             # what the backend opens (IP, /dev path, sim name, ...)
+//       address: cam00             # what the backend opens (IP, /dev path, sim name, libcamera id, ...);
+//                                  # single-quote ids with backslashes (libcamera UVC ids)
 //       serial: SIM-cam00          # optional: checked against the opened camera
 //       center_mm: [x, y, z]       # optional nominal pose: centre, target, up
 //       look_at_mm: [0, 0, 0]

@@ -1,57 +1,25 @@
 #include "capture/libcamera/libcamera_camera.h"
 
-#include <sys/mman.h>
-
+#include <algorithm>
 #include <cmath>
-#include <cstdlib>
 #include <condition_variable>
 #include <deque>
-#include <libcamera/libcamera.h>
 #include <mutex>
 
+#include "capture/libcamera/libcamera_io.h"
 #include "core/error.h"
 
 namespace hs::capture {
 
-namespace lc = libcamera;
-
 namespace {
 
-// libcamera allows one CameraManager per process; it lives until exit.
-lc::CameraManager* Manager(std::string* why = nullptr) {
-  static std::mutex mutex;
-  static std::unique_ptr<lc::CameraManager> manager;
-  static int status = 1;  // 1: not started yet
-  std::lock_guard lock(mutex);
-  if (status == 1) {
-    // libcamera logs INFO/WARN lines to stderr by default; keep errors only
-    // unless the user asked for more.
-    setenv("LIBCAMERA_LOG_LEVELS", "*:ERROR", /*overwrite=*/0);
-    manager = std::make_unique<lc::CameraManager>();
-    status = manager->start();
-    if (status != 0) manager.reset();
-  }
-  if (status != 0 && why) *why = Concat("libcamera CameraManager did not start (error ", status, ")");
-  return manager.get();
-}
-
-std::optional<lc::PixelFormat> ToLibcamera(PixelFormat f) {
-  switch (f) {
-    case PixelFormat::kMono8: return lc::formats::R8;
-    case PixelFormat::kBgr8: return lc::formats::RGB888;  // memory order B, G, R
-    case PixelFormat::kBayerRG8: return lc::formats::SRGGB8;
-    case PixelFormat::kBayerBG8: return lc::formats::SBGGR8;
-    case PixelFormat::kBayerGB8: return lc::formats::SGBRG8;
-    case PixelFormat::kBayerGR8: return lc::formats::SGRBG8;
-    case PixelFormat::kMono16: return std::nullopt;
-  }
-  return std::nullopt;
-}
-
+// One Request per buffer: Trigger() takes a free request and queues it, the
+// completion handler (libcamera's thread) moves it to done_, Grab() reads it
+// and frees it again.
 class LibcameraCamera : public Camera {
  public:
-  LibcameraCamera(std::shared_ptr<lc::Camera> camera, CameraInfo info) : camera_(std::move(camera)), info_(std::move(info)) {
-    camera_->requestCompleted.connect(this, &LibcameraCamera::OnRequestCompleted);
+  LibcameraCamera(std::unique_ptr<LibcameraDevice> device, CameraInfo info) : device_(std::move(device)), info_(std::move(info)) {
+    device_->OnRequestCompleted([this](int request) { OnRequestCompleted(request); });
   }
   ~LibcameraCamera() override { Close(); }
 
@@ -61,24 +29,27 @@ class LibcameraCamera : public Camera {
     Require();
     if (started_) throw InputError(who() + ": configure while streaming; call Stop() first");
     requested.Check(Label() + " (libcamera " + info_.address + ")");
-    const auto format = ToLibcamera(requested.pixel_format);
-    if (!format) throw InputError(Concat(who(), ": pixel format ", ToString(requested.pixel_format), " is not supported by this backend"));
-    config_ = camera_->generateConfiguration({lc::StreamRole::StillCapture});
-    if (!config_ || config_->empty()) throw InputError(who() + ": cannot generate a still-capture configuration");
-    lc::StreamConfiguration& sc = config_->at(0);
-    sc.pixelFormat = *format;
-    if (requested.width > 0) sc.size = lc::Size(requested.width, requested.height);
-    sc.bufferCount = std::max(sc.bufferCount, 2u);
-    if (config_->validate() == lc::CameraConfiguration::Invalid) throw InputError(who() + ": configuration is invalid");
-    if (sc.pixelFormat != *format)
-      throw InputError(Concat(who(), ": asked for ", format->toString(), ", camera offers ", sc.pixelFormat.toString()));
-    if (requested.width > 0 && (static_cast<int>(sc.size.width) != requested.width || static_cast<int>(sc.size.height) != requested.height))
-      throw InputError(Concat(who(), ": asked for ", requested.width, "x", requested.height, ", camera offers ", sc.size.toString()));
-    if (camera_->configure(config_.get()) < 0) throw InputError(who() + ": configure failed");
+    if (requested.pixel_format == PixelFormat::kMono16)
+      throw InputError(Concat(who(), ": pixel format ", ToString(requested.pixel_format), " is not supported by this backend"));
+    LibcameraStream wanted;
+    wanted.pixel_format = requested.pixel_format;
+    wanted.width = requested.width;
+    wanted.height = requested.height;
+    wanted.buffer_count = 2;
+    std::string why;
+    const std::optional<LibcameraStream> got = device_->Configure(wanted, &why);
+    if (!got) throw InputError(Concat(who(), ": ", why));
+    if (got->pixel_format != requested.pixel_format)
+      throw InputError(Concat(who(), ": asked for ", ToString(requested.pixel_format), ", camera offers ", got->format_name));
+    if (requested.width > 0 && (got->width != requested.width || got->height != requested.height))
+      throw InputError(Concat(who(), ": asked for ", requested.width, "x", requested.height, ", camera offers ", got->width,
+                              "x", got->height));
+    if (got->stride < static_cast<unsigned>(got->width * BytesPerPixel(requested.pixel_format)))
+      throw InputError(Concat(who(), ": row stride ", got->stride, " is shorter than a row of ", got->width, " pixels"));
     settings_ = requested;
-    settings_.width = static_cast<int>(sc.size.width);
-    settings_.height = static_cast<int>(sc.size.height);
-    stride_ = sc.stride;
+    settings_.width = got->width;
+    settings_.height = got->height;
+    stride_ = got->stride;
     configured_ = true;
   }
 
@@ -88,34 +59,37 @@ class LibcameraCamera : public Camera {
     Require();
     if (started_) return;
     if (!configured_) throw InputError(who() + ": start before Configure()");
-    stream_ = config_->at(0).stream();
-    allocator_ = std::make_unique<lc::FrameBufferAllocator>(camera_);
-    if (allocator_->allocate(stream_) < 0) throw InputError(who() + ": cannot allocate frame buffers");
-    for (const auto& buffer : allocator_->buffers(stream_)) {
-      std::unique_ptr<lc::Request> request = camera_->createRequest();
-      if (!request || request->addBuffer(stream_, buffer.get()) < 0) throw InputError(who() + ": cannot create a request");
-      free_.push_back(request.get());
-      requests_.push_back(std::move(request));
+    const int n = device_->AllocateRequests();
+    if (n <= 0) throw InputError(Concat(who(), ": cannot allocate frame buffers (error ", n, ")"));
+    {
+      std::lock_guard lock(mutex_);
+      free_.clear();
+      done_.clear();
+      for (int i = 0; i < n; ++i) free_.push_back(i);
     }
-    if (camera_->start() < 0) throw InputError(who() + ": start failed");
+    if (const int r = device_->Start(); r < 0) {
+      device_->FreeRequests();
+      throw InputError(Concat(who(), ": start failed (error ", r, ")"));
+    }
     started_ = true;
   }
 
   void Stop() override {
     if (!started_) return;
-    camera_->stop();
+    device_->Stop();  // completes the requests still in flight, as cancelled
     started_ = false;
-    std::lock_guard lock(mutex_);
-    done_.clear();
-    free_.clear();
-    requests_.clear();
-    allocator_.reset();
+    {
+      std::lock_guard lock(mutex_);
+      done_.clear();
+      free_.clear();
+    }
+    device_->FreeRequests();
   }
 
   TriggerStamp Trigger() override {
     Require();
     if (!started_) throw InputError(who() + ": trigger before Start()");
-    lc::Request* request = nullptr;
+    int request = -1;
     {
       std::lock_guard lock(mutex_);
       while (!done_.empty()) {  // frames of earlier, timed-out triggers are stale
@@ -126,23 +100,22 @@ class LibcameraCamera : public Camera {
       request = free_.front();
       free_.pop_front();
     }
-    request->reuse(lc::Request::ReuseBuffers);
-    request->controls().set(lc::controls::AeEnable, false);
-    request->controls().set(lc::controls::ExposureTime, static_cast<int32_t>(std::lround(settings_.exposure_us)));
-    request->controls().set(lc::controls::AnalogueGain, static_cast<float>(std::pow(10.0, settings_.gain_db / 20.0)));
-    request->controls().set(lc::controls::AwbEnable, settings_.white_balance.automatic);
+    LibcameraControls controls;
+    controls.exposure_us = static_cast<int32_t>(std::lround(settings_.exposure_us));
+    controls.analogue_gain = static_cast<float>(std::pow(10.0, settings_.gain_db / 20.0));
+    controls.auto_white_balance = settings_.white_balance.automatic;
     last_trigger_ns_ = HostClockNs();
-    if (camera_->queueRequest(request) < 0) {
+    if (const int r = device_->Queue(request, controls); r < 0) {
       std::lock_guard lock(mutex_);
       free_.push_back(request);
-      throw InputError(who() + ": queueRequest failed");
+      throw InputError(Concat(who(), ": queueRequest failed (error ", r, ")"));
     }
     return {last_trigger_ns_};
   }
 
   GrabResult Grab(std::chrono::milliseconds timeout) override {
     if (!started_) return GrabResult::Fail(GrabStatus::kError, who() + ": grab before Start()");
-    lc::Request* request = nullptr;
+    int request = -1;
     {
       std::unique_lock lock(mutex_);
       if (!cv_.wait_for(lock, timeout, [&] { return !done_.empty(); }))
@@ -150,74 +123,71 @@ class LibcameraCamera : public Camera {
       request = done_.front();
       done_.pop_front();
     }
-    GrabResult r = Convert(*request);
+    GrabResult r = Convert(request);
     std::lock_guard lock(mutex_);
     free_.push_back(request);
     return r;
   }
 
   void Close() override {
-    if (!camera_) return;
+    if (!device_) return;
     Stop();
-    camera_->requestCompleted.disconnect(this);
-    camera_->release();
-    camera_.reset();
+    device_->OnRequestCompleted(nullptr);
+    device_->Release();
+    device_.reset();
   }
 
  private:
   void Require() const {
-    if (!camera_) throw InputError(who() + ": camera is closed");
+    if (!device_) throw InputError(who() + ": camera is closed");
   }
 
-  void OnRequestCompleted(lc::Request* request) {
+  void OnRequestCompleted(int request) {
     std::lock_guard lock(mutex_);
     done_.push_back(request);
     cv_.notify_all();
   }
 
-  GrabResult Convert(lc::Request& request) {
-    if (request.status() != lc::Request::RequestComplete)
-      return GrabResult::Fail(GrabStatus::kCorrupt, who() + ": request was cancelled");
-    lc::FrameBuffer* buffer = request.buffers().begin()->second;
-    const lc::FrameMetadata& md = buffer->metadata();
-    if (md.status != lc::FrameMetadata::FrameSuccess || buffer->planes().empty())
-      return GrabResult::Fail(GrabStatus::kCorrupt, Concat(who(), ": frame ", md.sequence, " is damaged"));
-    const lc::FrameBuffer::Plane& plane = buffer->planes()[0];
+  GrabResult Convert(int request) {
+    const LibcameraCompletion c = device_->Completion(request);
+    if (c.cancelled) return GrabResult::Fail(GrabStatus::kCorrupt, who() + ": request was cancelled");
+    if (!c.frame_ok) return GrabResult::Fail(GrabStatus::kCorrupt, Concat(who(), ": frame ", c.sequence, " is damaged"));
     const size_t need = static_cast<size_t>(stride_) * settings_.height;
-    if (plane.length < need || (!md.planes().empty() && md.planes()[0].bytesused < need))
-      return GrabResult::Fail(GrabStatus::kCorrupt, Concat(who(), ": frame ", md.sequence, " is short"));
-    void* map = mmap(nullptr, plane.offset + plane.length, PROT_READ, MAP_SHARED, plane.fd.get(), 0);
-    if (map == MAP_FAILED) return GrabResult::Fail(GrabStatus::kError, who() + ": cannot map the frame buffer");
-    cv::Mat image = cv::Mat(settings_.height, settings_.width, CvTypeOf(settings_.pixel_format),
-                            static_cast<unsigned char*>(map) + plane.offset, stride_)
-                        .clone();
-    munmap(map, plane.offset + plane.length);
+    if (c.bytes_used && *c.bytes_used < need)
+      return GrabResult::Fail(GrabStatus::kCorrupt,
+                              Concat(who(), ": frame ", c.sequence, " is short (", *c.bytes_used, " of ", need, " bytes)"));
+    cv::Mat image;
+    bool short_plane = false;
+    const bool mapped = device_->ReadPlane(request, [&](const uint8_t* data, size_t length) {
+      if (length < need) {
+        short_plane = true;
+        return;
+      }
+      image = cv::Mat(settings_.height, settings_.width, CvTypeOf(settings_.pixel_format), const_cast<uint8_t*>(data), stride_)
+                  .clone();
+    });
+    if (!mapped) return GrabResult::Fail(GrabStatus::kError, who() + ": cannot map the frame buffer");
+    if (short_plane) return GrabResult::Fail(GrabStatus::kCorrupt, Concat(who(), ": frame ", c.sequence, " has a short buffer"));
 
     Frame f;
     f.camera_id = Label();
     f.serial = info_.serial;
     f.image = std::move(image);
     f.pixel_format = settings_.pixel_format;
-    f.sequence = md.sequence;
+    f.sequence = c.sequence;
     f.trigger_time_ns = last_trigger_ns_;
-    const auto sensor = request.metadata().get(lc::controls::SensorTimestamp);
-    f.device_timestamp_ns = sensor.value_or(static_cast<int64_t>(md.timestamp));
+    f.device_timestamp_ns = c.sensor_timestamp_ns.value_or(static_cast<int64_t>(c.timestamp_ns));
     f.exposure_start_ns = f.device_timestamp_ns;
-    const auto exposure = request.metadata().get(lc::controls::ExposureTime);
-    f.exposure_us = exposure ? *exposure : settings_.exposure_us;
-    const auto gain = request.metadata().get(lc::controls::AnalogueGain);
-    f.gain_db = gain && *gain > 0 ? 20.0 * std::log10(*gain) : settings_.gain_db;
+    f.exposure_us = c.exposure_us ? *c.exposure_us : settings_.exposure_us;
+    f.gain_db = c.analogue_gain && *c.analogue_gain > 0 ? 20.0 * std::log10(*c.analogue_gain) : settings_.gain_db;
     return GrabResult::Ok(std::move(f));
   }
 
-  std::shared_ptr<lc::Camera> camera_;
-  CameraInfo info_;
   std::string who() const { return "camera " + Label() + " (libcamera " + info_.address + ")"; }
-  std::unique_ptr<lc::CameraConfiguration> config_;
-  std::unique_ptr<lc::FrameBufferAllocator> allocator_;
-  lc::Stream* stream_ = nullptr;
-  std::vector<std::unique_ptr<lc::Request>> requests_;
-  std::deque<lc::Request*> free_, done_;
+
+  std::unique_ptr<LibcameraDevice> device_;
+  CameraInfo info_;
+  std::deque<int> free_, done_;
   std::mutex mutex_;
   std::condition_variable cv_;
   CameraSettings settings_;
@@ -226,35 +196,33 @@ class LibcameraCamera : public Camera {
   int64_t last_trigger_ns_ = -1;
 };
 
-CameraInfo InfoOf(lc::Camera& camera) {
-  CameraInfo info{"libcamera", camera.id(), camera.id(), "", "", ""};
-  if (auto model = camera.properties().get(lc::properties::Model)) info.model = *model;
-  return info;
+CameraInfo InfoOf(const LibcameraCameraInfo& camera) {
+  return CameraInfo{"libcamera", camera.id, camera.id, "", camera.model, ""};
 }
 
 }  // namespace
 
+LibcameraBackend::LibcameraBackend(std::shared_ptr<LibcameraIo> io) : io_(io ? std::move(io) : SystemLibcameraIo()) {}
+
 std::vector<CameraInfo> LibcameraBackend::Enumerate() {
   std::vector<CameraInfo> list;
-  lc::CameraManager* manager = Manager();
-  if (!manager) return list;
-  for (const auto& camera : manager->cameras()) list.push_back(InfoOf(*camera));
+  for (const auto& camera : io_->ListCameras(nullptr)) list.push_back(InfoOf(camera));
   return list;
 }
 
 std::unique_ptr<Camera> LibcameraBackend::Open(const std::string& address) {
   std::string why;
-  lc::CameraManager* manager = Manager(&why);
-  if (!manager) throw InputError(Concat("libcamera camera '", address, "': ", why));
-  std::shared_ptr<lc::Camera> camera = manager->get(address);
-  if (!camera) {
+  const auto cameras = io_->ListCameras(&why);
+  if (!why.empty()) throw InputError(Concat("libcamera camera '", address, "': ", why));
+  const auto it = std::find_if(cameras.begin(), cameras.end(), [&](const auto& c) { return c.id == address; });
+  if (it == cameras.end()) {
     std::string ids;
-    for (const auto& c : manager->cameras()) ids += (ids.empty() ? "" : ", ") + c->id();
+    for (const auto& c : cameras) ids += (ids.empty() ? "" : ", ") + c.id;
     throw InputError(Concat("libcamera camera '", address, "': not found (cameras: ", ids.empty() ? "none" : ids, ")"));
   }
-  if (camera->acquire() < 0) throw InputError(Concat("libcamera camera '", address, "': in use by another process"));
-  CameraInfo info = InfoOf(*camera);
-  return std::make_unique<LibcameraCamera>(std::move(camera), std::move(info));
+  std::unique_ptr<LibcameraDevice> device = io_->Acquire(address, &why);
+  if (!device) throw InputError(Concat("libcamera camera '", address, "': ", why));
+  return std::make_unique<LibcameraCamera>(std::move(device), InfoOf(*it));
 }
 
 }  // namespace hs::capture

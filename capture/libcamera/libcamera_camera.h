@@ -6,6 +6,7 @@
 // complete. Formats: Mono8 (R8), BGR8 (RGB888, which libcamera stores B,G,R),
 // Bayer 8-bit. exposure_start_ns is the request's SensorTimestamp
 // (CLOCK_BOOTTIME-like host clock, start of exposure of the first line).
+// Everything it asks of libcamera goes through LibcameraIo (libcamera_io.h).
 #include <memory>
 #include <string>
 
@@ -13,12 +14,19 @@
 
 namespace hs::capture {
 
+class LibcameraIo;
+
 class LibcameraBackend : public CameraBackend {
  public:
+  // `io` null: libcamera itself (SystemLibcameraIo()).
+  explicit LibcameraBackend(std::shared_ptr<LibcameraIo> io = nullptr);
   std::string Name() const override { return "libcamera"; }
   // Empty when libcamera finds no camera or its manager cannot start.
   std::vector<CameraInfo> Enumerate() override;
   std::unique_ptr<Camera> Open(const std::string& address) override;
+
+ private:
+  std::shared_ptr<LibcameraIo> io_;
 };
 
 }  // namespace hs::capture
