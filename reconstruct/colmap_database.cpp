@@ -2,6 +2,7 @@
 
 #include <sqlite3.h>
 
+#include <cstdint>
 #include <memory>
 
 #include "core/error.h"
@@ -66,6 +67,33 @@ std::vector<DatabaseImage> ReadDatabaseImages(const fs::path& database) {
   }
   if (rc != SQLITE_DONE) d.Fail("reading images");
   return images;
+}
+
+std::vector<VerifiedMatches> ReadVerifiedMatches(const fs::path& database) {
+  // COLMAP's pair id: image_id1 * 2147483647 + image_id2 with image_id1 < image_id2;
+  // the data blob is rows x 2 uint32 keypoint indices.
+  constexpr long long kMaxImageId = 2147483647;
+  Database d(database, SQLITE_OPEN_READONLY);
+  Statement s(d, "SELECT pair_id, rows, cols, data FROM two_view_geometries WHERE rows > 0");
+  std::vector<VerifiedMatches> pairs;
+  int rc;
+  while ((rc = sqlite3_step(s.stmt)) == SQLITE_ROW) {
+    const long long pair_id = sqlite3_column_int64(s.stmt, 0);
+    const int rows = sqlite3_column_int(s.stmt, 1), cols = sqlite3_column_int(s.stmt, 2);
+    const auto* data = static_cast<const uint32_t*>(sqlite3_column_blob(s.stmt, 3));
+    const int bytes = sqlite3_column_bytes(s.stmt, 3);
+    if (cols != 2 || rows < 0 || bytes != rows * cols * static_cast<int>(sizeof(uint32_t)) || (rows > 0 && !data))
+      throw InputError(Concat(database.string(), ": two_view_geometries pair ", pair_id, ": ", rows, "x", cols, " matches in ",
+                              bytes, " bytes"));
+    VerifiedMatches v;
+    v.image_id1 = static_cast<int>(pair_id / kMaxImageId);
+    v.image_id2 = static_cast<int>(pair_id % kMaxImageId);
+    v.matches.reserve(rows);
+    for (int r = 0; r < rows; ++r) v.matches.emplace_back(static_cast<int>(data[2 * r]), static_cast<int>(data[2 * r + 1]));
+    pairs.push_back(std::move(v));
+  }
+  if (rc != SQLITE_DONE) d.Fail("reading two_view_geometries");
+  return pairs;
 }
 
 void WriteDatabaseCamera(const fs::path& database, const ColmapCamera& camera) {

@@ -6,6 +6,7 @@
 // Schema: https://colmap.github.io/database.html
 #include <filesystem>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "reconstruct/colmap_model.h"
@@ -21,6 +22,16 @@ struct DatabaseImage {
 
 // Images with their ids and keypoint counts; InputError naming the file if it is not a COLMAP database.
 std::vector<DatabaseImage> ReadDatabaseImages(const std::filesystem::path& database);
+
+// The geometrically verified matches of one image pair (COLMAP's
+// two_view_geometries): keypoint index in image 1, keypoint index in image 2.
+struct VerifiedMatches {
+  int image_id1 = 0, image_id2 = 0;
+  std::vector<std::pair<int, int>> matches;
+};
+
+// Every pair with inlier matches; InputError naming the file for a malformed database.
+std::vector<VerifiedMatches> ReadVerifiedMatches(const std::filesystem::path& database);
 
 // Sets camera `camera.camera_id`'s model, size and parameters, prior_focal_length = 1.
 void WriteDatabaseCamera(const std::filesystem::path& database, const ColmapCamera& camera);

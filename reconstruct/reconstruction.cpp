@@ -40,6 +40,7 @@ SparseOptions ReconstructionOptions::DefaultSparse() {
 
 void ReconstructionOptions::Check() const {
   sparse.Check();
+  drift.Check();
   colmap.Check();
   dense.Check();
   wrist.Check();
@@ -68,6 +69,7 @@ nlohmann::json ReconstructionReport::ToJson() const {
   j["cameras_used"] = used;
   j["missing"] = missing;
   j["sparse"] = sparse;
+  j["drift"] = drift;
   j["dense"] = dense;
   j["wrist"] = wrist;
   j["meshing"] = meshing;
@@ -102,6 +104,36 @@ std::vector<CalibratedCamera> CamerasForCaptureSet(const capture::CaptureSet& se
   for (const auto& m : set.missing)
     if (const CalibratedCamera* c = find(m.id)) out.push_back(*c);
   return out;
+}
+
+// The drift check on the scan's own features (rig_drift.h): a camera that moved
+// since calibration would put its depth maps in the wrong place, so it is left
+// out of the dense stereo and named; the rig needs recalibrating.
+template <typename UseOf>
+void LeaveOutMovedCameras(const SparseResult& sparse, std::vector<StereoView>& views, const std::vector<RigImage>& rig_images,
+                          const ReconstructionOptions& options, ReconstructionReport& report, const UseOf& use_of) {
+  std::vector<CalibratedCamera> cameras;
+  std::vector<std::string> names;
+  for (const RigImage& im : rig_images) {
+    const ColmapImage* refined = report.poses_refined ? sparse.model.FindImage(im.file) : nullptr;
+    cameras.push_back(im.camera);
+    if (refined) cameras.back().cam_from_world = refined->cam_from_world;
+    names.push_back(im.file);
+  }
+  const RigDriftReport drift = CheckRigDrift(sparse.model, sparse.verified_matches, cameras, names, options.drift);
+  report.drift = drift.ToJson();
+  if (drift.Ok()) return;
+  const int keep = static_cast<int>(views.size() - drift.moved.size());
+  if (keep < options.min_cameras)
+    throw InputError(Concat("reconstruction refused: cameras moved since calibration: ", drift.Summary(), "; ", keep,
+                            " cameras agree, at least ", options.min_cameras, " needed (recalibrate the rig)"));
+  for (const std::string& id : drift.moved) {
+    std::erase_if(views, [&](const StereoView& v) { return v.camera.id == id; });
+    CameraUse& use = use_of(id);
+    use.used = false;
+    use.reason = "moved since calibration";
+  }
+  report.warnings.push_back(Concat("cameras moved since calibration, left out: ", drift.Summary(), " (recalibrate the rig)"));
 }
 
 ReconstructionResult ReconstructCaptureSet(const capture::CaptureSet& set, const std::vector<CalibratedCamera>& cameras,
@@ -190,6 +222,7 @@ ReconstructionResult ReconstructCaptureSet(const capture::CaptureSet& set, const
     for (const auto& sc : set.cameras) camera_of_file[sc.file] = sc.id;
     for (const auto& [name, n] : sparse.keypoints_per_image) use_of(camera_of_file.at(name)).keypoints = n;
     for (const auto& [name, n] : sparse.observations_per_image) use_of(camera_of_file.at(name)).sparse_observations = n;
+    LeaveOutMovedCameras(sparse, views, rig_images, options, report, use_of);
     report.sparse = sparse.ToJson();
     report.sparse["colmap"] = colmap.version();
     report.sparse["dense_patch_match"] = colmap.has_cuda() ? "available (CUDA)" : "not available (no CUDA): CPU dense stereo";

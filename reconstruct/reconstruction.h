@@ -9,7 +9,7 @@
 // Steps: image checks (missing, blurred, over-exposed cameras are left out and
 // named) -> COLMAP sparse points with the known poses (drift check; pose
 // refinement by bundle adjustment when the reprojection error says the rig
-// moved) -> working volume from the sparse points -> CPU dense stereo ->
+// moved; a camera that disagrees with the others is left out) -> working volume from the sparse points -> CPU dense stereo ->
 // wrist estimate -> PCL cleaning and meshing.
 #include <filesystem>
 #include <nlohmann/json.hpp>
@@ -21,6 +21,7 @@
 #include "core/mesh.h"
 #include "reconstruct/colmap_runner.h"
 #include "reconstruct/dense_stereo.h"
+#include "reconstruct/rig_drift.h"
 #include "reconstruct/sparse_reconstruction.h"
 #include "reconstruct/surface_meshing.h"
 #include "reconstruct/wrist_cut.h"
@@ -31,6 +32,7 @@ struct ReconstructionOptions {
   bool run_colmap = true;            // sparse points (drift check, working volume); off: the default volume
   SparseOptions sparse = DefaultSparse();
   double drift_reprojection_px = 1.0;  // mean COLMAP reprojection error above this: refine the poses
+  RigDriftOptions drift;             // per camera: cameras that moved are left out (rig_drift.h)
   ColmapRunnerOptions colmap;
   WorkingVolume volume;              // used when run_colmap is off or the sparse points are too few
   double volume_margin_mm = 15;      // added around the sparse points
@@ -59,7 +61,7 @@ struct ReconstructionReport {
   std::string capture_set;
   std::vector<CameraUse> cameras;
   std::vector<std::string> missing;     // in the calibration, not in the set
-  nlohmann::json sparse, dense, wrist, meshing;
+  nlohmann::json sparse, drift, dense, wrist, meshing;
   WorkingVolume volume;
   bool poses_refined = false;
   std::vector<std::pair<std::string, double>> seconds;

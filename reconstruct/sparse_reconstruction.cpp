@@ -231,6 +231,7 @@ SparseResult TriangulateKnownRig(const ColmapRunner& colmap, const fs::path& ima
                                      {"output_type", "TXT"}},
                                     logs));
   result.model = ReadColmapModelText(text_model);
+  result.verified_matches = ReadVerifiedMatches(db);
 
   result.points.positions.resize(static_cast<Eigen::Index>(result.model.points.size()), 3);
   result.points.colors.resize(static_cast<Eigen::Index>(result.model.points.size()), 3);

@@ -13,6 +13,7 @@
 
 #include "core/camera_model.h"
 #include "core/mesh.h"
+#include "reconstruct/colmap_database.h"
 #include "reconstruct/colmap_model.h"
 #include "reconstruct/colmap_runner.h"
 
@@ -43,6 +44,7 @@ struct SparseResult {
   double mean_reprojection_error = 0;  // full-size px, over all points
   std::vector<std::pair<std::string, int>> keypoints_per_image;
   std::vector<std::pair<std::string, int>> observations_per_image;  // triangulated observations
+  std::vector<VerifiedMatches> verified_matches;  // COLMAP's, by the model's image ids (the drift check's evidence)
   double downscale_seconds = 0;  // writing the downscaled images COLMAP reads
   double seconds = 0;
   nlohmann::json ToJson() const;

@@ -1,11 +1,13 @@
 // The reconstruction stage end to end on the simulated 50-camera rig: a
 // synthetic hand rendered through the real capture path, reconstructed, and
 // compared with the simulator's surface; then the same with cameras missing,
-// a blurred and an over-exposed image and a trembling hand; then a refusal.
+// a blurred and an over-exposed image, a camera knocked since calibration and
+// a trembling hand; then a refusal.
 #include "reconstruct/reconstruction.h"
 
 #include <gtest/gtest.h>
 
+#include <iomanip>
 #include <opencv2/imgproc.hpp>
 
 #include "capture/rig.h"
@@ -53,6 +55,8 @@ struct ScanSetup {
   std::string blurred, bright;  // camera ids
   double tremor_mm = 0;
   std::string name;
+  std::string knocked;          // camera id: imaged turned by knock_deg about its own y axis, not in the calibration
+  double knock_deg = 0;
 };
 
 SimulatedScan Capture(const ScanSetup& setup) {
@@ -65,7 +69,13 @@ SimulatedScan Capture(const ScanSetup& setup) {
   const sim::Subject subject = sim::SubjectGenerator(Template(), subject_options).Generate(11, 0);
   sim::RigSceneOptions scene_options;
   scene_options.tremor.amplitude_mm = setup.tremor_mm;
-  auto renderer = std::make_shared<sim::RigRenderer>(cameras, sim::MakeRigScene(subject, scene_options));
+  std::vector<CalibratedCamera> imaging = cameras;
+  for (auto& c : imaging)
+    if (c.id == setup.knocked) {
+      const Eigen::Quaterniond turn(Eigen::AngleAxisd(setup.knock_deg * M_PI / 180, Eigen::Vector3d::UnitY()));
+      c.cam_from_world = Rigid3d(turn * c.cam_from_world.rotation, turn * c.cam_from_world.translation);
+    }
+  auto renderer = std::make_shared<sim::RigRenderer>(imaging, sim::MakeRigScene(subject, scene_options));
   auto source = std::make_shared<DegradingSource>(renderer, setup.blurred, setup.bright);
   capture::BackendRegistry registry;
   registry.Register("sim", [source] { return std::make_unique<capture::SimBackend>(capture::SimBackendOptions{}, source); });
@@ -113,25 +123,45 @@ TEST(Reconstruction, FiftyCameraScanMeetsTheAccuracyTargets) {
     EXPECT_GT(report["meshing"]["cap_points"].get<int>(), 100) << "the wrist cut was not capped: " << report["wrist"].dump();
 }
 
+// Everything at once, with COLMAP (the drift check needs its features): 10
+// cameras silent, one blurred, one over-exposed, one turned by 0.3 degrees
+// (10 px) since calibration, and a trembling hand. The turned camera is found
+// by the scan's own features (the only one) and left out of the dense stereo.
 TEST(Reconstruction, DegradesGracefullyAndSaysWhy) {
-  const SimulatedScan scan =
-      Capture({.silent_cameras = 10, .blurred = "cam05", .bright = "cam12", .tremor_mm = 0.2, .name = "degraded"});
+  const SimulatedScan scan = Capture({.silent_cameras = 10, .blurred = "cam05", .bright = "cam12", .tremor_mm = 0.2,
+                                      .name = "degraded", .knocked = "cam23", .knock_deg = 0.3});
   ASSERT_EQ(scan.set.missing.size(), 10u);
   const fs::path work = fs::temp_directory_path() / ("hs_recon_e2e_work2_" + std::to_string(::getpid()));
-  const ReconstructionResult r = ReconstructCaptureSet(scan.set, scan.cameras, work, WithoutColmap());
+  const ReconstructionResult r = ReconstructCaptureSet(scan.set, scan.cameras, work, ReconstructionOptions{});
   const nlohmann::json report = r.report.ToJson();
-  EXPECT_EQ(report["cameras_used"].get<int>(), 38);
+  EXPECT_EQ(report["cameras_used"].get<int>(), 37);
   EXPECT_EQ(report["missing"].size(), 10u);
   const std::string warnings = report["warnings"].dump();
   EXPECT_NE(warnings.find("cam05 left out: blurred"), std::string::npos) << warnings;
   EXPECT_NE(warnings.find("cam12 left out: over-exposed"), std::string::npos) << warnings;
   EXPECT_NE(warnings.find("cam49 gave no frame"), std::string::npos) << warnings;
+  EXPECT_NE(warnings.find("cameras moved since calibration, left out: cam23"), std::string::npos) << warnings;
+  const nlohmann::json& drift = report["drift"];
+  std::cout << "drift: rig median " << drift["rig_median_px"] << " px, threshold " << drift["threshold_px"] << " px; medians:";
+  int checked = 0;
+  double worst_other = 0;
+  for (const auto& c : drift["cameras"]) {
+    checked += c["checked"].get<bool>();
+    if (c["id"] != "cam23") worst_other = std::max(worst_other, c["median_px"].get<double>());
+    std::cout << " " << c["id"].get<std::string>() << ":" << std::setprecision(2) << c["median_px"].get<double>() << "/"
+              << c["points"].get<int>();
+  }
+  std::cout << "\n";
+  EXPECT_EQ(drift["moved"], nlohmann::json::array({"cam23"})) << drift["moved"].dump();
+  EXPECT_GE(checked, 33);  // of the 38 COLMAP saw
+  EXPECT_LT(worst_other, drift["threshold_px"].get<double>() / 1.5) << "an unmoved camera is close to being flagged";
   EXPECT_TRUE(report["meshing"]["watertight"].get<bool>());
   const ScanAccuracy a = Accuracy(r.mesh, scan.scene);
   std::cout << "degraded: " << a.ToJson().dump() << "\n";
   // The tremor is evaluated at each camera's real exposure time, which follows the
   // machine's thread scheduling, so this figure varies between runs (0.30, 0.32,
-  // 0.36 mm measured); graceful here means within 2.5 times the clean target.
+  // 0.36 mm measured without COLMAP's working volume, 0.12 mm with it); graceful
+  // here means within 2.5 times the clean target.
   EXPECT_LT(a.scan_to_reference.mean, 0.5);
   EXPECT_GT(a.completeness, 0.9);
 }
