@@ -321,10 +321,13 @@ json ScanSession::RunStage(SessionStage stage, const fs::path& out) {
           config_.calibration.empty() ? cameras() : reconstruct::CamerasForCaptureSet(set, cameras(), config_.calibration);
       const reconstruct::ReconstructionResult result = reconstruct::ReconstructCaptureSet(set, calibrated, out / "work", options);
       const json r = WriteReconstructionOutputs(out, result, {{"rig", config_.rig}, {"calibration", config_.calibration}});
+      const json moved = result.report.drift.is_null() ? json::array() : result.report.drift["moved"];
       return stage_summary({{"vertices", result.mesh.NumVertices()}, {"watertight", r["meshing"]["watertight"]},
-                            {"cameras_used", r["cameras_used"]}, {"warnings", result.report.warnings.size()}},
+                            {"cameras_used", r["cameras_used"]}, {"warnings", result.report.warnings.size()},
+                            {"moved_cameras", moved}},
                            Concat(result.mesh.NumVertices(), " vertices, ", r["cameras_used"].get<int>(), " cameras, ",
-                                  result.report.warnings.size(), " warnings"));
+                                  result.report.warnings.size(), " warnings",
+                                  moved.empty() ? std::string() : Concat("; moved since calibration: ", moved.dump(), " (recalibrate)")));
     }
     case SessionStage::kRegister: {
       const TriangleMesh scan = ReadMesh(StageFolder(SessionStage::kReconstruct) / "scan.ply");
