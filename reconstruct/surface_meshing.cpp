@@ -2,8 +2,6 @@
 
 #include <pcl/PolygonMesh.h>
 #include <pcl/conversions.h>
-#include <pcl/filters/radius_outlier_removal.h>
-#include <pcl/filters/statistical_outlier_removal.h>
 #include <pcl/kdtree/kdtree_flann.h>
 #include <pcl/common/common.h>
 #include <pcl/point_types.h>
@@ -105,6 +103,59 @@ Cloud::Ptr CutPoints(const Cloud::Ptr& cloud, const CutPlane& cut, int* cap_poin
   return kept;
 }
 
+// Statistical outlier removal (a point whose mean distance to its k nearest
+// neighbours is above mean + ratio * sd over the cloud goes), then radius
+// outlier removal (fewer than n neighbours within r goes): PCL's filters'
+// rules, with the neighbour searches spread over the cores.
+Cloud::Ptr RemoveOutliers(const Cloud::Ptr& cloud, const SurfaceMeshingOptions& options, SurfaceMeshingReport* report) {
+  const int n = static_cast<int>(cloud->size());
+  pcl::KdTreeFLANN<pcl::PointNormal> tree;
+  tree.setInputCloud(cloud);
+  std::vector<double> mean_distance(n, 0);
+  const int k = options.statistical_neighbours + 1;  // the point itself comes first
+#pragma omp parallel
+  {
+    std::vector<int> index(k);
+    std::vector<float> d2(k);
+#pragma omp for schedule(static)
+    for (int i = 0; i < n; ++i) {
+      const int found = tree.nearestKSearch((*cloud)[i], k, index, d2);
+      double sum = 0;
+      for (int j = 1; j < found; ++j) sum += std::sqrt(d2[j]);
+      mean_distance[i] = found > 1 ? sum / (found - 1) : 0;
+    }
+  }
+  double mean = 0, sq = 0;
+  for (double d : mean_distance) mean += d, sq += d * d;
+  mean /= n;
+  const double sd = std::sqrt(std::max(0.0, sq / n - mean * mean) * n / std::max(1, n - 1));
+  const double limit = mean + options.statistical_std_ratio * sd;
+  Cloud::Ptr statistical(new Cloud);
+  for (int i = 0; i < n; ++i)
+    if (mean_distance[i] <= limit) statistical->push_back((*cloud)[i]);
+  report->after_statistical = static_cast<int>(statistical->size());
+
+  const int m = static_cast<int>(statistical->size());
+  if (m == 0) return statistical;
+  tree.setInputCloud(statistical);
+  std::vector<char> keep(m, 0);
+  const float radius = static_cast<float>(options.radius_mm);
+#pragma omp parallel
+  {
+    std::vector<int> index;
+    std::vector<float> d2;
+#pragma omp for schedule(static)
+    for (int i = 0; i < m; ++i)  // the count includes the point itself
+      keep[i] = tree.radiusSearch((*statistical)[i], radius, index, d2, options.radius_min_neighbours + 1) >
+                options.radius_min_neighbours;
+  }
+  Cloud::Ptr clean(new Cloud);
+  for (int i = 0; i < m; ++i)
+    if (keep[i]) clean->push_back((*statistical)[i]);
+  report->after_radius = static_cast<int>(clean->size());
+  return clean;
+}
+
 }  // namespace
 
 void SurfaceMeshingOptions::Check() const {
@@ -162,20 +213,7 @@ TriangleMesh MeshPointCloud(const PointCloud& points, const SurfaceMeshingOption
   }
   report.points_in = points.NumPoints();
 
-  Cloud::Ptr statistical(new Cloud);
-  pcl::StatisticalOutlierRemoval<pcl::PointNormal> sor;
-  sor.setInputCloud(cloud);
-  sor.setMeanK(options.statistical_neighbours);
-  sor.setStddevMulThresh(options.statistical_std_ratio);
-  sor.filter(*statistical);
-  report.after_statistical = static_cast<int>(statistical->size());
-  Cloud::Ptr clean(new Cloud);
-  pcl::RadiusOutlierRemoval<pcl::PointNormal> ror;
-  ror.setInputCloud(statistical);
-  ror.setRadiusSearch(options.radius_mm);
-  ror.setMinNeighborsInRadius(options.radius_min_neighbours);
-  ror.filter(*clean);
-  report.after_radius = static_cast<int>(clean->size());
+  Cloud::Ptr clean = RemoveOutliers(cloud, options, &report);
   lap("outlier_removal");
   if (clean->size() < 100) throw InputError(Concat("meshing: only ", clean->size(), " points survive outlier removal"));
 

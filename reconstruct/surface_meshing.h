@@ -25,7 +25,9 @@ struct SurfaceMeshingOptions {
   double statistical_std_ratio = 2.5; // ...points farther than mean + ratio * sd are dropped
   double radius_mm = 1.5;             // radius outlier removal: at least...
   int radius_min_neighbours = 5;      // ...this many points within radius_mm
-  double poisson_cell_mm = 0.5;       // finest Poisson octree cell; sets the depth from the cloud's extent
+  // Finest Poisson octree cell; sets the depth from the cloud's extent. 1 mm (depth 8 for a
+  // hand with forearm) is as accurate as 0.5 mm (depth 9) and a third of the time (RECONSTRUCTION.md).
+  double poisson_cell_mm = 1.0;
   int max_poisson_depth = 11;
   double trim_distance_mm = 1.5;      // faces with a vertex farther than this from every point are dropped
   std::optional<CutPlane> cut;        // e.g. the wrist plane; the cut is capped flat

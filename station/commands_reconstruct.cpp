@@ -25,7 +25,7 @@ namespace {
 struct ScanArgs {
   std::string set, rig, calibration, out, truth, workspace;
   bool no_colmap = false, no_wrist_cut = false;
-  double cell = 0.5, edge = 1.0, scale = 0.5;
+  double cell = reconstruct::SurfaceMeshingOptions{}.poisson_cell_mm, edge = 1.0, scale = 0.5;
   int min_cameras = 20;
 };
 
