@@ -54,6 +54,9 @@ void Scan(const ScanArgs& a) {
     if (calibration.rig_id != set.rig_id)
       std::cerr << "warning: " << a.calibration << " calibrates rig '" << calibration.rig_id << "', the set was taken with '"
                 << set.rig_id << "'\n";
+    if (!set.calibration_id.empty() && set.calibration_id != calibration.id)
+      std::cerr << "warning: the set was taken for calibration '" << set.calibration_id << "', " << a.calibration << " is '"
+                << calibration.id << "' (the per-camera drift check in the report says whether the rig still fits it)\n";
   } else {
     const capture::RigConfig rig = capture::LoadRigConfig(a.rig);
     cameras = capture::NominalCameras(rig);

@@ -26,7 +26,10 @@ int main(int argc, char** argv) {
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
-    return app.exit(e);
+    // CLI11 prints the message; its own codes (100 and up: a missing, malformed or
+    // conflicting option) are bad input like any other (2); a command's chosen code stays.
+    const int code = app.exit(e);
+    return code >= static_cast<int>(CLI::ExitCodes::IncorrectConstruction) ? 2 : code;
   } catch (const hs::InputError& e) {
     std::cerr << "handstation: error: " << e.what() << "\n";
     return 2;
