@@ -69,7 +69,7 @@ ColmapCamera ToColmapCamera(const CalibratedCamera& camera, int camera_id) {
   c.height = camera.height;
   const bool full = d(4) != 0 || d(5) != 0 || d(6) != 0 || d(7) != 0;
   c.model = full ? "FULL_OPENCV" : "OPENCV";
-  c.params = {k.fx, k.fy, k.cx, k.cy, d(0), d(1), d(2), d(3)};
+  c.params = {k.fx, k.fy, k.cx + kColmapPixelCentre, k.cy + kColmapPixelCentre, d(0), d(1), d(2), d(3)};
   if (full)
     for (size_t i = 4; i < 8; ++i) c.params.push_back(d(i));
   return c;
@@ -84,12 +84,12 @@ CameraIntrinsics FromColmapCamera(const ColmapCamera& c, const std::string& wher
   CameraIntrinsics k;
   if (c.model == "SIMPLE_PINHOLE" || c.model == "SIMPLE_RADIAL" || c.model == "RADIAL") {
     k.fx = k.fy = p[0];
-    k.cx = p[1];
-    k.cy = p[2];
+    k.cx = p[1] - kColmapPixelCentre;
+    k.cy = p[2] - kColmapPixelCentre;
     if (c.model == "SIMPLE_RADIAL") k.dist = {p[3], 0, 0, 0};
     if (c.model == "RADIAL") k.dist = {p[3], p[4], 0, 0};
   } else {
-    k.fx = p[0], k.fy = p[1], k.cx = p[2], k.cy = p[3];
+    k.fx = p[0], k.fy = p[1], k.cx = p[2] - kColmapPixelCentre, k.cy = p[3] - kColmapPixelCentre;
     if (c.model == "OPENCV") k.dist = {p[4], p[5], p[6], p[7]};
     if (c.model == "FULL_OPENCV") k.dist = {p[4], p[5], p[6], p[7], p[8], p[9], p[10], p[11]};
   }

@@ -60,7 +60,11 @@ struct ColmapModel {
   const ColmapImage* FindImage(const std::string& name) const;
 };
 
-// Our camera model as a COLMAP camera (OPENCV, or FULL_OPENCV when needed) and back.
+// COLMAP puts the top-left pixel's centre at (0.5, 0.5), OpenCV (our calibration) at (0, 0).
+constexpr double kColmapPixelCentre = 0.5;
+
+// Our camera model as a COLMAP camera (OPENCV, or FULL_OPENCV when needed) and back;
+// the principal point moves by kColmapPixelCentre.
 ColmapCamera ToColmapCamera(const CalibratedCamera& camera, int camera_id);
 CameraIntrinsics FromColmapCamera(const ColmapCamera& camera, const std::string& where);
 

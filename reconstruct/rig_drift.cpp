@@ -96,7 +96,7 @@ RigDriftReport CheckRigDrift(const ColmapModel& model, const std::vector<Verifie
   const auto pixel = [&](int camera, int keypoint) -> std::optional<Eigen::Vector2d> {
     const ColmapImage* im = image_of[camera];
     if (keypoint < 0 || keypoint >= static_cast<int>(im->points2d.size())) return std::nullopt;
-    return Eigen::Vector2d(im->points2d[keypoint].xy / scale[camera] - Eigen::Vector2d::Constant(0.5));
+    return Eigen::Vector2d(im->points2d[keypoint].xy / scale[camera] - Eigen::Vector2d::Constant(kColmapPixelCentre));
   };
 
   // For each camera, the tracked points matched to one of its features (the first match wins).

@@ -55,17 +55,16 @@ std::vector<ScaledImage> WriteDownscaledImages(const fs::path& image_dir, const 
   return sizes;
 }
 
-// `camera` (full size) for its image downscaled to width x height. COLMAP puts
-// the top-left pixel's centre at (0.5, 0.5), our (OpenCV) calibration at (0, 0);
-// in COLMAP's coordinates a downscaled image's pixels scale by the plain ratio,
-// as INTER_AREA's do. The distortion is in normalised coordinates and stays.
+// `camera` (full size) for its image downscaled to width x height: in COLMAP's
+// pixel coordinates (ToColmapCamera) a downscaled image's pixels scale by the
+// plain ratio, as INTER_AREA's do. The distortion is in normalised coordinates and stays.
 ColmapCamera ScaledColmapCamera(const CalibratedCamera& camera, int camera_id, int width, int height) {
   ColmapCamera c = ToColmapCamera(camera, camera_id);
   const double sx = static_cast<double>(width) / c.width, sy = static_cast<double>(height) / c.height;
   c.params[0] *= sx;
   c.params[1] *= sy;
-  c.params[2] = (c.params[2] + 0.5) * sx;
-  c.params[3] = (c.params[3] + 0.5) * sy;
+  c.params[2] *= sx;
+  c.params[3] *= sy;
   c.width = width;
   c.height = height;
   return c;

@@ -59,6 +59,8 @@ TEST(ColmapModel, TextRoundTrip) {
   ExpectSameModel(model, ReadColmapModelText(dir));
   const CameraIntrinsics k = FromColmapCamera(model.cameras.at(1), "cam1");
   EXPECT_DOUBLE_EQ(k.fx, cams[0].intrinsics.fx);
+  EXPECT_DOUBLE_EQ(k.cx, cams[0].intrinsics.cx);
+  EXPECT_DOUBLE_EQ(model.cameras.at(1).params[2], cams[0].intrinsics.cx + 0.5);  // COLMAP's pixel centres
   EXPECT_DOUBLE_EQ(k.dist[0], cams[0].intrinsics.dist[0]);
 }
 
