@@ -16,6 +16,7 @@ hs_add_library(hs_capture
     capture_set.cpp
     quality_gate.cpp
     hand_coverage.cpp
+    rig_preview.cpp
   PUBLIC_DEPS hs_core opencv_core opencv_imgproc opencv_imgcodecs Threads::Threads
   PRIVATE_DEPS yaml-cpp)
 

@@ -22,7 +22,7 @@ void QualityGateOptions::Check() const {
 
 std::string ToString(Verdict verdict) { return verdict == Verdict::kAccept ? "accept" : "retake"; }
 
-ImageQuality MeasureImage(const cv::Mat& image, PixelFormat format, const QualityGateOptions& options) {
+cv::Mat ToGrey8(const cv::Mat& image, PixelFormat format) {
   HS_CHECK(!image.empty());
   cv::Mat grey;
   switch (format) {
@@ -36,6 +36,11 @@ ImageQuality MeasureImage(const cv::Mat& image, PixelFormat format, const Qualit
     case PixelFormat::kMono16: image.convertTo(grey, CV_8U, 1.0 / 256.0); break;
     case PixelFormat::kMono8: grey = image; break;
   }
+  return grey;
+}
+
+ImageQuality MeasureImage(const cv::Mat& image, PixelFormat format, const QualityGateOptions& options) {
+  const cv::Mat grey = ToGrey8(image, format);
   HS_CHECK(grey.type() == CV_8UC1, "type ", grey.type());
   ImageQuality q;
   cv::Mat lap;

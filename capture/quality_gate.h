@@ -62,6 +62,8 @@ struct QualityReport {
   nlohmann::json ToJson() const;
 };
 
+// The 8-bit grey version the measures use (also what previews and thumbnails show).
+cv::Mat ToGrey8(const cv::Mat& image, PixelFormat format);
 ImageQuality MeasureImage(const cv::Mat& image, PixelFormat format, const QualityGateOptions& options = {});
 
 QualityReport CheckCaptureSet(const CaptureSet& set, const QualityGateOptions& options = {});

@@ -3,11 +3,14 @@
 #include <signal.h>
 
 #include <iostream>
+#include <opencv2/imgcodecs.hpp>
 #include <optional>
 
 #include "capture/backends.h"
 #include "capture/capture_set.h"
+#include "capture/quality_gate.h"
 #include "capture/rig.h"
+#include "capture/rig_preview.h"
 #include "catalogue/catalogue.h"
 #include "core/error.h"
 #include "core/file_util.h"
@@ -38,9 +41,15 @@ web::CaptureStage RigCaptureStage(const fs::path& rig_file) {
     ctx.progress(0.6, Concat("writing ", shot.cameras.size(), " images"));
     const capture::CaptureSetWriteResult w = capture::WriteCaptureSet(shot, out.parent_path(), out.filename().string());
     if (!w.complete) throw InputError(Concat("capture set ", w.path.string(), ": ", w.reason));
+    // The image checks of the quality gate (no hand coverage without a calibration and a
+    // hand model); a retake verdict is shown to the technician, the set is kept.
+    ctx.progress(0.9, "quality gate");
+    const capture::QualityReport q = capture::CheckCaptureSet(capture::ReadCaptureSet(out));
+    WriteJson(out / "quality.json", q.ToJson());
     return web::CaptureOutput{out_rel, "",
                               {{"stage", "capture"}, {"rig", config.id}, {"cameras", shot.cameras.size()},
-                               {"sync_skew_ms", shot.sync_skew_ns * 1e-6}, {"seconds", shot.seconds}}};
+                               {"sync_skew_ms", shot.sync_skew_ns * 1e-6}, {"seconds", shot.seconds},
+                               {"quality", capture::ToString(q.verdict)}, {"quality_reasons", q.reasons}}};
   };
 }
 
@@ -96,8 +105,36 @@ web::RebuildStage ModelRebuildStage(std::shared_ptr<const ModelBundle> base) {
   };
 }
 
+// The live preview: the rig's cameras at low resolution through capture/'s backends.
+web::PreviewSource RigPreviewSource(const fs::path& rig_file) {
+  auto preview = std::make_shared<capture::RigPreview>(capture::LoadRigConfig(rig_file));
+  web::PreviewSource source;
+  source.grab = [preview] {
+    const capture::RigPreviewFrame f = preview->Grab();
+    nlohmann::json cameras = nlohmann::json::array();
+    for (const auto& c : f.cameras) cameras.push_back({{"id", c.id}, {"ok", c.ok}, {"reason", c.reason}});
+    return web::PreviewImage{std::string(f.jpeg.begin(), f.jpeg.end()),
+                             {{"columns", f.columns}, {"rows", f.rows}, {"tile_width", f.tile_width},
+                              {"tile_height", f.tile_height}, {"cameras", cameras},
+                              {"grab_ms", 1e3 * f.grab_seconds}, {"encode_ms", 1e3 * f.encode_seconds}}};
+  };
+  source.release = [preview] { preview->Release(); };
+  return source;
+}
+
+// A capture-set image as a small grey JPEG.
+std::string Thumbnail(const fs::path& image, int max_px) {
+  const cv::Mat m = cv::imread(image.string(), cv::IMREAD_UNCHANGED);
+  if (m.empty()) throw InputError(Concat(image.string(), ": not a readable image"));
+  const capture::PixelFormat format = m.channels() == 3 ? capture::PixelFormat::kBgr8
+                                      : m.depth() == CV_16U ? capture::PixelFormat::kMono16
+                                                            : capture::PixelFormat::kMono8;
+  const std::vector<unsigned char> jpeg = capture::EncodeThumbnailJpeg(m, format, max_px);
+  return std::string(jpeg.begin(), jpeg.end());
+}
+
 struct ServeArgs {
-  std::string data, ui = HS_WEB_STATIC_DIR, bind = "127.0.0.1", rig, model;
+  std::string data, ui = HS_WEB_STATIC_DIR, vendor = HS_WEB_VENDOR_DIR, bind = "127.0.0.1", rig, model;
   bool no_colmap = false;
   int port = 8080, workers = 2, capacity = 32, session_minutes = 480;
   bool test_stages = false;
@@ -107,6 +144,10 @@ void Serve(const ServeArgs& a) {
   web::ServerOptions o;
   o.data_dir = a.data;
   o.ui_dir = a.ui;
+  o.vendor_dir = a.vendor;
+  if (!fs::is_regular_file(fs::path(a.vendor) / "three" / "package.json"))
+    std::cerr << "warning: three.js not found in " << a.vendor
+              << ": the 3D viewer is unavailable (build the web_vendor target, or pass --vendor)\n";
   o.bind = a.bind;
   o.port = a.port;
   o.jobs.num_workers = a.workers;
@@ -118,6 +159,8 @@ void Serve(const ServeArgs& a) {
   if (!a.test_stages) {
     if (a.rig.empty()) throw InputError("--rig: needed unless --test-stages (e.g. config/rigs/sim-50.yaml)");
     capture::RegisterAvailableBackends();
+    stages.preview = RigPreviewSource(a.rig);
+    stages.thumbnail = Thumbnail;
     if (a.model.empty()) {
       stages.capture = RigCaptureStage(a.rig);
     } else {
@@ -169,6 +212,8 @@ void RegisterServeCommands(CLI::App& app) {
   serve->add_option("--port", serve_args->port, "TCP port (0: any free one)")->capture_default_str();
   serve->add_option("--bind", serve_args->bind, "address to listen on")->capture_default_str();
   serve->add_option("--ui", serve_args->ui, "folder of the UI files")->capture_default_str();
+  serve->add_option("--vendor", serve_args->vendor, "folder of the npm packages served under /vendor/ (three.js)")
+      ->capture_default_str();
   serve->add_option("--rig", serve_args->rig, "rig file for the capture stage (config/rigs/*.yaml)");
   serve->add_option("--model", serve_args->model,
                     "shape model (.hsm with template and weights): each capture runs the whole scan chain");

@@ -3,7 +3,10 @@
 #include <httplib.h>
 #include <sodium.h>
 
+#include <algorithm>
+#include <cmath>
 #include <fstream>
+#include <optional>
 #include <iostream>
 #include <regex>
 #include <set>
@@ -110,6 +113,7 @@ std::string MimeType(const fs::path& p) {
   if (ext == ".js") return "text/javascript; charset=utf-8";
   if (ext == ".svg") return "image/svg+xml";
   if (ext == ".png") return "image/png";
+  if (ext == ".jpg" || ext == ".jpeg") return "image/jpeg";
   if (ext == ".ico") return "image/x-icon";
   if (ext == ".pdf") return "application/pdf";
   if (ext == ".json") return "application/json";
@@ -118,6 +122,61 @@ std::string MimeType(const fs::path& p) {
 
 // Where a scan session's files live, relative to the data folder.
 std::string SessionFolder(int64_t session_id) { return Concat("captures/session_", session_id); }
+
+// A file of `root` (canonical) named by a relative URL path; 400 for anything that
+// could leave the folder (.., ., backslashes, NUL, absolute, a symlink out), 404 when absent.
+fs::path FileInside(const fs::path& root, std::string rel, const char* what) {
+  const fs::path p(rel);
+  if (rel.empty() || rel.find('\0') != std::string::npos || rel.find('\\') != std::string::npos || p.is_absolute() ||
+      rel[0] == '/' || std::any_of(p.begin(), p.end(), [](const fs::path& c) { return c == ".." || c == "."; }))
+    throw ApiError(400, Concat("path outside the ", what));
+  std::error_code ec;
+  const fs::path full = fs::canonical(root / p, ec);
+  if (ec || !fs::is_regular_file(full)) throw ApiError(404, "no such file");
+  if (full.string().rfind(root.string() + "/", 0) != 0) throw ApiError(400, Concat("path outside the ", what));
+  return full;
+}
+
+// Where a session's quality verdict is: the scan chain's quality stage (done, or
+// failed with a retake verdict) with its images in capture/set/, or the
+// capture-only stage's quality.json beside the images.
+struct QualityFiles {
+  fs::path report, set_dir;
+  std::string source;
+};
+std::optional<QualityFiles> FindQuality(const fs::path& session) {
+  const QualityFiles candidates[] = {
+      {session / "quality" / "report.json", session / "capture" / "set", "scan chain quality stage"},
+      {session / "quality.failed" / "report.json", session / "capture" / "set", "scan chain quality stage (stopped the chain)"},
+      {session / "quality.json", session, "capture"}};
+  for (const auto& c : candidates)
+    if (fs::is_regular_file(c.report)) return c;
+  return std::nullopt;
+}
+
+// The capture-set folder of a session (for its images), if it has one.
+std::optional<fs::path> SessionSetDir(const fs::path& session) {
+  for (const fs::path& d : {session / "capture" / "set", session})
+    if (fs::is_regular_file(d / "metadata.json")) return d;
+  return std::nullopt;
+}
+
+// The import map of index.html as a CSP source ('sha256-...'), so that the one
+// inline script the UI needs is allowed and no other is; empty when there is none.
+std::string ImportMapHash(const fs::path& index_html) {
+  const std::string html = ReadTextFile(index_html);
+  const std::string open = "<script type=\"importmap\">";
+  const size_t a = html.find(open);
+  if (a == std::string::npos) return "";
+  const size_t b = html.find("</script>", a);
+  if (b == std::string::npos) return "";
+  const std::string body = html.substr(a + open.size(), b - a - open.size());
+  unsigned char hash[crypto_hash_sha256_BYTES];
+  crypto_hash_sha256(hash, reinterpret_cast<const unsigned char*>(body.data()), body.size());
+  char b64[sodium_base64_ENCODED_LEN(crypto_hash_sha256_BYTES, sodium_base64_VARIANT_ORIGINAL)];
+  sodium_bin2base64(b64, sizeof b64, hash, sizeof hash, sodium_base64_VARIANT_ORIGINAL);
+  return Concat("'sha256-", b64, "'");
+}
 
 bool IsRole(const Account& a, std::initializer_list<Role> roles) {
   if (a.role == Role::kAdmin) return true;
@@ -135,6 +194,7 @@ void ServerOptions::Check() const {
   HS_CHECK(session_ttl.count() > 0, "session_ttl=", session_ttl.count());
   HS_CHECK(max_body_bytes > 0, "max_body_bytes=", max_body_bytes);
   HS_CHECK(http_threads >= 2, "http_threads=", http_threads);
+  HS_CHECK(preview_interval.count() > 0, "preview_interval=", preview_interval.count());
   jobs.Check();
   catalogue.Check();
 }
@@ -163,7 +223,20 @@ Stages TestStages(std::chrono::milliseconds step, int steps) {
       ctx.progress(double(i + 1) / steps, Concat("test rebuild step ", i + 1, "/", steps));
     }
     WriteJson(out / "model.json", {{"format", "handstation.test_model/1"}, {"scans", ids}});
-    return json{{"method", "test"}, {"num_scans", scans.size()}};
+    // Stand-in curves in the shape of model/'s evaluation.json, so model versions can be compared.
+    const int n = static_cast<int>(scans.size());
+    json compactness = json::array(), gen = json::array(), spec = json::array(), sd = json::array();
+    for (int q = 1; q < std::max(2, n); ++q) {
+      compactness.push_back(1.0 - std::pow(0.5, q));
+      gen.push_back(3.0 / q + 1.0 / n);
+      spec.push_back(2.0 + 0.1 * q);
+      sd.push_back(0.1);
+    }
+    WriteJson(out / "evaluation.json",
+              {{"num_shapes", n}, {"units", "mm"}, {"stand_in", true},
+               {"methods", {{{"name", "test"}, {"compactness", compactness}, {"generalization_mean_mm", gen},
+                             {"generalization_sd_mm", sd}, {"specificity_mean_mm", spec}, {"specificity_sd_mm", sd}}}}});
+    return json{{"method", "test"}, {"num_scans", scans.size()}, {"files", {"model.json", "evaluation.json"}}};
   };
   return s;
 }
@@ -183,6 +256,11 @@ Server::Server(ServerOptions options, Stages stages) : options_(std::move(option
   if (!fs::is_regular_file(options_.ui_dir / "index.html"))
     throw InputError(Concat("UI folder ", options_.ui_dir.string(), ": no index.html"));
   ui_root_ = fs::canonical(options_.ui_dir);
+  const std::string hash = ImportMapHash(ui_root_ / "index.html");
+  csp_ = Concat("default-src 'self'; script-src 'self'", hash.empty() ? "" : " " + hash, "; frame-ancestors 'none'");
+  std::error_code ec;
+  if (!options_.vendor_dir.empty() && fs::is_directory(options_.vendor_dir, ec))
+    vendor_root_ = fs::canonical(options_.vendor_dir);
   catalogue_ = std::make_unique<catalogue::Catalogue>(options_.data_dir, options_.catalogue);
   recovery_ = catalogue_->MarkInterruptedWork();
   queue_ = std::make_unique<JobQueue>(options_.jobs);
@@ -217,7 +295,17 @@ void Server::WaitForJobs() { queue_->WaitIdle(); }
 
 json Server::WithFiles(const catalogue::ScanSession& s) const {
   json j = ToJson(s);
-  j["report"] = fs::is_regular_file(options_.data_dir / SessionFolder(s.id) / "export" / "report.html");
+  const fs::path folder = options_.data_dir / SessionFolder(s.id);
+  j["report"] = fs::is_regular_file(folder / "export" / "report.html");
+  j["deviation"] = fs::is_regular_file(folder / "export" / "deviation.ply");
+  j["quality"] = nullptr;
+  if (const auto q = FindQuality(folder)) {
+    try {
+      j["quality"] = ReadJson(q->report).value("verdict", "unknown");
+    } catch (const std::exception&) {
+      j["quality"] = "unreadable";
+    }
+  }
   return j;
 }
 
@@ -242,6 +330,12 @@ void Server::RunJob(int64_t job_id) {
   catalogue_->UpdateJob(job_id, "running", 0, "started");
   try {
     if (job->kind == "capture") {
+      ++captures_running_;
+      struct Done {
+        std::atomic<int>& n;
+        ~Done() { --n; }
+      } done{captures_running_};
+      ReleasePreviewForCapture();
       catalogue_->SetStageState(job->session_id, "capture", "running");
       const std::string rel = SessionFolder(job->session_id);
       const CaptureOutput out = stages_.capture(ctx, rel);
@@ -284,6 +378,55 @@ void Server::RunJob(int64_t job_id) {
   }
 }
 
+void Server::ReleasePreviewForCapture() {
+  if (!stages_.preview.release) return;
+  std::lock_guard grab(preview_grab_mutex_);  // waits for at most one preview grab
+  stages_.preview.release();
+}
+
+std::shared_ptr<const Server::PreviewCache> Server::Preview(bool& paused) {
+  if (!stages_.preview.grab) throw ApiError(404, "this station has no rig preview (started without --rig)");
+  auto cached = [this] {
+    std::lock_guard lock(preview_state_mutex_);
+    return preview_;
+  };
+  auto fresh = [this](const std::shared_ptr<const PreviewCache>& p) {
+    return p && std::chrono::steady_clock::now() - p->at < options_.preview_interval;
+  };
+  paused = captures_running_ > 0;
+  std::shared_ptr<const PreviewCache> last = cached();
+  if (paused || fresh(last)) {
+    if (!last) throw ApiError(409, "a capture is running: the preview resumes when it has finished");
+    return last;
+  }
+  std::unique_lock grab(preview_grab_mutex_, std::try_to_lock);
+  if (!grab.owns_lock()) {
+    if (last) return last;  // another request is grabbing: no one waits for a newer picture
+    grab.lock();
+  }
+  last = cached();
+  if (fresh(last)) return last;
+  if (captures_running_ > 0) {  // a capture started while this request waited
+    paused = true;
+    if (!last) throw ApiError(409, "a capture is running: the preview resumes when it has finished");
+    return last;
+  }
+  PreviewImage img;
+  try {
+    img = stages_.preview.grab();
+  } catch (const std::exception& e) {
+    throw ApiError(503, Concat("preview failed: ", e.what()));
+  }
+  auto next = std::make_shared<PreviewCache>();
+  next->jpeg = std::move(img.jpeg);
+  next->info = std::move(img.info);
+  next->frame = last ? last->frame + 1 : 1;
+  next->at = std::chrono::steady_clock::now();
+  std::lock_guard lock(preview_state_mutex_);
+  preview_ = next;
+  return next;
+}
+
 void Server::Routes() {
   httplib::Server& http = *http_;
   http.new_task_queue = [n = options_.http_threads] { return new httplib::ThreadPool(n); };
@@ -304,11 +447,11 @@ void Server::Routes() {
   http.set_exception_handler([](const httplib::Request&, httplib::Response& res, std::exception_ptr) {
     SendError(res, 500, "internal error");
   });
-  http.set_post_routing_handler([](const httplib::Request& req, httplib::Response& res) {
+  http.set_post_routing_handler([this](const httplib::Request& req, httplib::Response& res) {
     res.set_header("X-Content-Type-Options", "nosniff");
     res.set_header("X-Frame-Options", "DENY");
     res.set_header("Referrer-Policy", "no-referrer");
-    res.set_header("Content-Security-Policy", "default-src 'self'; frame-ancestors 'none'");
+    res.set_header("Content-Security-Policy", csp_);
     if (req.path.rfind("/api/", 0) == 0) res.set_header("Cache-Control", "no-store");
   });
 
@@ -443,6 +586,89 @@ void Server::Routes() {
     return nullptr;
   }));
 
+  // The quality gate's verdict of a session, with the cameras that failed it.
+  http.Get(R"(/api/sessions/(\d+)/quality)", wrap(kTechnician, false, [this](Request& r) {
+    const auto s = catalogue_->FindScanSession(PathId(r.http));
+    if (!s || (r.who().role == Role::kTechnician && s->technician != r.who().username))
+      throw ApiError(404, "no such session");
+    const fs::path folder = options_.data_dir / SessionFolder(s->id);
+    const std::optional<QualityFiles> q = FindQuality(folder);
+    if (!q) return json{{"available", false}, {"message", "no quality verdict yet"}};
+    json report;
+    try {
+      report = ReadJson(q->report);
+    } catch (const std::exception& e) {
+      std::cerr << "handstation serve: session " << s->id << ": " << e.what() << "\n";
+      throw ApiError(500, "the session's quality report cannot be read (logged on the station)");
+    }
+    json failed = json::array();
+    const bool images = SessionSetDir(folder).has_value();
+    for (const json& c : report.value("cameras", json::array())) {
+      if (c.value("problems", json::array()).empty()) continue;
+      json f = c;
+      f["image"] = images ? json(Concat("/api/sessions/", s->id, "/images/", c.value("id", ""), ".jpg")) : json();
+      failed.push_back(f);
+    }
+    for (const json& id : report.value("missing", json::array()))
+      failed.push_back({{"id", id}, {"problems", {"no image (camera missing)"}}, {"image", nullptr}});
+    catalogue_->Audit(r.who(), "view.session_quality", s->subject_id, Concat("session ", s->id));
+    return json{{"available", true}, {"source", q->source}, {"verdict", report.value("verdict", "unknown")},
+                {"reasons", report.value("reasons", json::array())}, {"sync_skew_ms", report.value("sync_skew_ms", 0.0)},
+                {"cameras_checked", report.value("cameras", json::array()).size()}, {"failed", failed}};
+  }));
+  // One camera's image of a session's capture set (a thumbnail), found through the
+  // set's metadata.json and confined to the session folder.
+  http.Get(R"(/api/sessions/(\d+)/images/([A-Za-z0-9_-]{1,64})\.jpg)", wrap(kTechnician, false, [this](Request& r) {
+    const auto s = catalogue_->FindScanSession(PathId(r.http));
+    if (!s || (r.who().role == Role::kTechnician && s->technician != r.who().username))
+      throw ApiError(404, "no such session");
+    const std::string camera = r.http.matches[2];
+    const fs::path folder = options_.data_dir / SessionFolder(s->id);
+    const std::optional<fs::path> set = SessionSetDir(folder);
+    if (!set) throw ApiError(404, Concat("session ", s->id, " has no captured images"));
+    std::string file;
+    for (const json& c : ReadJson(*set / "metadata.json").value("cameras", json::array()))
+      if (c.value("id", "") == camera) file = c.value("file", "");
+    if (file.empty()) throw ApiError(404, Concat("no image of camera ", camera, " in session ", s->id));
+    if (file.find('/') != std::string::npos) throw ApiError(400, "path outside the session folder");
+    std::error_code ec;
+    const fs::path root = fs::canonical(folder, ec);
+    if (ec) throw ApiError(404, "no such session folder");
+    const fs::path rel = fs::relative(*set / file, folder, ec);
+    const fs::path image = FileInside(root, rel.generic_string(), "session folder");
+    catalogue_->Audit(r.who(), "view.session_image", s->subject_id, Concat("session ", s->id, ": ", camera));
+    r.res.status = 200;
+    if (stages_.thumbnail)
+      r.res.set_content(stages_.thumbnail(image, 320), "image/jpeg");
+    else
+      r.res.set_content(ReadTextFile(image), MimeType(image));
+    return nullptr;
+  }));
+
+  // ---- technician: live preview of the rig
+  http.Get("/api/preview", wrap(kTechnician, false, [this](Request&) {
+    if (!stages_.preview.grab) return json{{"available", false}, {"message", "this station has no rig preview (started without --rig)"}};
+    bool paused = false;
+    const auto p = Preview(paused);
+    json out = p->info;
+    out["available"] = true;
+    out["paused"] = paused;
+    out["frame"] = p->frame;
+    out["age_ms"] = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - p->at).count();
+    out["interval_ms"] = options_.preview_interval.count();
+    out["image"] = Concat("/api/preview/mosaic.jpg?frame=", p->frame);
+    return out;
+  }));
+  http.Get("/api/preview/mosaic.jpg", wrap(kTechnician, false, [this](Request& r) {
+    bool paused = false;
+    const auto p = Preview(paused);
+    r.res.status = 200;
+    r.res.set_header("X-Preview-Frame", std::to_string(p->frame));
+    r.res.set_header("X-Preview-Paused", paused ? "1" : "0");
+    r.res.set_content(p->jpeg, "image/jpeg");
+    return nullptr;
+  }));
+
   // ---- jobs
   http.Get("/api/jobs", wrap(kAnyone, false, [this](Request& r) {
     const bool all = r.who().role != Role::kTechnician;
@@ -532,6 +758,38 @@ void Server::Routes() {
     }
     throw ApiError(404, "no such model");
   }));
+  // Two model versions' evaluation curves (from each version's evaluation.json): ?a=1&b=2.
+  http.Get("/api/models/compare", wrap(kCurator, false, [this](Request& r) {
+    auto version = [&](const char* key) {
+      if (!r.http.has_param(key)) throw ApiError(400, Concat("query parameter '", key, "': missing (e.g. ?a=1&b=2)"));
+      const std::string v = r.http.get_param_value(key);
+      if (v.empty() || v.size() > 9 || !std::all_of(v.begin(), v.end(), ::isdigit))
+        throw ApiError(400, Concat("query parameter '", key, "': expected a model version number"));
+      return std::stoll(v);
+    };
+    const int64_t a = version("a"), b = version("b");
+    if (a == b) throw ApiError(400, "choose two different model versions");
+    const auto models = catalogue_->ListModels();
+    auto curves = [&](int64_t v) {
+      const auto m = std::find_if(models.begin(), models.end(), [v](const catalogue::Model& x) { return x.version == v; });
+      if (m == models.end()) throw ApiError(404, Concat("no model v", v));
+      const fs::path file = options_.data_dir / m->path / "evaluation.json";
+      if (!fs::is_regular_file(file)) throw ApiError(404, Concat("model v", v, " has no evaluation.json"));
+      const json e = ReadJson(file);
+      const json methods = e.value("methods", json::array());
+      if (methods.empty()) throw ApiError(404, Concat("model v", v, ": evaluation.json lists no method"));
+      const json& method = methods.at(0);
+      json out = {{"version", v}, {"status", m->status}, {"num_shapes", e.value("num_shapes", 0)},
+                  {"method", method.value("name", "")}, {"num_scans", m->scan_ids.size()}};
+      for (const char* k : {"compactness", "generalization_mean_mm", "generalization_sd_mm", "specificity_mean_mm",
+                            "specificity_sd_mm"})
+        out[k] = method.value(k, json::array());
+      return out;
+    };
+    json out = {{"a", curves(a)}, {"b", curves(b)}};
+    catalogue_->Audit(r.who(), "view.model_compare", 0, Concat("v", a, " vs v", b));
+    return out;
+  }));
   http.Post("/api/models/rebuild", wrap(kCurator, true, [this](Request& r) {
     if (catalogue_->TrainingSet().empty()) throw ApiError(409, "the training set is empty: add consented scans first");
     const catalogue::Job job = catalogue_->CreateJob("rebuild", json::object(), r.who(), 0);
@@ -560,20 +818,24 @@ void Server::Routes() {
   // ---- everything else: /api/ is JSON 404, other GETs are UI files
   http.Get(R"(/api/.*)", wrap(kPublic, false, [](Request&) -> json { throw ApiError(404, "no such route"); }));
   http.Post(R"(/api/.*)", [](const httplib::Request&, httplib::Response& res) { SendError(res, 404, "no such route"); });
+  // three.js and its add-ons (npm, web/package.json), for the 3D viewer.
+  http.Get(R"(/vendor/(.*))", wrap(kPublic, false, [this](Request& r) -> json {
+    if (vendor_root_.empty())
+      throw ApiError(404, "three.js is not installed on this station: build the web_vendor target (npm ci) or pass --vendor");
+    const std::string rel = r.http.matches[1];
+    if (rel.rfind("three/", 0) != 0) throw ApiError(404, "no such file");
+    const fs::path full = FileInside(vendor_root_, rel, "vendor folder");
+    r.res.status = 200;
+    r.res.set_header("Cache-Control", "max-age=3600");
+    r.res.set_content(ReadTextFile(full), MimeType(full));
+    return nullptr;
+  }));
   http.Get(R"(/.*)", wrap(kPublic, false, [this](Request& r) -> json {
     std::string rel = r.http.path;  // already percent-decoded by httplib
     if (rel.empty() || rel[0] != '/') throw ApiError(400, "bad path");
     rel.erase(0, 1);
     if (rel.empty()) rel = "index.html";
-    const fs::path p(rel);
-    if (rel.find('\0') != std::string::npos || rel.find('\\') != std::string::npos || p.is_absolute() ||
-        rel[0] == '/' || std::any_of(p.begin(), p.end(), [](const fs::path& c) { return c == ".." || c == "."; }))
-      throw ApiError(400, "path outside the UI folder");
-    std::error_code ec;
-    const fs::path full = fs::canonical(ui_root_ / p, ec);
-    if (ec || !fs::is_regular_file(full)) throw ApiError(404, "no such file");
-    const std::string root = ui_root_.string() + "/";
-    if (full.string().rfind(root, 0) != 0) throw ApiError(400, "path outside the UI folder");  // a symlink out
+    const fs::path full = FileInside(ui_root_, rel, "UI folder");
     r.res.status = 200;
     r.res.set_content(ReadTextFile(full), MimeType(full));
     return nullptr;

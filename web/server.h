@@ -33,11 +33,13 @@ namespace hs::web {
 struct ServerOptions {
   std::filesystem::path data_dir;          // required: catalogue and every file the API can reach
   std::filesystem::path ui_dir;            // required: static files of the UI (index.html, ...)
+  std::filesystem::path vendor_dir;        // optional: npm packages served under /vendor/ (three.js); empty or missing: 404 saying so
   std::string bind = "127.0.0.1";          // loopback by default; a clinic network needs TLS in front
   int port = 0;                            // 0: an ephemeral port (tests)
   std::chrono::seconds session_ttl{8 * 3600};  // > 0: login session lifetime (one shift)
   size_t max_body_bytes = 64 * 1024;       // > 0: larger request bodies get 413
   int http_threads = 16;                   // >= 2: concurrent connections served
+  std::chrono::milliseconds preview_interval{200};  // > 0: the rig preview is grabbed at most this often
   JobQueueOptions jobs;
   catalogue::CatalogueOptions catalogue;
   void Check() const;
@@ -67,9 +69,27 @@ using CaptureStage = std::function<CaptureOutput(const StageContext&, const std:
 using RebuildStage = std::function<nlohmann::json(const StageContext&, const std::vector<catalogue::Scan>& scans,
                                                   const std::filesystem::path& out_dir)>;
 
+// The technician's live preview of the rig: one mosaic JPEG of every camera.
+// The server calls `grab` at most every ServerOptions::preview_interval (requests
+// in between get the cached picture), never two at once, and never while a
+// capture job runs: a capture first calls `release` (to free the cameras) and
+// the preview stays paused until it ends.
+struct PreviewImage {
+  std::string jpeg;
+  nlohmann::json info;  // columns, rows, tile_width, tile_height, cameras [{id, ok, reason}], grab_ms
+};
+struct PreviewSource {
+  std::function<PreviewImage()> grab;  // empty: this station has no rig to preview
+  std::function<void()> release;       // may be empty
+};
+
 struct Stages {
   CaptureStage capture;
   RebuildStage rebuild;
+  PreviewSource preview;
+  // A small JPEG of one capture-set image (at most max_px wide and high); empty:
+  // the image file is served as it is.
+  std::function<std::string(const std::filesystem::path& image, int max_px)> thumbnail;
 };
 
 // Stand-ins that need no rig and no model code: the capture writes a small
@@ -102,8 +122,25 @@ class Server {
   // The session as JSON with "report": whether its export/report.html exists.
   nlohmann::json WithFiles(const catalogue::ScanSession& s) const;
 
+  struct PreviewCache {
+    std::string jpeg;
+    nlohmann::json info;
+    int64_t frame = 0;
+    std::chrono::steady_clock::time_point at;
+  };
+  // The latest preview picture, grabbing a new one when the cached one is older
+  // than the interval; `paused` is set when a capture job holds the cameras.
+  std::shared_ptr<const PreviewCache> Preview(bool& paused);
+  void ReleasePreviewForCapture();
+
   ServerOptions options_;
   Stages stages_;
+  std::mutex preview_grab_mutex_;   // one grab at a time; a starting capture takes it to release the cameras
+  std::mutex preview_state_mutex_;  // guards preview_
+  std::shared_ptr<const PreviewCache> preview_;
+  std::atomic<int> captures_running_{0};
+  std::string csp_;                 // Content-Security-Policy, with the hash of index.html's import map
+  std::filesystem::path vendor_root_;  // canonical vendor_dir; empty when not installed
   std::unique_ptr<catalogue::Catalogue> catalogue_;
   catalogue::RecoveryReport recovery_;
   std::unique_ptr<httplib::Server> http_;

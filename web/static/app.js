@@ -58,6 +58,7 @@ function show(view) {
 
 function showLogin(message) {
   state.me = null;
+  closeResultViewer();
   clearInterval(state.timer);
   $('user-box').hidden = true;
   show(['login-view']);
@@ -72,6 +73,7 @@ function enter(me) {
   $('user-box').hidden = false;
   const views = { technician: ['tech-view'], curator: ['curator-view'], admin: ['curator-view', 'admin-view'] }[me.role];
   show(views);
+  if (me.role === 'technician') startPreview();
   refresh();
   clearInterval(state.timer);
   state.timer = setInterval(refresh, 1000);
@@ -101,6 +103,102 @@ function resumeButton(job) {
   } }, 'Resume');
 }
 
+// ---- live preview: one mosaic of every camera, refreshed about 4 times a second.
+// Latency is measured from the request to the decoded image (window.hsPreviewStats).
+const preview = { running: false, paused: false, stats: { frames: 0, latencies_ms: [] } };
+window.hsPreviewStats = preview.stats;
+const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
+
+function loadImage(img, src) {
+  return new Promise((resolve, reject) => {
+    img.onload = () => resolve();
+    img.onerror = () => reject(new Error('the preview picture did not load'));
+    img.src = src;
+  });
+}
+
+async function startPreview() {
+  if (preview.running) return;
+  preview.running = true;
+  const img = $('preview-img');
+  const status = $('preview-status');
+  try {
+    while (state.me && state.me.role === 'technician' && !preview.paused) {
+      const t0 = performance.now();
+      try {
+        const info = await api('GET', '/api/preview');
+        if (!info.available) { status.textContent = info.message; status.dataset.state = 'unavailable'; $('preview-card').classList.add('off'); return; }
+        await loadImage(img, info.image);
+        const ms = performance.now() - t0;
+        preview.stats.frames++;
+        preview.stats.latencies_ms.push(ms);
+        if (preview.stats.latencies_ms.length > 200) preview.stats.latencies_ms.shift();
+        const failed = info.cameras.filter((c) => !c.ok);
+        status.dataset.state = info.paused ? 'paused' : 'live';
+        status.textContent = `${info.cameras.length - failed.length}/${info.cameras.length} cameras, frame ${info.frame}, ` +
+          `${Math.round(ms)} ms request to picture` + (info.paused ? ' (paused while a capture runs)' : '');
+        $('preview-failed').textContent = failed.length ? `No picture from ${failed.map((c) => `${c.id} (${c.reason})`).join(', ')}` : '';
+        await sleep(Math.max(0, 250 - (performance.now() - t0)));
+      } catch (e) {
+        if (e.status === 401) return;
+        status.dataset.state = 'error';
+        status.textContent = `Preview: ${e.message}`;
+        await sleep(1000);
+      }
+    }
+  } finally {
+    preview.running = false;
+  }
+}
+
+// ---- quality gate verdict of a session, with the failed cameras' pictures
+async function openQuality(session) {
+  try {
+    const q = await api('GET', `/api/sessions/${session.id}/quality`);
+    $('quality-session').textContent = `#${session.id} (${session.pseudonym})`;
+    const verdict = $('quality-verdict');
+    if (!q.available) {
+      verdict.replaceChildren(q.message);
+      $('quality-reasons').replaceChildren();
+      $('quality-thumbs').replaceChildren();
+    } else {
+      verdict.replaceChildren(badge(q.verdict, q.verdict === 'accept' ? 'done' : 'failed'),
+        ` ${q.cameras_checked} cameras checked by the ${q.source}` + (q.verdict === 'accept' ? '.' : ': retake the capture.'));
+      $('quality-reasons').replaceChildren(...q.reasons.map((r) => el('li', {}, r)));
+      $('quality-thumbs').replaceChildren(...q.failed.map((c) => el('figure', { 'data-camera': c.id },
+        c.image ? el('img', { src: c.image, alt: `camera ${c.id}`, loading: 'lazy' }) : el('div', { class: 'noimg' }, 'no image'),
+        el('figcaption', {}, el('strong', {}, c.id), ` ${c.problems.join('; ')}`))));
+    }
+    $('quality-card').hidden = false;
+    $('quality-card').scrollIntoView({ block: 'nearest' });
+  } catch (e) { notify(e.message); }
+}
+
+// ---- 3D viewer (viewer.js, three.js from /vendor/)
+let viewerModule = null;
+async function openResultViewer(session) {
+  const status = $('viewer-status');
+  $('viewer-session').textContent = `#${session.id} (${session.pseudonym})`;
+  $('viewer-card').hidden = false;
+  status.dataset.state = 'loading';
+  status.textContent = 'Loading the 3D result ...';
+  try {
+    viewerModule = viewerModule || await import('/viewer.js');
+    const r = await viewerModule.openViewer($('viewer-canvas'), `/api/sessions/${session.id}/files/deviation.ply`);
+    status.dataset.state = 'ready';
+    status.textContent = `Fitted hand: ${r.vertices} vertices, ${r.triangles} triangles` +
+      (r.colors ? ', coloured by the deviation of the fit from the scan.' : ' (the file has no deviation colours).');
+  } catch (e) {
+    status.dataset.state = 'error';
+    status.textContent = e.message.startsWith('3D viewer') ? e.message : `3D viewer: ${e.message}`;
+  }
+  $('viewer-card').scrollIntoView({ block: 'nearest' });
+}
+function closeResultViewer() {
+  if (viewerModule) viewerModule.closeViewer();
+  $('viewer-card').hidden = true;
+}
+
 async function refreshTechnician() {
   const [sessions, jobs] = await Promise.all([api('GET', '/api/sessions'), api('GET', '/api/jobs')]);
   const bySession = {};
@@ -110,9 +208,14 @@ async function refreshTechnician() {
     const job = bySession[s.id];
     return el('tr', { 'data-session': String(s.id), 'data-pseudonym': s.pseudonym },
       el('td', { class: 'mono' }, `#${s.id}`), el('td', { class: 'mono' }, s.pseudonym), el('td', {}, utc(s.created_utc)),
-      el('td', {}, badge(s.stages.capture)), progressCell(job),
+      el('td', {}, badge(s.stages.capture)),
+      el('td', {}, s.quality ? badge(s.quality, s.quality === 'accept' ? 'done' : 'failed') : '',
+        s.quality ? el('button', { class: 'small ghost', 'data-action': 'quality', onclick: () => openQuality(s) }, 'Details') : ''),
+      progressCell(job),
       el('td', {}, resumeButton(job), s.report
         ? el('a', { class: 'small', href: `/api/sessions/${s.id}/files/report.html`, target: '_blank', 'data-action': 'report' }, 'Report')
+        : '', s.deviation
+        ? el('button', { class: 'small ghost', 'data-action': 'viewer', onclick: () => openResultViewer(s) }, '3D result')
         : ''));
   }));
   $('sessions-empty').hidden = sessions.length > 0;
@@ -126,6 +229,61 @@ function modelFiles(m) {
       f.replace('.png', ' ')));
 }
 
+// ---- curator: two model versions' evaluation curves, overlaid
+const SVG = 'http://www.w3.org/2000/svg';
+function svg(tag, attrs = {}, ...children) {
+  const e = document.createElementNS(SVG, tag);
+  for (const [k, v] of Object.entries(attrs)) e.setAttribute(k, v);
+  for (const c of children) e.append(c instanceof Node ? c : document.createTextNode(String(c)));
+  return e;
+}
+function lineChart(name, title, unit, a, b) {
+  const w = 340, h = 220, left = 48, right = 10, top = 26, bottom = 34;
+  const all = [...a.values, ...b.values].filter(Number.isFinite);
+  const n = Math.max(a.values.length, b.values.length, 2);
+  let lo = Math.min(...all), hi = Math.max(...all);
+  if (!all.length) { lo = 0; hi = 1; }
+  if (hi - lo < 1e-9) { lo -= 0.5; hi += 0.5; }
+  const x = (i) => left + (i / (n - 1)) * (w - left - right);
+  const y = (v) => top + (1 - (v - lo) / (hi - lo)) * (h - top - bottom);
+  const line = (series, cls) => svg('polyline', { class: cls, 'data-points': String(series.values.length),
+    points: series.values.map((v, i) => `${x(i).toFixed(1)},${y(v).toFixed(1)}`).join(' ') });
+  return svg('svg', { viewBox: `0 0 ${w} ${h}`, width: String(w), height: String(h), class: 'chart', 'data-chart': name },
+    svg('text', { x: String(left), y: '16', class: 'chart-title' }, title),
+    svg('line', { x1: String(left), y1: String(h - bottom), x2: String(w - right), y2: String(h - bottom), class: 'axis' }),
+    svg('line', { x1: String(left), y1: String(top), x2: String(left), y2: String(h - bottom), class: 'axis' }),
+    svg('text', { x: String(left - 4), y: String(top + 4), class: 'tick', 'text-anchor': 'end' }, `${+hi.toPrecision(3)}`),
+    svg('text', { x: String(left - 4), y: String(h - bottom), class: 'tick', 'text-anchor': 'end' }, `${+lo.toPrecision(3)}`),
+    svg('text', { x: String(left), y: String(h - bottom + 14), class: 'tick' }, '1'),
+    svg('text', { x: String(w - right), y: String(h - bottom + 14), class: 'tick', 'text-anchor': 'end' }, String(n)),
+    svg('text', { x: String((left + w) / 2), y: String(h - 4), class: 'tick', 'text-anchor': 'middle' }, `components${unit ? `; ${unit}` : ''}`),
+    line(a, 'series-a'), line(b, 'series-b'));
+}
+async function compareModels(ev) {
+  ev.preventDefault();
+  try {
+    const r = await api('GET', `/api/models/compare?a=${encodeURIComponent($('compare-a').value)}&b=${encodeURIComponent($('compare-b').value)}`);
+    const label = (m) => `v${m.version} (${m.num_shapes} scans, ${m.status.replace('_', ' ')})`;
+    const charts = [['compactness', 'Compactness', 'fraction of variance', 'compactness'],
+      ['generalization', 'Generalization (leave one out)', 'mm', 'generalization_mean_mm'],
+      ['specificity', 'Specificity', 'mm', 'specificity_mean_mm']];
+    $('compare-charts').replaceChildren(
+      el('p', { class: 'legend-line' }, el('span', { class: 'key a' }, ''), label(r.a), '  ', el('span', { class: 'key b' }, ''), label(r.b)),
+      ...charts.map(([name, title, unit, key]) => lineChart(name, title, unit, { values: r.a[key] }, { values: r.b[key] })));
+  } catch (e) { notify(e.message); }
+}
+function fillCompareChoices(models) {
+  const versions = models.map((m) => String(m.version));
+  for (const [id, fallback] of [['compare-a', versions[1] ?? versions[0]], ['compare-b', versions[0]]]) {
+    const sel = $(id);
+    const keep = versions.includes(sel.value) ? sel.value : fallback;
+    if ([...sel.options].map((o) => o.value).join() !== versions.join())
+      sel.replaceChildren(...versions.map((v) => el('option', { value: v }, `v${v}`)));
+    if (keep !== undefined) sel.value = keep;
+  }
+  $('compare-go').disabled = versions.length < 2;
+}
+
 async function refreshCurator() {
   const [subjects, scans, models, jobs] = await Promise.all([
     api('GET', '/api/subjects'), api('GET', '/api/scans'), api('GET', '/api/models'), api('GET', '/api/jobs')]);
@@ -133,6 +291,7 @@ async function refreshCurator() {
     el('td', { class: 'mono' }, `v${m.version}`), el('td', {}, badge(m.status)), el('td', {}, m.scan_ids.length),
     el('td', {}, utc(m.created_utc)), el('td', {}, m.status_reason), el('td', {}, ...modelFiles(m)))));
   $('models-empty').hidden = models.length > 0;
+  fillCompareChoices(models);
 
   $('scans-table').tBodies[0].replaceChildren(...scans.map((s) => {
     const training = el('input', { type: 'checkbox', 'aria-label': `training set ${s.opaque_id}`, 'data-action': 'training' });
@@ -202,13 +361,23 @@ document.addEventListener('DOMContentLoaded', async () => {
   });
   $('session-form').addEventListener('submit', async (ev) => {
     ev.preventDefault();
+    if (!$('posture-ok').checked) { notify('Check the scanning posture with the patient first, then tick the box.'); return; }
     try {
       const r = await api('POST', '/api/sessions', { pseudonym: $('pseudonym').value.trim(), consent: $('consent').value });
       notify(`Session #${r.session.id} started for ${r.session.pseudonym}: capture queued.`, 'ok');
       $('pseudonym').value = '';
+      $('posture-ok').checked = false;
       refresh();
     } catch (e) { notify(e.message); }
   });
+  $('preview-toggle').addEventListener('click', () => {
+    preview.paused = !preview.paused;
+    $('preview-toggle').textContent = preview.paused ? 'Resume' : 'Pause';
+    if (preview.paused) { $('preview-status').textContent = 'Preview paused.'; $('preview-status').dataset.state = 'stopped'; } else startPreview();
+  });
+  $('quality-close').addEventListener('click', () => { $('quality-card').hidden = true; });
+  $('viewer-close').addEventListener('click', closeResultViewer);
+  $('compare-form').addEventListener('submit', compareModels);
   $('rebuild').addEventListener('click', async () => {
     try { const j = await api('POST', '/api/models/rebuild'); notify(`Model rebuild queued (job #${j.id}).`, 'ok'); refresh(); } catch (e) { notify(e.message); }
   });
