@@ -5,6 +5,8 @@
 #include <httplib.h>
 
 #include <algorithm>
+#include <atomic>
+#include <mutex>
 #include <chrono>
 #include <thread>
 #include <set>
@@ -407,6 +409,260 @@ TEST(WebServer, WorkInterruptedByAKillIsResumable) {
                               {{"Cookie", cookie}, {"X-CSRF-Token", csrf}}, "{}", "application/json");
     ExpectJsonError(twice, 400, "only interrupted or failed");
   }
+}
+
+
+// A stand-in rig preview that counts its grabs and releases.
+struct FakePreview {
+  std::atomic<int> grabs{0}, releases{0};
+  std::atomic<bool> fail{false};
+  PreviewSource Source() {
+    PreviewSource p;
+    p.grab = [this] {
+      if (fail) throw std::runtime_error("camera bus down");
+      std::this_thread::sleep_for(30ms);
+      const int n = ++grabs;
+      return PreviewImage{Concat("\xFF\xD8 fake mosaic ", n),
+                          {{"columns", 2}, {"rows", 1}, {"cameras", {{{"id", "cam00"}, {"ok", true}, {"reason", ""}},
+                                                                     {{"id", "cam01"}, {"ok", false}, {"reason", "timeout"}}}}}};
+    };
+    p.release = [this] { ++releases; };
+    return p;
+  }
+};
+
+TEST(WebServer, LivePreviewIsCachedSharedAndPausedDuringCapture) {
+  ServerOptions o;
+  o.preview_interval = 400ms;
+  FakePreview fake;
+  Stages stages = TestStages(200ms, 5);
+  stages.preview = fake.Source();
+  Station s("web_preview", o, stages);
+  const Login tech = s.LogIn("tech1");
+  ExpectJsonError(s.Client().Get("/api/preview"), 401, "not logged in");
+  ExpectJsonError(s.Get(s.LogIn("cur"), "/api/preview/mosaic.jpg"), 403, "may not");
+  json p = json::parse(s.Get(tech, "/api/preview")->body);
+  EXPECT_EQ(p["available"], true);
+  EXPECT_EQ(p["paused"], false);
+  EXPECT_EQ(p["frame"], 1);
+  EXPECT_EQ(p["cameras"].size(), 2u);
+  EXPECT_EQ(p["image"], "/api/preview/mosaic.jpg?frame=1");
+  const auto img = s.Get(tech, "/api/preview/mosaic.jpg?frame=1");
+  ASSERT_EQ(img->status, 200);
+  EXPECT_EQ(img->get_header_value("Content-Type"), "image/jpeg");
+  EXPECT_EQ(img->get_header_value("Cache-Control"), "no-store");
+  EXPECT_EQ(img->body, "\xFF\xD8 fake mosaic 1");
+  EXPECT_EQ(fake.grabs, 1) << "a second request within the interval grabbed again";
+
+  // After the interval, a burst of requests shares one new grab.
+  std::this_thread::sleep_for(450ms);
+  std::vector<std::thread> burst;
+  std::atomic<int> ok{0};
+  for (int i = 0; i < 8; ++i)
+    burst.emplace_back([&] { ok += s.Get(tech, "/api/preview/mosaic.jpg")->status == 200; });
+  for (auto& t : burst) t.join();
+  EXPECT_EQ(ok, 8);
+  EXPECT_EQ(fake.grabs, 2);
+
+  // A capture frees the cameras and pauses the preview until it ends.
+  const auto started = json::parse(s.Post(tech, "/api/sessions", {{"pseudonym", "PV-1"}})->body);
+  std::this_thread::sleep_for(450ms);
+  p = json::parse(s.Get(tech, "/api/preview")->body);
+  EXPECT_EQ(p["paused"], true);
+  EXPECT_EQ(p["frame"], 2);
+  EXPECT_GE(fake.releases, 1);
+  EXPECT_EQ(fake.grabs, 2) << "the preview grabbed while a capture ran";
+  EXPECT_EQ(s.WaitJob(tech, started["job"]["id"])["state"], "done");
+  std::this_thread::sleep_for(450ms);
+  p = json::parse(s.Get(tech, "/api/preview")->body);
+  EXPECT_EQ(p["paused"], false);
+  EXPECT_EQ(p["frame"], 3);
+
+  fake.fail = true;
+  std::this_thread::sleep_for(450ms);
+  ExpectJsonError(s.Get(tech, "/api/preview/mosaic.jpg"), 503, "preview failed: camera bus down");
+
+  Station none("web_no_preview");
+  const Login t = none.LogIn("tech1");
+  EXPECT_EQ(json::parse(none.Get(t, "/api/preview")->body)["available"], false);
+  ExpectJsonError(none.Get(t, "/api/preview/mosaic.jpg"), 404, "no rig preview");
+}
+
+TEST(WebServer, QualityVerdictWithTheFailedCamerasImages) {
+  Stages stages = TestStages(20ms, 2);
+  std::vector<fs::path> thumbnailed;
+  std::mutex m;
+  stages.thumbnail = [&](const fs::path& image, int max_px) {
+    std::lock_guard lock(m);
+    thumbnailed.push_back(image);
+    return Concat("thumb ", image.filename().string(), " ", max_px);
+  };
+  Station s("web_quality", {}, stages);
+  const Login tech = s.LogIn("tech1"), other = s.LogIn("tech2"), cur = s.LogIn("cur");
+  const auto r = json::parse(s.Post(tech, "/api/sessions", {{"pseudonym", "QG-1"}})->body);
+  ASSERT_EQ(s.WaitJob(tech, r["job"]["id"])["state"], "done");
+  const std::string base = Concat("/api/sessions/", r["session"]["id"].get<int>());
+  EXPECT_EQ(json::parse(s.Get(tech, base + "/quality")->body)["available"], false);
+  ExpectJsonError(s.Get(tech, base + "/images/cam01.jpg"), 404, "no captured images");
+
+  // A capture-only session: the set's images and quality.json beside them.
+  const fs::path folder = s.dir.path / "data" / "captures" / Concat("session_", r["session"]["id"].get<int>());
+  WriteTextAtomically(folder / "cam00.png", "png 0");
+  WriteTextAtomically(folder / "cam01.png", "png 1");
+  fs::create_symlink(s.dir.path / "data" / "catalogue.sqlite", folder / "link.png");
+  WriteJson(folder / "metadata.json",
+            {{"cameras", {{{"id", "cam00"}, {"file", "cam00.png"}}, {{"id", "cam01"}, {"file", "cam01.png"}},
+                          {{"id", "evil"}, {"file", "../../catalogue.sqlite"}}, {{"id", "dots"}, {"file", ".."}},
+                          {{"id", "link"}, {"file", "link.png"}}}}});
+  WriteJson(folder / "quality.json",
+            {{"verdict", "retake"}, {"reasons", {"1 blurred image (cam01)", "1 camera missing (cam02)"}},
+             {"missing", {"cam02"}}, {"sync_skew_ms", 0.4},
+             {"cameras", {{{"id", "cam00"}, {"problems", json::array()}, {"sharpness", 300}},
+                          {{"id", "cam01"}, {"problems", {"blurred: sharpness 12 < 50"}}, {"sharpness", 12}}}}});
+  const auto q = s.Get(tech, base + "/quality");
+  ASSERT_EQ(q->status, 200) << q->body;
+  const json qj = json::parse(q->body);
+  EXPECT_EQ(qj["verdict"], "retake");
+  EXPECT_EQ(qj["source"], "capture");
+  EXPECT_EQ(qj["cameras_checked"], 2);
+  EXPECT_EQ(qj["reasons"].size(), 2u);
+  ASSERT_EQ(qj["failed"].size(), 2u);
+  EXPECT_EQ(qj["failed"][0]["id"], "cam01");
+  EXPECT_EQ(qj["failed"][0]["image"], base + "/images/cam01.jpg");
+  EXPECT_EQ(qj["failed"][1]["id"], "cam02");
+  EXPECT_TRUE(qj["failed"][1]["image"].is_null());
+  EXPECT_EQ(json::parse(s.Get(tech, base)->body)["quality"], "retake");
+
+  const auto thumb = s.Get(tech, base + "/images/cam01.jpg");
+  ASSERT_EQ(thumb->status, 200) << thumb->body;
+  EXPECT_EQ(thumb->get_header_value("Content-Type"), "image/jpeg");
+  EXPECT_EQ(thumb->body, "thumb cam01.png 320");
+  ExpectJsonError(s.Get(cur, base + "/images/cam01.jpg"), 403, "role curator");
+  const Login admin = s.LogIn("admin");
+  EXPECT_EQ(s.Get(admin, base + "/images/cam01.jpg")->status, 200);  // admins read every session
+  ExpectJsonError(s.Get(other, base + "/images/cam01.jpg"), 404, "no such session");
+  ExpectJsonError(s.Get(other, base + "/quality"), 404, "no such session");
+  ExpectJsonError(s.Get(tech, base + "/images/cam09.jpg"), 404, "no image of camera cam09");
+  ExpectJsonError(s.Get(tech, base + "/images/evil.jpg"), 400, "outside the session folder");
+  ExpectJsonError(s.Get(tech, base + "/images/dots.jpg"), 400, "outside the session folder");
+  ExpectJsonError(s.Get(tech, base + "/images/link.jpg"), 400, "outside the session folder");
+  ExpectJsonError(s.Get(tech, base + "/images/..%2Fcam01.jpg"), 404, "no such route");
+  ExpectJsonError(s.Get(tech, base + "/images/cam01.png"), 404, "no such route");
+  ExpectJsonError(s.Get(tech, "/api/sessions/999/images/cam01.jpg"), 404, "no such session");
+  for (const fs::path& p : thumbnailed) EXPECT_EQ(p.filename(), "cam01.png");
+
+  // The scan chain's layout: a retake verdict stops the chain in quality.failed/.
+  fs::remove(folder / "quality.json");
+  EnsureDirectory(folder / "quality.failed");
+  EnsureDirectory(folder / "capture" / "set");
+  WriteJson(folder / "quality.failed" / "report.json",
+            {{"verdict", "retake"}, {"reasons", {"hand coverage"}}, {"missing", json::array()},
+             {"cameras", {{{"id", "cam05"}, {"problems", {"hand coverage 0.01 < 0.05"}}}}}});
+  WriteTextAtomically(folder / "capture" / "set" / "cam05.png", "png 5");
+  WriteJson(folder / "capture" / "set" / "metadata.json", {{"cameras", {{{"id", "cam05"}, {"file", "cam05.png"}}}}});
+  const json chain = json::parse(s.Get(tech, base + "/quality")->body);
+  EXPECT_NE(chain["source"].get<std::string>().find("stopped the chain"), std::string::npos) << chain.dump();
+  EXPECT_EQ(chain["failed"][0]["image"], base + "/images/cam05.jpg");
+  EXPECT_EQ(s.Get(tech, base + "/images/cam05.jpg")->body, "thumb cam05.png 320");
+
+  // Without a thumbnail function the image itself is served.
+  Station raw("web_quality_raw");
+  const Login t = raw.LogIn("tech1");
+  const auto r2 = json::parse(raw.Post(t, "/api/sessions", {{"pseudonym", "QG-2"}})->body);
+  ASSERT_EQ(raw.WaitJob(t, r2["job"]["id"])["state"], "done");
+  const fs::path f2 = raw.dir.path / "data" / "captures" / Concat("session_", r2["session"]["id"].get<int>());
+  WriteTextAtomically(f2 / "cam00.png", "png 0");
+  WriteJson(f2 / "metadata.json", {{"cameras", {{{"id", "cam00"}, {"file", "cam00.png"}}}}});
+  const auto plain = raw.Get(t, Concat("/api/sessions/", r2["session"]["id"].get<int>(), "/images/cam00.jpg"));
+  EXPECT_EQ(plain->get_header_value("Content-Type"), "image/png");
+  EXPECT_EQ(plain->body, "png 0");
+
+  std::set<std::string> actions;
+  for (const auto& a : json::parse(s.Get(admin, "/api/audit")->body))
+    actions.insert(a["actor"].get<std::string>() + ":" + a["action"].get<std::string>());
+  EXPECT_TRUE(actions.count("tech1:view.session_quality"));
+  EXPECT_TRUE(actions.count("tech1:view.session_image"));
+  EXPECT_TRUE(actions.count("admin:view.session_image"));
+}
+
+TEST(WebServer, SessionsSayWhenTheDeviationMeshExists) {
+  Station s("web_deviation");
+  const Login tech = s.LogIn("tech1");
+  const auto r = json::parse(s.Post(tech, "/api/sessions", {{"pseudonym", "DV-1"}})->body);
+  ASSERT_EQ(s.WaitJob(tech, r["job"]["id"])["state"], "done");
+  const std::string base = Concat("/api/sessions/", r["session"]["id"].get<int>());
+  EXPECT_EQ(json::parse(s.Get(tech, base)->body)["deviation"], false);
+  const fs::path ply = s.dir.path / "data" / "captures" / Concat("session_", r["session"]["id"].get<int>()) / "export" / "deviation.ply";
+  WriteTextAtomically(ply, "ply\nformat ascii 1.0\nend_header\n");
+  EXPECT_EQ(json::parse(s.Get(tech, base)->body)["deviation"], true);
+  const auto f = s.Get(tech, base + "/files/deviation.ply");
+  ASSERT_EQ(f->status, 200);
+  EXPECT_EQ(f->body.rfind("ply\n", 0), 0u);
+}
+
+TEST(WebServer, CuratorsCompareTwoModelVersions) {
+  Station s("web_compare");
+  const Login tech = s.LogIn("tech1"), cur = s.LogIn("cur");
+  for (const std::string p : {"MC-1", "MC-2", "MC-3"}) {
+    const auto r = json::parse(s.Post(tech, "/api/sessions", {{"pseudonym", p}, {"consent", "given"}})->body);
+    const json job = s.WaitJob(tech, r["job"]["id"]);
+    ASSERT_EQ(s.Post(cur, Concat("/api/scans/", job["result"]["scan_id"].get<int>(), "/training"), {{"in", true}})->status, 200);
+    if (p == "MC-1") continue;
+    ASSERT_EQ(s.WaitJob(cur, json::parse(s.Post(cur, "/api/models/rebuild", json::object())->body)["id"])["state"], "done");
+  }
+  const auto c = s.Get(cur, "/api/models/compare?a=1&b=2");
+  ASSERT_EQ(c->status, 200) << c->body;
+  const json j = json::parse(c->body);
+  EXPECT_EQ(j["a"]["version"], 1);
+  EXPECT_EQ(j["b"]["version"], 2);
+  EXPECT_EQ(j["a"]["num_shapes"], 2);
+  EXPECT_EQ(j["b"]["num_shapes"], 3);
+  EXPECT_EQ(j["a"]["status"], "superseded");
+  EXPECT_EQ(j["b"]["compactness"].size(), 2u);
+  EXPECT_EQ(j["b"]["generalization_mean_mm"].size(), 2u);
+  EXPECT_EQ(j["b"]["specificity_mean_mm"].size(), 2u);
+  ExpectJsonError(s.Get(tech, "/api/models/compare?a=1&b=2"), 403, "may not");
+  ExpectJsonError(s.Get(cur, "/api/models/compare?a=1"), 400, "'b': missing");
+  ExpectJsonError(s.Get(cur, "/api/models/compare?a=one&b=2"), 400, "'a': expected a model version number");
+  ExpectJsonError(s.Get(cur, "/api/models/compare?a=-1&b=2"), 400, "'a': expected");
+  ExpectJsonError(s.Get(cur, "/api/models/compare?a=1&b=99999999999999999999"), 400, "'b': expected");
+  ExpectJsonError(s.Get(cur, "/api/models/compare?a=2&b=2"), 400, "two different");
+  ExpectJsonError(s.Get(cur, "/api/models/compare?a=1&b=9"), 404, "no model v9");
+  const json models = json::parse(s.Get(cur, "/api/models")->body);
+  for (const auto& m : models)
+    if (m["version"] == 1) fs::remove(s.dir.path / "data" / m["path"].get<std::string>() / "evaluation.json");
+  ExpectJsonError(s.Get(cur, "/api/models/compare?a=1&b=2"), 404, "model v1 has no evaluation.json");
+  EXPECT_EQ(json::parse(s.Get(cur, "/api/models")->body).size(), 2u);  // nothing changed
+}
+
+TEST(WebServer, VendorFilesAndTheImportMapHash) {
+  TempDir vendor("web_vendor_files");
+  WriteTextAtomically(vendor.path / "node_modules" / "three" / "package.json", R"({"name":"three"})");
+  WriteTextAtomically(vendor.path / "node_modules" / "three" / "build" / "three.module.js", "export const REVISION = '0';\n");
+  WriteTextAtomically(vendor.path / "node_modules" / "other" / "index.js", "secret\n");
+  WriteTextAtomically(vendor.path / "secret.txt", "secret\n");
+  ServerOptions o;
+  o.vendor_dir = vendor.path / "node_modules";
+  Station s("web_vendor", o);
+  auto c = s.Client();
+  const auto js = c.Get("/vendor/three/build/three.module.js");
+  ASSERT_EQ(js->status, 200) << js->body;
+  EXPECT_EQ(js->get_header_value("Content-Type"), "text/javascript; charset=utf-8");
+  EXPECT_NE(js->body.find("REVISION"), std::string::npos);
+  for (const std::string path : {"/vendor/three/../other/index.js", "/vendor/three/%2e%2e/%2e%2e/secret.txt",
+                                 "/vendor/other/index.js", "/vendor/three/missing.js", "/vendor/../secret.txt"}) {
+    const auto r = c.Get(path.c_str());
+    ASSERT_TRUE(r) << path;
+    EXPECT_TRUE(r->status == 400 || r->status == 404) << path << " -> " << r->status;
+    EXPECT_EQ(r->body.find("secret"), std::string::npos) << path;
+  }
+  // The one inline script (the import map) is allowed by its hash, no other.
+  const std::string csp = c.Get("/")->get_header_value("Content-Security-Policy");
+  EXPECT_NE(csp.find("script-src 'self' 'sha256-"), std::string::npos) << csp;
+  EXPECT_EQ(csp.find("unsafe-inline"), std::string::npos) << csp;
+
+  Station bare("web_no_vendor");
+  ExpectJsonError(bare.Client().Get("/vendor/three/build/three.module.js"), 404, "three.js is not installed");
 }
 
 }  // namespace
