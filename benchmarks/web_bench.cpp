@@ -1,5 +1,7 @@
-// Job queue throughput and API latency while jobs run.
+// Job queue throughput, API latency while jobs run, and the technician's live
+// preview of the simulated 50-camera rig (grab + mosaic, and over HTTP).
 //   build/benchmarks/web_bench
+//   build/benchmarks/web_bench --benchmark_filter=Preview
 #include <benchmark/benchmark.h>
 #include <httplib.h>
 
@@ -7,6 +9,7 @@
 #include <filesystem>
 #include <unistd.h>
 
+#include "capture/rig_preview.h"
 #include "web/job_queue.h"
 #include "web/server.h"
 
@@ -34,13 +37,15 @@ struct Station {
   std::unique_ptr<hs::web::Server> server;
   int port = 0;
   std::string cookie, csrf;
-  Station(hs::web::Stages stages, hs::web::JobQueueOptions jobs) {
+  Station(hs::web::Stages stages, hs::web::JobQueueOptions jobs,
+          std::chrono::milliseconds preview_interval = std::chrono::milliseconds(200)) {
     dir = fs::temp_directory_path() / ("hs_web_bench_" + std::to_string(::getpid()));
     fs::remove_all(dir);
     hs::web::ServerOptions o;
     o.data_dir = dir;
     o.ui_dir = HS_WEB_STATIC_DIR;
     o.jobs = jobs;
+    o.preview_interval = preview_interval;
     server = std::make_unique<hs::web::Server>(o, std::move(stages));
     server->catalogue().CreateAccount("tech", "tech-password", hs::catalogue::Role::kTechnician);
     port = server->Start();
@@ -94,6 +99,50 @@ void BM_StatusLatencyWhileJobsRun(benchmark::State& state) {
   s.server->Stop();  // do not wait for the 10 s jobs beyond the current ones
 }
 BENCHMARK(BM_StatusLatencyWhileJobsRun)->Iterations(300)->Unit(benchmark::kMicrosecond);
+
+
+// The preview of the sim-50 rig: 50 cameras asked for 320x240 frames (the sim
+// backend's test pattern), shrunk to 128x96 tiles, one JPEG mosaic of 10x5 tiles.
+hs::capture::RigConfig Sim50() { return hs::capture::LoadRigConfig(fs::path(HS_SOURCE_DIR) / "config/rigs/sim-50.yaml"); }
+
+void BM_PreviewGrabSim50(benchmark::State& state) {
+  hs::capture::RigPreview preview(Sim50());
+  size_t bytes = 0;
+  double grab = 0, encode = 0;
+  for (auto _ : state) {
+    const hs::capture::RigPreviewFrame f = preview.Grab();
+    bytes = f.jpeg.size();
+    grab += f.grab_seconds;
+    encode += f.encode_seconds;
+  }
+  state.counters["jpeg_kB"] = bytes / 1024.0;
+  state.counters["grab_ms"] = 1e3 * grab / state.iterations();
+  state.counters["mosaic_jpeg_ms"] = 1e3 * encode / state.iterations();
+}
+BENCHMARK(BM_PreviewGrabSim50)->Iterations(20)->UseRealTime()->Unit(benchmark::kMillisecond);
+
+// GET /api/preview/mosaic.jpg over HTTP, request to the last byte. Arg 0: the
+// server's 200 ms cache (what a refreshing page mostly gets); arg 1: a 1 ms
+// interval, so nearly every request grabs the 50 cameras itself.
+void BM_PreviewMosaicRequestSim50(benchmark::State& state) {
+  auto preview = std::make_shared<hs::capture::RigPreview>(Sim50());
+  hs::web::Stages stages = hs::web::TestStages();
+  stages.preview.grab = [preview] {
+    const auto f = preview->Grab();
+    return hs::web::PreviewImage{std::string(f.jpeg.begin(), f.jpeg.end()), json{{"cameras", f.cameras.size()}}};
+  };
+  stages.preview.release = [preview] { preview->Release(); };
+  Station s(stages, {.num_workers = 1, .capacity = 4}, state.range(0) == 0 ? 200ms : 1ms);
+  httplib::Client c("127.0.0.1", s.port);
+  c.set_keep_alive(true);
+  const httplib::Headers h{{"Cookie", s.cookie}};
+  for (auto _ : state) {
+    const auto r = c.Get("/api/preview/mosaic.jpg", h);
+    if (!r || r->status != 200) state.SkipWithError("preview request failed");
+    benchmark::DoNotOptimize(r->body.size());
+  }
+}
+BENCHMARK(BM_PreviewMosaicRequestSim50)->Arg(0)->Arg(1)->Iterations(60)->UseRealTime()->Unit(benchmark::kMillisecond);
 
 }  // namespace
 

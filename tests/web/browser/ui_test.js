@@ -1,6 +1,9 @@
 // End to end in real headless Chromium: `handstation serve` on a temporary data
-// folder with a 4-camera simulated rig; a technician starts sessions, a curator
-// adds the scans to the training set, rebuilds the model and retires a scan.
+// folder with a 4-camera simulated rig (cam03 overexposed, so the quality gate
+// says retake); technicians watch the live preview, follow the posture guide,
+// start sessions, see the quality verdict with the failed camera's picture and
+// the 3D result; a curator adds the scans to the training set, rebuilds the
+// model, retires a scan and compares two model versions.
 'use strict';
 const { chromium } = require('playwright-core');
 const { spawn, spawnSync } = require('child_process');
@@ -37,7 +40,8 @@ function startServer() {
     'calibration_id: nominal',
     'defaults: {backend: sim, width: 320, height: 240, pixel_format: Mono8, exposure_us: 8000, gain_db: 0, trigger: software}',
     'cameras:',
-    ...[0, 1, 2, 3].map((i) => `  - {id: cam0${i}, address: cam0${i}}`),
+    ...[0, 1, 2].map((i) => `  - {id: cam0${i}, address: cam0${i}}`),
+    '  - {id: cam03, address: cam03, exposure_us: 40000}',
     ''].join('\n'));
   const server = spawn(exe, ['serve', '--data', data, '--port', '0', '--rig', rig, '--workers', '2'], { stdio: ['ignore', 'pipe', 'pipe'] });
   let log = '';
@@ -51,6 +55,26 @@ function startServer() {
     server.stdout.on('data', onData);
     server.stderr.on('data', onData);
     server.on('exit', (code) => { clearTimeout(timer); reject(new Error(`server exited ${code}: ${log}`)); });
+  });
+}
+
+// What the scan chain's export writes for the viewer (export/deviation.ply): here a
+// small octahedron whose vertex colours run from blue (fit inside) to red (outside).
+function writeDeviationPly(sessionId) {
+  const folder = path.join(data, 'captures', `session_${sessionId}`, 'export');
+  fs.mkdirSync(folder, { recursive: true });
+  const v = [[40, 0, 0, 255, 0, 0], [-40, 0, 0, 0, 0, 255], [0, 60, 0, 255, 255, 255], [0, -60, 0, 255, 128, 128],
+    [0, 0, 25, 128, 128, 255], [0, 0, -25, 255, 0, 0]];
+  const f = [[0, 2, 4], [2, 1, 4], [1, 3, 4], [3, 0, 4], [2, 0, 5], [1, 2, 5], [3, 1, 5], [0, 3, 5]];
+  fs.writeFileSync(path.join(folder, 'deviation.ply'), ['ply', 'format ascii 1.0', `element vertex ${v.length}`,
+    'property float x', 'property float y', 'property float z', 'property uchar red', 'property uchar green', 'property uchar blue',
+    `element face ${f.length}`, 'property list uchar int vertex_indices', 'end_header',
+    ...v.map((p) => p.join(' ')), ...f.map((t) => `3 ${t.join(' ')}`), ''].join('\n'));
+}
+
+async function httpStatus(url) {
+  return new Promise((resolve) => {
+    require('http').get(url, (res) => { res.resume(); resolve(res.statusCode); }).on('error', () => resolve(0));
   });
 }
 
@@ -70,7 +94,9 @@ async function logIn(browser, url, user, password) {
   addAccount('cora', 'curator', 'cora-password');
   let station = await startServer();
   const { url } = station;
-  const browser = await chromium.launch({ executablePath: process.env.CHROMIUM, headless: true, args: ['--no-sandbox'] });
+  // SwiftShader gives headless Chromium WebGL for the 3D viewer without a GPU.
+  const browser = await chromium.launch({ executablePath: process.env.CHROMIUM, headless: true,
+    args: ['--no-sandbox', '--use-angle=swiftshader', '--enable-unsafe-swiftshader'] });
   try {
     await check('a wrong password is refused with a clear message', async () => {
       const page = await logIn(browser, url, 'tina', 'not-her-password');
@@ -89,7 +115,36 @@ async function logIn(browser, url, user, password) {
       }
     });
 
+    await check('the technician sees the live preview mosaic of every camera refreshing', async () => {
+      await tina.waitForSelector('#preview-status[data-state="live"]', { timeout: 15000 });
+      await tina.waitForFunction(() => window.hsPreviewStats.frames >= 6, null, { timeout: 20000 });
+      const { w, h, frames, lat } = await tina.evaluate(() => ({ w: document.getElementById('preview-img').naturalWidth, h: document.getElementById('preview-img').naturalHeight,
+        frames: window.hsPreviewStats.frames, lat: window.hsPreviewStats.latencies_ms.slice() }));
+      assert(w === 4 * 128 && h === 96, `mosaic is ${w}x${h}, expected 4 tiles of 128x96`);
+      assert(/4\/4 cameras, frame \d+/.test(await tina.textContent('#preview-status')), 'camera count shown');
+      lat.sort((a, b) => a - b);
+      console.log(`# preview: ${frames} frames, request to picture median ${lat[lat.length >> 1].toFixed(1)} ms, ` +
+        `worst ${lat[lat.length - 1].toFixed(1)} ms (4 cameras, Chromium)`);
+      await tina.click('#preview-toggle');
+      await tina.waitForSelector('#preview-status[data-state="stopped"]');
+      await tina.click('#preview-toggle');
+      await tina.waitForSelector('#preview-status[data-state="live"]', { timeout: 10000 });
+    });
+
+    await check('the posture guide is shown and must be confirmed before a capture', async () => {
+      assert(await tina.isVisible('#posture-card'), 'no posture guide');
+      assert(await tina.evaluate(() => document.querySelector('#posture-card img').naturalWidth > 0), 'posture picture missing');
+      assert((await tina.$$('#posture-card li')).length >= 4, 'posture instructions missing');
+      await tina.fill('#pseudonym', 'PW-0000');
+      await tina.click('#start-session');
+      await tina.waitForSelector('#notice.error:has-text("Check the scanning posture")', { timeout: 5000 });
+      assert((await tina.$$('tr[data-pseudonym="PW-0000"]')).length === 0, 'a session started without the posture check');
+      await tina.fill('#pseudonym', '');
+    });
+
     await check('two technicians start sessions at once and see capture finish', async () => {
+      await tina.check('#posture-ok');
+      await tom.check('#posture-ok');
       await tina.fill('#pseudonym', 'PW-0001');
       await tina.selectOption('#consent', 'given');
       await tom.fill('#pseudonym', 'PW-0002');
@@ -102,6 +157,64 @@ async function logIn(browser, url, user, password) {
       // A capture-only station (no model) writes no report, so it offers none.
       assert((await tina.$$('tr[data-pseudonym="PW-0001"] a[data-action="report"]')).length === 0, 'report link without a report');
       await tina.screenshot({ path: path.join(work, 'technician.png'), fullPage: true });
+    });
+
+    await check('the quality verdict shows the reasons and the failed camera\'s picture', async () => {
+      await tina.waitForSelector('tr[data-pseudonym="PW-0001"] .badge[data-state="retake"]', { timeout: 10000 });
+      await tina.click('tr[data-pseudonym="PW-0001"] button[data-action="quality"]');
+      await tina.waitForSelector('#quality-card:not([hidden]) #quality-verdict .badge[data-state="retake"]', { timeout: 10000 });
+      assert((await tina.$$('#quality-reasons li')).length >= 1, 'no reasons listed');
+      await tina.waitForFunction(() => document.querySelector('#quality-thumbs figure[data-camera="cam03"] img')?.naturalWidth > 0,
+        null, { timeout: 10000 });
+      assert((await tina.textContent('#quality-thumbs figure[data-camera="cam03"] figcaption')).includes('cam03'), 'caption');
+      assert((await tina.$$('#quality-thumbs figure')).length === 1, 'only cam03 failed');
+      const stolen = await tom.evaluate(async (u) => (await fetch(u)).status,
+        await tina.getAttribute('#quality-thumbs figure[data-camera="cam03"] img', 'src'));
+      assert(stolen === 404, `another technician got ${stolen} for the picture`);
+      await tina.screenshot({ path: path.join(work, 'quality.png'), fullPage: true });
+      await tina.click('#quality-close');
+    });
+
+    await check('the 3D viewer shows the deviation mesh with a legend', async () => {
+      const id = await tina.getAttribute('tr[data-pseudonym="PW-0001"]', 'data-session');
+      writeDeviationPly(id);
+      await tina.waitForSelector('tr[data-pseudonym="PW-0001"] button[data-action="viewer"]', { timeout: 10000 });
+      await tina.click('tr[data-pseudonym="PW-0001"] button[data-action="viewer"]');
+      await tina.waitForSelector('#viewer-status:not([data-state="loading"])', { timeout: 20000 });
+      const status = await tina.textContent('#viewer-status');
+      if ((await httpStatus(`${url}/vendor/three/package.json`)) !== 200) {
+        assert(/three\.js is not installed/.test(status), `without three.js the viewer said: ${status}`);
+        console.log('# three.js not installed (build target web_vendor): checked the viewer says so');
+        return;
+      }
+      assert((await tina.getAttribute('#viewer-status', 'data-state')) === 'ready', `viewer: ${status}`);
+      assert(status.includes('6 vertices, 8 triangles'), status);
+      assert((await tina.textContent('.legend')).includes('1 mm'), 'legend');
+      // Red and blue pixels on the canvas: the mesh is drawn with its vertex colours.
+      const px = await tina.evaluate(() => {
+        const src = document.querySelector('#viewer-canvas canvas');
+        const c = document.createElement('canvas');
+        c.width = src.width; c.height = src.height;
+        const g = c.getContext('2d');
+        g.drawImage(src, 0, 0);
+        const d = g.getImageData(0, 0, c.width, c.height).data;
+        let red = 0, blue = 0;
+        for (let i = 0; i < d.length; i += 4) {
+          if (d[i] > 150 && d[i + 2] < 110) red++;
+          if (d[i + 2] > 150 && d[i] < 110) blue++;
+        }
+        return { red, blue };
+      });
+      assert(px.red > 50 && px.blue > 50, `canvas pixels red ${px.red}, blue ${px.blue}`);
+      const before = await tina.evaluate(() => document.querySelector('#viewer-canvas canvas').toDataURL());
+      const box = await tina.$('#viewer-canvas canvas').then((e) => e.boundingBox());
+      await tina.mouse.move(box.x + box.width / 2, box.y + box.height / 2);
+      await tina.mouse.down();
+      await tina.mouse.move(box.x + box.width / 2 + 120, box.y + box.height / 2 + 30, { steps: 5 });
+      await tina.mouse.up();
+      const after = await tina.evaluate(() => document.querySelector('#viewer-canvas canvas').toDataURL());
+      assert(before !== after, 'dragging did not rotate the view');
+      await tina.screenshot({ path: path.join(work, 'viewer.png'), fullPage: true });
     });
 
     const cora = await logIn(browser, url, 'cora', 'cora-password');
@@ -160,7 +273,24 @@ async function logIn(browser, url, user, password) {
       await again.click('#jobs-table button[data-action="resume"]');
       await again.waitForSelector('#models-table tr[data-version="2"] .badge[data-state="current"]', { timeout: 30000 });
       await again.waitForSelector('#models-table tr[data-version="1"] .badge[data-state="needs_rebuild"]', { timeout: 10000 });
-      await again.context().close();
+      station.again = again;
+    });
+
+    await check('the curator compares two model versions\' evaluation curves', async () => {
+      const page = station.again;
+      await page.selectOption('#compare-a', '1');
+      await page.selectOption('#compare-b', '2');
+      await page.click('#compare-go');
+      for (const chart of ['compactness', 'generalization', 'specificity']) {
+        await page.waitForSelector(`#compare-charts svg[data-chart="${chart}"] polyline.series-a`, { timeout: 10000 });
+        assert((await page.$$(`#compare-charts svg[data-chart="${chart}"] polyline`)).length === 2, `${chart}: two curves`);
+      }
+      assert((await page.textContent('#compare-charts .legend-line')).includes('v1'), 'legend names v1');
+      await page.selectOption('#compare-b', '1');
+      await page.click('#compare-go');
+      await page.waitForSelector('#notice.error:has-text("two different model versions")', { timeout: 5000 });
+      await page.screenshot({ path: path.join(work, 'compare.png'), fullPage: true });
+      await page.context().close();
     });
 
   } finally {
