@@ -15,6 +15,7 @@
 #include <sys/socket.h>
 #include <unistd.h>
 
+#include "core/error.h"
 #include "core/file_util.h"
 #include "tests/catalogue/test_dir.h"
 
