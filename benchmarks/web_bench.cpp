@@ -2,6 +2,9 @@
 // preview of the simulated 50-camera rig (grab + mosaic, and over HTTP).
 //   build/benchmarks/web_bench
 //   build/benchmarks/web_bench --benchmark_filter=Preview
+// Eigen (via rig_preview.h) before httplib.h: httplib pulls in <resolv.h>, whose
+// `_res` macro breaks Eigen's product kernels.
+#include "capture/rig_preview.h"
 #include <benchmark/benchmark.h>
 #include <httplib.h>
 
@@ -9,7 +12,6 @@
 #include <filesystem>
 #include <unistd.h>
 
-#include "capture/rig_preview.h"
 #include "web/job_queue.h"
 #include "web/server.h"
 
