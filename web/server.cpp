@@ -226,7 +226,7 @@ Stages TestStages(std::chrono::milliseconds step, int steps) {
     // Stand-in curves in the shape of model/'s evaluation.json, so model versions can be compared.
     const int n = static_cast<int>(scans.size());
     json compactness = json::array(), gen = json::array(), spec = json::array(), sd = json::array();
-    for (int q = 1; q < std::max(2, n); ++q) {
+    for (int q = 1; q <= std::max(3, n - 1); ++q) {
       compactness.push_back(1.0 - std::pow(0.5, q));
       gen.push_back(3.0 / q + 1.0 / n);
       spec.push_back(2.0 + 0.1 * q);

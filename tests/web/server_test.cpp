@@ -619,9 +619,9 @@ TEST(WebServer, CuratorsCompareTwoModelVersions) {
   EXPECT_EQ(j["a"]["num_shapes"], 2);
   EXPECT_EQ(j["b"]["num_shapes"], 3);
   EXPECT_EQ(j["a"]["status"], "superseded");
-  EXPECT_EQ(j["b"]["compactness"].size(), 2u);
-  EXPECT_EQ(j["b"]["generalization_mean_mm"].size(), 2u);
-  EXPECT_EQ(j["b"]["specificity_mean_mm"].size(), 2u);
+  EXPECT_EQ(j["b"]["compactness"].size(), 3u);
+  EXPECT_EQ(j["b"]["generalization_mean_mm"].size(), 3u);
+  EXPECT_EQ(j["b"]["specificity_mean_mm"].size(), 3u);
   ExpectJsonError(s.Get(tech, "/api/models/compare?a=1&b=2"), 403, "may not");
   ExpectJsonError(s.Get(cur, "/api/models/compare?a=1"), 400, "'b': missing");
   ExpectJsonError(s.Get(cur, "/api/models/compare?a=one&b=2"), 400, "'a': expected a model version number");

@@ -105,7 +105,7 @@ function resumeButton(job) {
 
 // ---- live preview: one mosaic of every camera, refreshed about 4 times a second.
 // Latency is measured from the request to the decoded image (window.hsPreviewStats).
-const preview = { running: false, paused: false, stats: { frames: 0, latencies_ms: [] } };
+const preview = { running: false, paused: false, stats: { frames: 0, latencies_ms: [], width: 0, height: 0 } };
 window.hsPreviewStats = preview.stats;
 const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
 
@@ -131,6 +131,8 @@ async function startPreview() {
         await loadImage(img, info.image);
         const ms = performance.now() - t0;
         preview.stats.frames++;
+        preview.stats.width = img.naturalWidth;
+        preview.stats.height = img.naturalHeight;
         preview.stats.latencies_ms.push(ms);
         if (preview.stats.latencies_ms.length > 200) preview.stats.latencies_ms.shift();
         const failed = info.cameras.filter((c) => !c.ok);
@@ -257,13 +259,15 @@ function lineChart(name, title, unit, a, b) {
     svg('text', { x: String(left), y: String(h - bottom + 14), class: 'tick' }, '1'),
     svg('text', { x: String(w - right), y: String(h - bottom + 14), class: 'tick', 'text-anchor': 'end' }, String(n)),
     svg('text', { x: String((left + w) / 2), y: String(h - 4), class: 'tick', 'text-anchor': 'middle' }, `components${unit ? `; ${unit}` : ''}`),
-    line(a, 'series-a'), line(b, 'series-b'));
+    line(a, 'series-a'), line(b, 'series-b'),
+    ...[[a, 'series-a'], [b, 'series-b']].flatMap(([series, cls]) => series.values.map((v, i) =>
+      svg('circle', { class: `dot ${cls}`, cx: x(i).toFixed(1), cy: y(v).toFixed(1), r: '2.5' }, svg('title', {}, `${i + 1}: ${v}`)))));
 }
 async function compareModels(ev) {
   ev.preventDefault();
   try {
     const r = await api('GET', `/api/models/compare?a=${encodeURIComponent($('compare-a').value)}&b=${encodeURIComponent($('compare-b').value)}`);
-    const label = (m) => `v${m.version} (${m.num_shapes} scans, ${m.status.replace('_', ' ')})`;
+    const label = (m) => `v${m.version} (${m.num_shapes} scan${m.num_shapes === 1 ? '' : 's'}, ${m.status.replace('_', ' ')})`;
     const charts = [['compactness', 'Compactness', 'fraction of variance', 'compactness'],
       ['generalization', 'Generalization (leave one out)', 'mm', 'generalization_mean_mm'],
       ['specificity', 'Specificity', 'mm', 'specificity_mean_mm']];

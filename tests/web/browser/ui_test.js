@@ -81,6 +81,7 @@ async function httpStatus(url) {
 async function logIn(browser, url, user, password) {
   const context = await browser.newContext({ viewport: { width: 1280, height: 900 } });
   const page = await context.newPage();
+  page.on('pageerror', (e) => console.log(`# page error (${user}): ${e.message}`));
   await page.goto(url);
   await page.fill('#login-user', user);
   await page.fill('#login-pass', password);
@@ -118,7 +119,7 @@ async function logIn(browser, url, user, password) {
     await check('the technician sees the live preview mosaic of every camera refreshing', async () => {
       await tina.waitForSelector('#preview-status[data-state="live"]', { timeout: 15000 });
       await tina.waitForFunction(() => window.hsPreviewStats.frames >= 6, null, { timeout: 20000 });
-      const { w, h, frames, lat } = await tina.evaluate(() => ({ w: document.getElementById('preview-img').naturalWidth, h: document.getElementById('preview-img').naturalHeight,
+      const { w, h, frames, lat } = await tina.evaluate(() => ({ w: window.hsPreviewStats.width, h: window.hsPreviewStats.height,
         frames: window.hsPreviewStats.frames, lat: window.hsPreviewStats.latencies_ms.slice() }));
       assert(w === 4 * 128 && h === 96, `mosaic is ${w}x${h}, expected 4 tiles of 128x96`);
       assert(/4\/4 cameras, frame \d+/.test(await tina.textContent('#preview-status')), 'camera count shown');
@@ -281,8 +282,10 @@ async function logIn(browser, url, user, password) {
       await page.selectOption('#compare-a', '1');
       await page.selectOption('#compare-b', '2');
       await page.click('#compare-go');
+      await page.waitForSelector('#compare-charts svg, #notice.error', { timeout: 10000 });
+      if (await page.isVisible('#notice.error')) throw new Error(`compare: ${await page.textContent('#notice')}`);
       for (const chart of ['compactness', 'generalization', 'specificity']) {
-        await page.waitForSelector(`#compare-charts svg[data-chart="${chart}"] polyline.series-a`, { timeout: 10000 });
+        await page.waitForSelector(`#compare-charts svg[data-chart="${chart}"] circle.series-b`, { timeout: 10000 });
         assert((await page.$$(`#compare-charts svg[data-chart="${chart}"] polyline`)).length === 2, `${chart}: two curves`);
       }
       assert((await page.textContent('#compare-charts .legend-line')).includes('v1'), 'legend names v1');
