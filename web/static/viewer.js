@@ -37,6 +37,10 @@ export async function openViewer(container, url) {
   const probe = document.createElement('canvas');
   if (!probe.getContext('webgl2') && !probe.getContext('webgl')) throw new Error('3D viewer unavailable: this browser has no WebGL');
   const geometry = await new PLYLoader().loadAsync(url);
+  // The station writes coordinates as doubles, which WebGL cannot take: as floats.
+  for (const [name, attr] of Object.entries(geometry.attributes))
+    if (Array.isArray(attr.array) || attr.array instanceof Float64Array)
+      geometry.setAttribute(name, new THREE.Float32BufferAttribute(attr.array, attr.itemSize));
   geometry.computeVertexNormals();
   geometry.computeBoundingSphere();
   const { center, radius } = geometry.boundingSphere;
@@ -51,8 +55,8 @@ export async function openViewer(container, url) {
   const scene = new THREE.Scene();
   const camera = new THREE.PerspectiveCamera(35, width / height, radius / 100, radius * 20);
   camera.position.set(0, 0, radius * 3.2);
-  scene.add(new THREE.HemisphereLight(0xffffff, 0x667788, 2.2));
-  const sun = new THREE.DirectionalLight(0xffffff, 1.2);
+  scene.add(new THREE.HemisphereLight(0xffffff, 0x445566, 0.9));
+  const sun = new THREE.DirectionalLight(0xffffff, 1.6);
   camera.add(sun);
   sun.position.set(1, 1, 2);
   scene.add(camera);

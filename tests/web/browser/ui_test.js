@@ -59,7 +59,8 @@ function startServer() {
 }
 
 // What the scan chain's export writes for the viewer (export/deviation.ply): here a
-// small octahedron whose vertex colours run from blue (fit inside) to red (outside).
+// small octahedron whose vertex colours run from blue (fit inside) to red (outside),
+// with double coordinates as core/'s PLY writer writes them.
 function writeDeviationPly(sessionId) {
   const folder = path.join(data, 'captures', `session_${sessionId}`, 'export');
   fs.mkdirSync(folder, { recursive: true });
@@ -67,7 +68,7 @@ function writeDeviationPly(sessionId) {
     [0, 0, 25, 128, 128, 255], [0, 0, -25, 255, 0, 0]];
   const f = [[0, 2, 4], [2, 1, 4], [1, 3, 4], [3, 0, 4], [2, 0, 5], [1, 2, 5], [3, 1, 5], [0, 3, 5]];
   fs.writeFileSync(path.join(folder, 'deviation.ply'), ['ply', 'format ascii 1.0', `element vertex ${v.length}`,
-    'property float x', 'property float y', 'property float z', 'property uchar red', 'property uchar green', 'property uchar blue',
+    'property double x', 'property double y', 'property double z', 'property uchar red', 'property uchar green', 'property uchar blue',
     `element face ${f.length}`, 'property list uchar int vertex_indices', 'end_header',
     ...v.map((p) => p.join(' ')), ...f.map((t) => `3 ${t.join(' ')}`), ''].join('\n'));
 }
