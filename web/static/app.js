@@ -127,8 +127,10 @@ async function startPreview() {
       const t0 = performance.now();
       try {
         const info = await api('GET', '/api/preview');
+        if (preview.paused) return;
         if (!info.available) { status.textContent = info.message; status.dataset.state = 'unavailable'; $('preview-card').classList.add('off'); return; }
         await loadImage(img, info.image);
+        if (preview.paused) return;  // paused while this frame loaded: leave the "paused" line alone
         const ms = performance.now() - t0;
         preview.stats.frames++;
         preview.stats.width = img.naturalWidth;
@@ -142,7 +144,7 @@ async function startPreview() {
         $('preview-failed').textContent = failed.length ? `No picture from ${failed.map((c) => `${c.id} (${c.reason})`).join(', ')}` : '';
         await sleep(Math.max(0, 250 - (performance.now() - t0)));
       } catch (e) {
-        if (e.status === 401) return;
+        if (e.status === 401 || preview.paused) return;
         status.dataset.state = 'error';
         status.textContent = `Preview: ${e.message}`;
         await sleep(1000);

@@ -202,8 +202,8 @@ async function logIn(browser, url, user, password) {
         const d = g.getImageData(0, 0, c.width, c.height).data;
         let red = 0, blue = 0;
         for (let i = 0; i < d.length; i += 4) {
-          if (d[i] > 150 && d[i + 2] < 110) red++;
-          if (d[i + 2] > 150 && d[i] < 110) blue++;
+          if (d[i] > d[i + 1] + 60 && d[i] > d[i + 2] + 60) red++;
+          if (d[i + 2] > d[i] + 60 && d[i + 2] > d[i + 1] + 60) blue++;
         }
         return { red, blue };
       });
