@@ -148,7 +148,7 @@ std::optional<QualityFiles> FindQuality(const fs::path& session) {
   const QualityFiles candidates[] = {
       {session / "quality" / "report.json", session / "capture" / "set", "scan chain quality stage"},
       {session / "quality.failed" / "report.json", session / "capture" / "set", "scan chain quality stage (stopped the chain)"},
-      {session / "quality.json", session, "capture"}};
+      {session / "quality.json", session, "image checks after the capture"}};
   for (const auto& c : candidates)
     if (fs::is_regular_file(c.report)) return c;
   return std::nullopt;

@@ -524,7 +524,7 @@ TEST(WebServer, QualityVerdictWithTheFailedCamerasImages) {
   ASSERT_EQ(q->status, 200) << q->body;
   const json qj = json::parse(q->body);
   EXPECT_EQ(qj["verdict"], "retake");
-  EXPECT_EQ(qj["source"], "capture");
+  EXPECT_EQ(qj["source"], "image checks after the capture");
   EXPECT_EQ(qj["cameras_checked"], 2);
   EXPECT_EQ(qj["reasons"].size(), 2u);
   ASSERT_EQ(qj["failed"].size(), 2u);

@@ -167,7 +167,7 @@ async function openQuality(session) {
       $('quality-thumbs').replaceChildren();
     } else {
       verdict.replaceChildren(badge(q.verdict, q.verdict === 'accept' ? 'done' : 'failed'),
-        ` ${q.cameras_checked} cameras checked by the ${q.source}` + (q.verdict === 'accept' ? '.' : ': retake the capture.'));
+        ` ${q.cameras_checked} cameras checked (${q.source})` + (q.verdict === 'accept' ? '.' : ': retake the capture.'));
       $('quality-reasons').replaceChildren(...q.reasons.map((r) => el('li', {}, r)));
       $('quality-thumbs').replaceChildren(...q.failed.map((c) => el('figure', { 'data-camera': c.id },
         c.image ? el('img', { src: c.image, alt: `camera ${c.id}`, loading: 'lazy' }) : el('div', { class: 'noimg' }, 'no image'),
