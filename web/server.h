@@ -119,7 +119,8 @@ class Server {
   void Routes();
   void SubmitJob(int64_t job_id);  // throws 503 when the queue is full
   void RunJob(int64_t job_id);
-  // The session as JSON with "report": whether its export/report.html exists.
+  // The session as JSON with "report" (export/report.html exists), "deviation"
+  // (export/deviation.ply exists) and "quality" (the quality gate's verdict or null).
   nlohmann::json WithFiles(const catalogue::ScanSession& s) const;
 
   struct PreviewCache {
