@@ -34,9 +34,12 @@ web::CaptureStage RigCaptureStage(const fs::path& rig_file) {
     fs::remove_all(out);
     fs::remove_all(out.string() + ".partial");
     ctx.progress(0.05, Concat("opening ", config.cameras.size(), " cameras of rig ", config.id));
-    capture::Rig rig(config);
-    ctx.progress(0.3, "capturing");
-    const capture::RigCaptureResult shot = rig.Capture();
+    const capture::RigCaptureResult shot = [&] {
+      capture::Rig rig(config);
+      ctx.progress(0.3, "capturing");
+      return rig.Capture();
+    }();  // the cameras are closed here
+    if (ctx.cameras_done) ctx.cameras_done();
     if (!shot.Complete()) throw InputError(Concat("rig ", config.id, ": ", shot.FailureSummary()));
     ctx.progress(0.6, Concat("writing ", shot.cameras.size(), " images"));
     const capture::CaptureSetWriteResult w = capture::WriteCaptureSet(shot, out.parent_path(), out.filename().string());
@@ -79,6 +82,8 @@ web::CaptureStage ScanChainStage(const fs::path& rig_file, const fs::path& model
       session.emplace(ScanSession::Create(folder, c));
     }
     session->Run([&ctx](const StageProgress& p) {
+      if (ctx.cameras_done && (p.stage != SessionStage::kCapture || p.event != StageProgress::Event::kStart))
+        ctx.cameras_done();
       const double done = (p.event == StageProgress::Event::kStart ? p.index - 1 : p.index) / double(p.count);
       ctx.progress(done, p.event == StageProgress::Event::kStart ? Concat(StageName(p.stage), " ...")
                                                                   : Concat(StageName(p.stage), ": ", p.message));

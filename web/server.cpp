@@ -331,10 +331,14 @@ void Server::RunJob(int64_t job_id) {
   try {
     if (job->kind == "capture") {
       ++captures_running_;
+      auto released = std::make_shared<std::atomic<bool>>(false);
+      ctx.cameras_done = [this, released] {
+        if (!released->exchange(true)) --captures_running_;
+      };
       struct Done {
-        std::atomic<int>& n;
-        ~Done() { --n; }
-      } done{captures_running_};
+        std::function<void()> f;
+        ~Done() { f(); }
+      } done{ctx.cameras_done};
       ReleasePreviewForCapture();
       catalogue_->SetStageState(job->session_id, "capture", "running");
       const std::string rel = SessionFolder(job->session_id);

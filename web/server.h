@@ -51,6 +51,9 @@ struct StageContext {
   nlohmann::json params;
   std::filesystem::path data_dir;
   std::function<void(double fraction, const std::string& message)> progress;
+  // Capture jobs: the stage calls it (any number of times) once it no longer needs
+  // the rig's cameras, so the live preview resumes before the rest of the chain ends.
+  std::function<void()> cameras_done;
 };
 
 // A capture (later: the whole scan chain) for one scan session. Writes into

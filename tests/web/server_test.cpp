@@ -483,6 +483,29 @@ TEST(WebServer, LivePreviewIsCachedSharedAndPausedDuringCapture) {
   std::this_thread::sleep_for(450ms);
   ExpectJsonError(s.Get(tech, "/api/preview/mosaic.jpg"), 503, "preview failed: camera bus down");
 
+  // A stage that is done with the cameras early (the scan chain after its capture
+  // stage) lets the preview resume while the job goes on.
+  Stages early = TestStages(20ms, 1);
+  early.preview = fake.Source();
+  early.capture = [](const StageContext& ctx, const std::string& out_rel) {
+    std::this_thread::sleep_for(200ms);
+    ctx.cameras_done();
+    std::this_thread::sleep_for(1200ms);
+    EnsureDirectory(ctx.data_dir / out_rel);
+    return CaptureOutput{out_rel, "", json::object()};
+  };
+  fake.fail = false;
+  Station chain("web_preview_chain", o, early);
+  const Login tc = chain.LogIn("tech1");
+  const auto job = json::parse(chain.Post(tc, "/api/sessions", {{"pseudonym", "PV-2"}})->body)["job"];
+  std::this_thread::sleep_for(100ms);
+  ExpectJsonError(chain.Get(tc, "/api/preview"), 409, "a capture is running");  // no picture yet
+  std::this_thread::sleep_for(400ms);
+  p = json::parse(chain.Get(tc, "/api/preview")->body);
+  EXPECT_EQ(p["paused"], false) << "the preview did not resume after the stage released the cameras";
+  EXPECT_EQ(json::parse(chain.Get(tc, Concat("/api/jobs/", job["id"].get<int>()))->body)["state"], "running");
+  EXPECT_EQ(chain.WaitJob(tc, job["id"])["state"], "done");
+
   Station none("web_no_preview");
   const Login t = none.LogIn("tech1");
   EXPECT_EQ(json::parse(none.Get(t, "/api/preview")->body)["available"], false);
