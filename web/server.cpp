@@ -459,7 +459,8 @@ void Server::Routes() {
     if (req.path.rfind("/api/", 0) == 0) res.set_header("Cache-Control", "no-store");
   });
 
-  enum Access { kPublic, kAnyone, kTechnician, kCurator, kAdmin };
+  // kSessionReader: technicians (their own sessions) and curators (all); admins pass every check.
+  enum Access { kPublic, kAnyone, kTechnician, kSessionReader, kCurator, kAdmin };
   // Wraps a handler: authentication, role, CSRF, JSON body, and every error to a status.
   auto wrap = [this](Access access, bool changes_state, std::function<json(Request&)> fn) {
     return [this, access, changes_state, fn](const httplib::Request& req, httplib::Response& res) {
@@ -477,6 +478,7 @@ void Server::Routes() {
             throw ApiError(403, "missing or wrong X-CSRF-Token header");
           const Account& a = r.session.account;
           const bool allowed = access == kAnyone || (access == kTechnician && IsRole(a, {Role::kTechnician})) ||
+                               (access == kSessionReader && IsRole(a, {Role::kTechnician, Role::kCurator})) ||
                                (access == kCurator && IsRole(a, {Role::kCurator})) ||
                                (access == kAdmin && a.role == Role::kAdmin);
           if (!allowed) throw ApiError(403, Concat("role ", catalogue::RoleName(a.role), " may not do this"));
@@ -561,14 +563,14 @@ void Server::Routes() {
     r.res.status = 201;
     return json{{"session", ToJson(*catalogue_->FindScanSession(session.id))}, {"job", ToJson(*catalogue_->FindJob(job.id))}};
   }));
-  http.Get("/api/sessions", wrap(kTechnician, false, [this](Request& r) {
+  http.Get("/api/sessions", wrap(kSessionReader, false, [this](Request& r) {
     const bool all = r.who().role != Role::kTechnician;
     json out = json::array();
     for (const auto& s : catalogue_->ListScanSessions(all ? 0 : r.who().id)) out.push_back(WithFiles(s));
     catalogue_->Audit(r.who(), "view.sessions", 0, Concat(out.size(), " sessions"));
     return out;
   }));
-  http.Get(R"(/api/sessions/(\d+))", wrap(kTechnician, false, [this](Request& r) {
+  http.Get(R"(/api/sessions/(\d+))", wrap(kSessionReader, false, [this](Request& r) {
     const auto s = catalogue_->FindScanSession(PathId(r.http));
     if (!s || (r.who().role == Role::kTechnician && s->technician != r.who().username))
       throw ApiError(404, "no such session");
@@ -577,7 +579,7 @@ void Server::Routes() {
   }));
 
   // A session's exports (report, pictures, meshes): one file name, no folders.
-  http.Get(R"(/api/sessions/(\d+)/files/([A-Za-z0-9_][A-Za-z0-9_.-]{0,127}))", wrap(kTechnician, false, [this](Request& r) {
+  http.Get(R"(/api/sessions/(\d+)/files/([A-Za-z0-9_][A-Za-z0-9_.-]{0,127}))", wrap(kSessionReader, false, [this](Request& r) {
     const auto s = catalogue_->FindScanSession(PathId(r.http));
     if (!s || (r.who().role == Role::kTechnician && s->technician != r.who().username))
       throw ApiError(404, "no such session");
@@ -591,7 +593,7 @@ void Server::Routes() {
   }));
 
   // The quality gate's verdict of a session, with the cameras that failed it.
-  http.Get(R"(/api/sessions/(\d+)/quality)", wrap(kTechnician, false, [this](Request& r) {
+  http.Get(R"(/api/sessions/(\d+)/quality)", wrap(kSessionReader, false, [this](Request& r) {
     const auto s = catalogue_->FindScanSession(PathId(r.http));
     if (!s || (r.who().role == Role::kTechnician && s->technician != r.who().username))
       throw ApiError(404, "no such session");
@@ -622,7 +624,7 @@ void Server::Routes() {
   }));
   // One camera's image of a session's capture set (a thumbnail), found through the
   // set's metadata.json and confined to the session folder.
-  http.Get(R"(/api/sessions/(\d+)/images/([A-Za-z0-9_-]{1,64})\.jpg)", wrap(kTechnician, false, [this](Request& r) {
+  http.Get(R"(/api/sessions/(\d+)/images/([A-Za-z0-9_-]{1,64})\.jpg)", wrap(kSessionReader, false, [this](Request& r) {
     const auto s = catalogue_->FindScanSession(PathId(r.http));
     if (!s || (r.who().role == Role::kTechnician && s->technician != r.who().username))
       throw ApiError(404, "no such session");

@@ -240,7 +240,8 @@ TEST(WebServer, SessionScanTrainingRebuildRetireExport) {
     const auto session = json::parse(s.Get(tech, "/api/sessions/" + std::to_string(json::parse(r->body)["session"]["id"].get<int>()))->body);
     EXPECT_EQ(session["stages"]["capture"], "done");
     EXPECT_EQ(session["report"], true);
-    // The session's report, to its technician only; one file name, nothing outside export/.
+    // The session's report, to its technician, curators and admins (not other technicians);
+    // one file name, nothing outside export/.
     const std::string files = "/api/sessions/" + std::to_string(session["id"].get<int>()) + "/files/";
     const auto report = s.Get(tech, files + "report.html");
     ASSERT_EQ(report->status, 200) << report->body;
@@ -250,6 +251,9 @@ TEST(WebServer, SessionScanTrainingRebuildRetireExport) {
     ExpectJsonError(s.Get(tech, files + "..%2Fcapture.json"), 404, "no such route");
     ExpectJsonError(s.Get(tech, files + "x..html"), 404, "no such file");
     ExpectJsonError(s.Get(s.LogIn("tech2"), files + "report.html"), 404, "no such session");
+    EXPECT_EQ(s.Get(cur, files + "report.html")->status, 200);
+    EXPECT_EQ(s.Get(cur, "/api/sessions/" + std::to_string(session["id"].get<int>()))->status, 200);
+    EXPECT_FALSE(json::parse(s.Get(cur, "/api/sessions")->body).empty());  // curators see every session
   }
   ExpectJsonError(s.Post(cur, "/api/models/rebuild", json::object()), 409, "training set is empty");
   for (int64_t id : scan_ids)
@@ -561,7 +565,7 @@ TEST(WebServer, QualityVerdictWithTheFailedCamerasImages) {
   ASSERT_EQ(thumb->status, 200) << thumb->body;
   EXPECT_EQ(thumb->get_header_value("Content-Type"), "image/jpeg");
   EXPECT_EQ(thumb->body, "thumb cam01.png 320");
-  ExpectJsonError(s.Get(cur, base + "/images/cam01.jpg"), 403, "role curator");
+  EXPECT_EQ(s.Get(cur, base + "/images/cam01.jpg")->status, 200);  // curators read every session
   const Login admin = s.LogIn("admin");
   EXPECT_EQ(s.Get(admin, base + "/images/cam01.jpg")->status, 200);  // admins read every session
   ExpectJsonError(s.Get(other, base + "/images/cam01.jpg"), 404, "no such session");
