@@ -53,6 +53,14 @@ void WriteHandTemplate(const fs::path& folder, const HandTemplate& t) {
   json joints = json::object();
   for (int i = 0; i < kNumJoints; ++i) joints[std::string(kJointNames[i])] = t.joint_vertices[i];
   j["joint_vertices"] = joints;
+  json joint_weights = json::object();
+  for (int i = 0; i < kNumJoints; ++i)
+    if (!t.joint_weights[i].empty()) {
+      HS_CHECK(t.joint_weights[i].size() == t.joint_vertices[i].size(), "joint ", kJointNames[i], ": ",
+               t.joint_weights[i].size(), " weights for ", t.joint_vertices[i].size(), " vertices");
+      joint_weights[std::string(kJointNames[i])] = t.joint_weights[i];
+    }
+  if (!joint_weights.empty()) j["joint_weights"] = joint_weights;
   json tips = json::object();
   for (int i = 0; i < kNumFingertips; ++i) tips[std::string(kFingertipNames[i])] = t.fingertip_vertices[i];
   j["fingertip_vertices"] = tips;
@@ -116,6 +124,29 @@ HandTemplate FromParts(const json& j, TriangleMesh mesh, const std::string& json
       t.fingertip_vertices[i] = ReadIndexList(j.at("fingertip_vertices"), kFingertipNames[i], json_path, nv);
   } catch (const json::exception& e) {
     throw InputError(Concat(json_path, ": ", e.what()));
+  }
+  if (j.contains("joint_weights")) {
+    const json& jw = j["joint_weights"];
+    if (!jw.is_object()) throw InputError(Concat(json_path, ": 'joint_weights' must be an object of weight lists"));
+    for (int i = 0; i < kNumJoints; ++i) {
+      const std::string name(kJointNames[i]);
+      if (!jw.contains(name)) continue;
+      if (!jw[name].is_array()) throw InputError(Concat(json_path, ": 'joint_weights." , name, "' is not a list"));
+      std::vector<double> w;
+      double sum = 0;
+      for (const auto& x : jw[name]) {
+        if (!x.is_number() || !std::isfinite(x.get<double>()))
+          throw InputError(Concat(json_path, ": 'joint_weights.", name, "' holds a non-number"));
+        w.push_back(x.get<double>());
+        sum += w.back();
+      }
+      if (w.size() != t.joint_vertices[i].size())
+        throw InputError(Concat(json_path, ": 'joint_weights.", name, "' has ", w.size(), " weights for ",
+                                t.joint_vertices[i].size(), " joint vertices"));
+      if (std::abs(sum - 1.0) > 1e-6)
+        throw InputError(Concat(json_path, ": 'joint_weights.", name, "' sums to ", sum, ", not 1"));
+      t.joint_weights[i] = std::move(w);
+    }
   }
   const std::string actual = TemplateId(t.mesh);
   if (actual != t.id)

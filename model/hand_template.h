@@ -24,6 +24,11 @@ struct HandTemplate {
   // boundary of the wrist plane for the wrist, a transverse ring through the
   // palm centre for the palm joint).
   std::array<std::vector<int>, kNumJoints> joint_vertices;
+  // Empty: joint j is the plain centroid above. Otherwise one weight per entry of
+  // joint_vertices[j], summing to 1: the joint is that affine combination, chosen so
+  // that on the template it is the centre the digit turns about (a skin ring's
+  // centroid lies 1 to 2 mm off it), and exact under any affine motion of the set.
+  std::array<std::vector<double>, kNumJoints> joint_weights;
   // Fingertip key point d is the centroid of these vertices (the tip's apex patch).
   std::array<std::vector<int>, kNumFingertips> fingertip_vertices;
   // The thumb's carpometacarpal joint (template frame, mm), where the thumb

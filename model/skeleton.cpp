@@ -46,7 +46,16 @@ KeyPoints EstimateKeyPoints(const HandTemplate& t, const Vertices& V) {
   KeyPoints points;
   for (int j = 0; j < kNumJoints; ++j) {
     HS_CHECK(!t.joint_vertices[j].empty(), "template joint ", kJointNames[j], " has no vertices");
-    points.row(j) = Centroid(V, t.joint_vertices[j]).transpose();
+    const std::vector<double>& w = t.joint_weights[j];
+    if (w.empty()) {
+      points.row(j) = Centroid(V, t.joint_vertices[j]).transpose();
+      continue;
+    }
+    HS_CHECK(w.size() == t.joint_vertices[j].size(), "template joint ", kJointNames[j], ": ", w.size(),
+             " weights for ", t.joint_vertices[j].size(), " vertices");
+    Eigen::Vector3d p = Eigen::Vector3d::Zero();
+    for (size_t k = 0; k < w.size(); ++k) p += w[k] * V.row(t.joint_vertices[j][k]).transpose();
+    points.row(j) = p.transpose();
   }
   for (int d = 0; d < kNumFingertips; ++d) {
     HS_CHECK(!t.fingertip_vertices[d].empty(), "template fingertip ", kFingertipNames[d], " has no vertices");

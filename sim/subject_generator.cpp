@@ -8,6 +8,7 @@
 #include "core/error.h"
 #include "core/file_util.h"
 #include "core/mesh_io.h"
+#include "model/skeleton.h"
 #include "sim/template_builder.h"
 
 namespace hs::sim {
@@ -25,15 +26,7 @@ void SubjectOptions::Check() const {
 
 JointMatrix JointsFromVertexSets(const model::HandTemplate& t, const Vertices& V) {
   HS_CHECK(V.rows() == t.mesh.NumVertices(), "mesh has ", V.rows(), " vertices, template ", t.mesh.NumVertices());
-  JointMatrix J;
-  auto centroid = [&](const std::vector<int>& set) {
-    Eigen::RowVector3d c = Eigen::RowVector3d::Zero();
-    for (int v : set) c += V.row(v);
-    return c / static_cast<double>(set.size());
-  };
-  for (int j = 0; j < model::kNumJoints; ++j) J.row(j) = centroid(t.joint_vertices[j]);
-  for (int d = 0; d < model::kNumFingertips; ++d) J.row(model::kNumJoints + d) = centroid(t.fingertip_vertices[d]);
-  return J;
+  return model::EstimateKeyPoints(t, V);
 }
 
 SubjectGenerator::SubjectGenerator(model::HandTemplate hand_template, SubjectOptions options)

@@ -40,9 +40,9 @@ struct Subject {
   Rigid3d world_from_hand;
   TriangleMesh posed;     // template topology, world frame
   TriangleMesh standard;  // template topology, hand frame, template posture
-  JointMatrix joints;             // the paper's definition: centroids of the template's joint vertex sets on `posed`
+  JointMatrix joints;             // the template's joints on `posed` (model::EstimateKeyPoints: its joint vertex sets)
   JointMatrix anatomical_joints;  // the simulator's kinematic joint centres, world frame
-  JointMatrix standard_joints;    // joints of `standard` (paper definition), hand frame
+  JointMatrix standard_joints;    // the template's joints on `standard`, hand frame
   TriangleMesh scan;      // own topology, world frame
   ScanArtefactReport artefacts;
   nlohmann::json ToJson() const;  // everything but the meshes
@@ -72,7 +72,7 @@ std::string SubjectId(int index);
 model::ShapeModel PopulationShapeModel(const model::HandTemplate& hand_template, int count, std::uint64_t seed,
                                        int max_components = 0, const PopulationOptions& population = {});
 
-// Joints of a template-topology mesh by the template's vertex sets (#21 x 3).
+// Joints of a template-topology mesh by the template's vertex sets and weights (#21 x 3).
 JointMatrix JointsFromVertexSets(const model::HandTemplate& hand_template, const Vertices& V);
 
 // Writes subject.json, posed.ply, standard.ply and scan.ply into `folder`.

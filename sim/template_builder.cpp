@@ -16,6 +16,8 @@ void TemplateOptions::Check() const {
   HS_CHECK(target_edge_length >= 0.5 && target_edge_length <= 10, "target_edge_length ", target_edge_length);
   HS_CHECK(grid_spacing > 0.2 && grid_spacing <= 5, "grid_spacing ", grid_spacing);
   HS_CHECK(remesh_iterations >= 1, "remesh_iterations ", remesh_iterations);
+  HS_CHECK(joint_landmark_radii == 0 || (joint_landmark_radii >= 1.1 && joint_landmark_radii <= 4),
+           "joint_landmark_radii ", joint_landmark_radii, " (0, or 1.1 to 4)");
   population.Check();
 }
 
@@ -69,6 +71,19 @@ std::vector<int> LabelParts(const HandBody& body, const Vertices& V) {
   return labels;
 }
 
+void CentreOfRotationWeights(const model::HandTemplate& t, int proximal, int distal, const Eigen::Vector3d& centre,
+                             double radius_mm, std::vector<int>* vertices, std::vector<double>* weights) {
+  vertices->clear();
+  weights->clear();
+  for (int part : {proximal, distal}) {
+    const AffineLandmark side = MakeAffineLandmark(t, centre, part, radius_mm);
+    for (size_t k = 0; k < side.vertices.size(); ++k) {
+      vertices->push_back(side.vertices[k]);
+      weights->push_back(0.5 * side.weights[k]);
+    }
+  }
+}
+
 model::HandTemplate BuildTemplate(const TemplateOptions& options) {
   options.Check();
   const HandShape shape = HandPopulation(options.population).Mean();
@@ -96,6 +111,20 @@ model::HandTemplate BuildTemplate(const TemplateOptions& options) {
     if (parts[0] >= 0) t.joint_vertices[j] = PartBoundaryVertices(m.NumVertices(), m.F, m.labels, parts[0], parts[1]);
   }
   const auto J = body.AnatomicalJoints();
+  if (options.joint_landmark_radii > 0) {
+    // The digit bone that starts at joint j: its segment's proximal radius sizes the neighbourhood.
+    for (int j = 0; j < kNumJoints; ++j) {
+      const auto parts = JointPartPair(j);
+      if (parts[0] < 0) continue;
+      const int distal = parts[1];
+      const int segment = distal <= kThumbDistal ? kSegThumbMetacarpal + (distal - kThumbMetacarpal)
+                                                 : FingerSegment(1 + (distal - kIndexProximal) / 3,
+                                                                 (distal - kIndexProximal) % 3);
+      const double radius = options.joint_landmark_radii * body.segment(segment).radius0;
+      CentreOfRotationWeights(t, parts[0], parts[1], J.row(j).transpose(), radius, &t.joint_vertices[j],
+                              &t.joint_weights[j]);
+    }
+  }
   for (int d = 0; d < kNumFingertips; ++d) {
     const Eigen::Vector3d tip = J.row(kNumJoints + d).transpose();
     for (int v = 0; v < m.NumVertices(); ++v)
@@ -116,6 +145,7 @@ model::HandTemplate BuildTemplate(const TemplateOptions& options) {
   provenance["options"] = {{"target_edge_length", options.target_edge_length},
                            {"grid_spacing", options.grid_spacing},
                            {"remesh_iterations", options.remesh_iterations},
+                           {"joint_landmark_radii", options.joint_landmark_radii},
                            {"female_fraction", options.population.female_fraction}};
   t.provenance = provenance.dump();
   return t;

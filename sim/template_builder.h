@@ -15,6 +15,12 @@ struct TemplateOptions {
   double target_edge_length = 1.37;
   double grid_spacing = 1.0;   // of the first isosurface extraction, mm
   int remesh_iterations = 4;
+  // Digit joints (MCP, PIP, DIP, thumb MCP and IP) as affine combinations of the
+  // vertices of both adjacent parts within this many radii of the digit (the distal
+  // segment's proximal radius) around the simulator's centre of rotation, half the
+  // weight on each side; 0: the plain centroid of the boundary ring (the paper's
+  // definition, 1 to 2 mm off the centre of rotation).
+  double joint_landmark_radii = 2.5;
   PopulationOptions population;
   void Check() const;
 };
@@ -23,6 +29,15 @@ model::HandTemplate BuildTemplate(const TemplateOptions& options = {});
 
 // The shape the template was built from, recorded in its provenance.
 HandShape TemplateShape(const model::HandTemplate& hand_template);
+
+// Vertices and weights (summing to 1) that put the joint between parts `proximal` and
+// `distal` of `hand_template` at `centre` (template frame): the minimum-norm affine
+// weights over each part's vertices within `radius_mm`, half the weight per part, so
+// the point stays at the centre when either side turns rigidly about it. Throws
+// InputError when a side has fewer than 4 vertices there or they are coplanar.
+void CentreOfRotationWeights(const model::HandTemplate& hand_template, int proximal, int distal,
+                             const Eigen::Vector3d& centre, double radius_mm, std::vector<int>* vertices,
+                             std::vector<double>* weights);
 
 // Part labels (model::Part) of points on a hand in its standard posture.
 std::vector<int> LabelParts(const HandBody& body, const Vertices& V);

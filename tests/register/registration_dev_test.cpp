@@ -4,6 +4,7 @@
 
 #include <cstdio>
 #include <cstdlib>
+#include <string>
 
 #include "core/surface_distance.h"
 #include "core/transform.h"
@@ -16,8 +17,19 @@
 namespace hs::reg {
 namespace {
 
+// RINGS=1: the template with the paper's ring-centroid joints (before the centres of rotation).
+const model::HandTemplate& DevTemplate() {
+  if (!std::getenv("RINGS")) return sim::testing::SharedTemplate();
+  static const model::HandTemplate t = [] {
+    sim::TemplateOptions o;
+    o.joint_landmark_radii = 0;
+    return sim::BuildTemplate(o);
+  }();
+  return t;
+}
+
 TEST(RegistrationDev, DISABLED_Stages) {
-  const auto& t = sim::testing::SharedTemplate();
+  const auto& t = DevTemplate();
   static const model::SkinningWeights w = model::ComputeSkinningWeights(t);
   sim::SubjectOptions so;
   so.preset = std::getenv("WIDE") ? sim::PosturePreset::kWide : sim::PosturePreset::kStandard;
@@ -157,6 +169,45 @@ TEST(RegistrationDev, DISABLED_Stages) {
     EXPECT_LT(corr(r.pose.V).mean, rigid.mean);
   }
   EXPECT_LT(n.mean, r.pose.V.rows() > 0 ? corr(r.pose.V).mean : rigid.mean);
+}
+
+// Figures per seed (disabled: SEEDS="11,12,13,14" standard right hands, LEFT=1 left hands,
+// PRIOR=60 with the shape prior): correspondence mean / p95, surface, joints, seconds.
+TEST(RegistrationDev, DISABLED_Seeds) {
+  const auto& t = DevTemplate();
+  static const model::SkinningWeights w = model::ComputeSkinningWeights(t);
+  sim::SubjectOptions so;
+  so.preset = std::getenv("WIDE") ? sim::PosturePreset::kWide : sim::PosturePreset::kStandard;
+  so.left_hand_fraction = std::getenv("LEFT") ? 1.0 : 0.0;
+  RegistrationOptions o;
+  if (std::getenv("PRIOR")) o.shape_prior = &testing::SharedShapePrior(std::atoi(std::getenv("PRIOR")));
+  if (std::getenv("NOBRIDGE")) o.shape_prior_fit.remove_bridges = false;
+  if (std::getenv("SLACK")) {
+    const double d = std::atof(std::getenv("SLACK"));
+    o.pose.joint_slack_mm = o.shape_prior_fit.first_pose.joint_slack_mm = o.shape_prior_fit.repose.joint_slack_mm = d;
+  }
+  const std::string seeds = std::getenv("SEEDS") ? std::getenv("SEEDS") : "11,12,13,14";
+  double sum_mean = 0;
+  int count = 0;
+  for (size_t pos = 0; pos < seeds.size();) {
+    const size_t end = std::min(seeds.find(',', pos), seeds.size());
+    const int seed = std::atoi(seeds.substr(pos, end - pos).c_str());
+    pos = end + 1;
+    const sim::Subject s = sim::SubjectGenerator(t, so).Generate(seed, 0);
+    const RegistrationResult r = RegisterScan(t, w, s.scan, o);
+    const DistanceStats c = Summarize(VertexErrors(r.registered.V, s.posed.V));
+    const double joints = (r.joints - s.joints).rowwise().norm().mean();
+    const double anatomical = (r.joints - s.anatomical_joints).topRows(model::kNumJoints).rowwise().norm().mean();
+    std::printf("seed %d %s%s: corr mean %.3f p95 %.3f | surface matched %.3f all %.3f | joints %.3f (anatomical %.3f) | "
+                "bridges %d fused %zu | %.2f s (align %.2f pose %.2f nicp %.2f)\n",
+                seed, s.left ? "left" : "right", o.shape_prior ? " prior" : "", c.mean, c.p95, r.residual_matched.mean,
+                r.residual_all.mean, joints, anatomical, r.shape_fit.bridge_faces, r.fused_pairs.size(), r.seconds.total,
+                r.seconds.align, r.seconds.pose, r.seconds.nicp);
+    std::fflush(stdout);
+    sum_mean += c.mean;
+    ++count;
+  }
+  std::printf("mean over %d seeds: %.3f\n", count, sum_mean / std::max(1, count));
 }
 
 }  // namespace

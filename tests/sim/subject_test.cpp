@@ -1,5 +1,6 @@
 #include <gtest/gtest.h>
 
+#include <cstdio>
 #include <filesystem>
 
 #include "core/error.h"
@@ -8,6 +9,7 @@
 #include "core/mesh_measures.h"
 #include "core/surface_distance.h"
 #include "core/transform.h"
+#include "model/skeleton.h"
 #include "sim/subject_generator.h"
 #include "sim_test_fixture.h"
 
@@ -149,10 +151,63 @@ TEST(SubjectTest, JointsFollowThePapersDefinitionAndTheAnatomy) {
   const Subject s = StandardGenerator().Generate(2, 3);
   const JointMatrix from_sets = JointsFromVertexSets(SharedTemplate(), s.posed.V);
   EXPECT_LT((from_sets - s.joints).cwiseAbs().maxCoeff(), 1e-9);
-  // Ring centroids sit near the kinematic joint centres (they are surface rings, so not exactly).
+  // The joints sit near the kinematic joint centres (the wrist and the palm centre are
+  // surface rings, so not exactly).
   const Eigen::VectorXd gap = (s.joints - s.anatomical_joints).rowwise().norm();
   EXPECT_LT(gap.head(model::kNumJoints).mean(), 8.0);
   EXPECT_LT(gap.tail(model::kNumFingertips).maxCoeff(), 2.0);
+}
+
+// The template's digit joints are the simulator's centres of rotation: exactly on the
+// template, and closely on posed subjects (their vertex sets move with the skin, which
+// the simulator turns about those centres). The skin rings' centroids (the paper's
+// definition, kept by joint_landmark_radii = 0) are printed for comparison.
+TEST(SubjectTest, DigitJointsTrackTheCentresOfRotation) {
+  const model::HandTemplate& t = SharedTemplate();
+  model::HandTemplate rings = t;
+  std::vector<int> digit_joints;
+  for (int j = 0; j < model::kNumJoints; ++j) {
+    const auto parts = model::JointPartPair(j);
+    if (parts[0] < 0) continue;
+    digit_joints.push_back(j);
+    rings.joint_vertices[j] = model::PartBoundaryVertices(t.mesh.NumVertices(), t.mesh.F, t.mesh.labels, parts[0], parts[1]);
+    rings.joint_weights[j].clear();
+  }
+  ASSERT_EQ(digit_joints.size(), 14u);
+  const auto J = HandBody(TemplateShape(t), HandPosture{}).AnatomicalJoints();
+  const model::KeyPoints K = model::EstimateKeyPoints(t, t.mesh.V);
+  const model::KeyPoints R = model::EstimateKeyPoints(rings, t.mesh.V);
+  double ring_gap = 0;
+  for (int j : digit_joints) {
+    EXPECT_LT((K.row(j) - J.row(j)).norm(), 1e-6) << model::kJointNames[j];
+    ring_gap += (R.row(j) - J.row(j)).norm() / digit_joints.size();
+  }
+  std::printf("template: ring centroids %.2f mm mean from the centres of rotation\n", ring_gap);
+  for (PosturePreset preset : {PosturePreset::kStandard, PosturePreset::kWide}) {
+    SubjectOptions options;
+    options.preset = preset;
+    options.write_scan = false;
+    const SubjectGenerator generator(t, options);
+    double sum = 0, sum_rings = 0, worst = 0;
+    int count = 0;
+    for (int i = 0; i < 4; ++i) {
+      const Subject s = generator.Generate(31, i);
+      const model::KeyPoints a = model::EstimateKeyPoints(t, s.posed.V);
+      const model::KeyPoints b = model::EstimateKeyPoints(rings, s.posed.V);
+      for (int j : digit_joints) {
+        const double e = (a.row(j) - s.anatomical_joints.row(j)).norm();
+        sum += e;
+        worst = std::max(worst, e);
+        sum_rings += (b.row(j) - s.anatomical_joints.row(j)).norm();
+        ++count;
+      }
+    }
+    std::printf("%s: digit joints %.2f mm mean (max %.2f) from the centres of rotation; ring centroids %.2f mm\n",
+                ToString(preset).c_str(), sum / count, worst, sum_rings / count);
+    // Measured 0.12 / 0.25 mm (standard / wide) against 0.94 / 0.92 mm for the rings.
+    EXPECT_LT(sum / count, preset == PosturePreset::kStandard ? 0.2 : 0.4) << ToString(preset);
+    EXPECT_LT(sum / count, 0.5 * sum_rings / count) << ToString(preset);
+  }
 }
 
 TEST(SubjectTest, LeftHandsAreMirroredAndStayOutwardOriented) {
