@@ -96,7 +96,7 @@ ArticulatedPose FitArticulatedPose(const model::HandTemplate& t, const model::Sk
     for (int c : subtree[b]) in[c] = true;
     for (int i = 0, k = 0; i < nv; ++i) {
       if (wrist_cap[i] || !in[bone_of_vertex[i]]) continue;
-      if (b == 0 && bone_of_vertex[i] != 0) continue;  // the root fits the palm alone
+      if (b == 0 && bone_of_vertex[i] != 0 && !o.root_whole_hand) continue;  // the root fits the palm alone
       // ... without its proximal band: the scan goes on into the forearm there, so that
       // band would let the palm slide or stretch along the forearm.
       if (b == 0 && t.mesh.V(i, 1) < o.root_proximal_band_mm) continue;
@@ -185,7 +185,7 @@ ArticulatedPose FitArticulatedPose(const model::HandTemplate& t, const model::Sk
       std::vector<std::pair<int, int>> rev;
       for (const auto& pr : reverse) {
         const int v = pr.first;
-        const bool mine = b == 0 ? bone_of_vertex[v] == 0
+        const bool mine = b == 0 ? (o.root_whole_hand || bone_of_vertex[v] == 0)
                                  : std::find(subtree[b].begin(), subtree[b].end(), bone_of_vertex[v]) != subtree[b].end();
         if (mine) rev.push_back(pr);
       }
@@ -236,8 +236,9 @@ ArticulatedPose FitArticulatedPose(const model::HandTemplate& t, const model::Sk
               Eigen::Vector3d num = Eigen::Vector3d::Zero(), den = Eigen::Vector3d::Zero();
               Eigen::Vector3d my = Eigen::Vector3d::Zero(), mz = Eigen::Vector3d::Zero();
               double ws = 0;
+              auto palm_row = [&](int k) { return bone_of_vertex[k < n ? samples[b][k] : rev[k - n].first] == 0; };
               for (int k = 0; k < n + nr; ++k)
-                if (w(k) > 0) {
+                if (w(k) > 0 && palm_row(k)) {
                   my += R0.transpose() * (X.row(k).transpose() - T[0].t);
                   mz += R0.transpose() * R.transpose() * (C.row(k).transpose() - tr);
                   ws += 1;
@@ -245,7 +246,7 @@ ArticulatedPose FitArticulatedPose(const model::HandTemplate& t, const model::Sk
               my /= ws;
               mz /= ws;
               for (int k = 0; k < n + nr; ++k)
-                if (w(k) > 0) {
+                if (w(k) > 0 && palm_row(k)) {
                   const Eigen::Vector3d y = R0.transpose() * (X.row(k).transpose() - T[0].t) - my;
                   const Eigen::Vector3d z = R0.transpose() * R.transpose() * (C.row(k).transpose() - tr) - mz;
                   num += y.cwiseProduct(z);

@@ -35,6 +35,11 @@ struct ArticulatedPoseOptions {
   // length to the breadth misplaces the MCP joints: 3.3 vs 2.3 mm mean error measured).
   bool root_length_scale = true;
   double root_proximal_band_mm = 0.0;    // palm vertices this close to the wrist plane are left out of the root fit
+  // true: the root's rigid motion is fitted to the whole posed hand (palm and digits as
+  // they are posed so far), not the palm alone: along the forearm a palm slides freely
+  // (its proximal end goes on into the forearm), the fingertips pin it. Its per-axis
+  // scale (root_scale) still comes from the palm alone.
+  bool root_whole_hand = false;
   bool bone_scale = true;                // digit bones may scale their subtree about their joint
   double max_bone_scale = 1.25;          // bound on a bone's scale relative to its parent's (and the root's)
   // > 0: a digit bone may also move its joint off the pivot its parent carries, by at most

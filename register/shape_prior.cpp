@@ -297,6 +297,7 @@ void ShapePriorOptions::Check() const {
   HS_CHECK(noise_mm > 0 && max_distance_mm > 0, "noise_mm ", noise_mm, " max_distance_mm ", max_distance_mm);
   HS_CHECK(max_normal_angle_deg > 0 && max_normal_angle_deg <= 180, "max_normal_angle_deg ", max_normal_angle_deg);
   HS_CHECK(bridge_unexplained_mm > 0 && bridge_mm > 0, "bridge distances ", bridge_unexplained_mm, " ", bridge_mm);
+  HS_CHECK(bridge_round >= 0, "bridge_round ", bridge_round);
   HS_CHECK(vertex_stride >= 1 && reverse_samples >= 0, "vertex_stride ", vertex_stride, " reverse_samples ",
            reverse_samples);
   first_pose.Check();
@@ -377,7 +378,7 @@ ShapePriorFit FitShapePrior(const model::HandTemplate& t, const model::SkinningW
   fit.pose = FitArticulatedPose(rest, weights, scan_query, scan_face_normals, scan.V, scan_vertex_normals, wrist_cap,
                                 o.first_pose);
   for (int round = 0; round < o.rounds; ++round) {
-    if (round == 1 && o.remove_bridges) {
+    if (round == o.bridge_round && o.remove_bridges) {
       const std::vector<bool> cut = BridgeFaces(t, fit.pose.V, scan, o);
       fit.bridge_faces = static_cast<int>(std::count(cut.begin(), cut.end(), true));
       if (fit.bridge_faces > 0) {

@@ -63,6 +63,7 @@ struct ShapePriorOptions {
   // from the fitted hand and within bridge_mm of two neighbouring digits are tissue
   // bridging them; their faces are cut out of the scan for the later rounds and NICP.
   bool remove_bridges = true;
+  int bridge_round = 1;             // the round whose start tests for bridges (0: right after the first pose)
   double bridge_unexplained_mm = 2.0;
   double bridge_mm = 6.0;
   int reverse_samples = 6000;       // scan vertices matched to the template per shape step (0: none)

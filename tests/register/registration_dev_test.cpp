@@ -6,6 +6,7 @@
 #include <cstdlib>
 #include <string>
 
+#include "core/mesh_measures.h"
 #include "core/surface_distance.h"
 #include "core/transform.h"
 #include "model/bbw.h"
@@ -60,6 +61,14 @@ TEST(RegistrationDev, DISABLED_Stages) {
     o.pose.hinge_interphalangeal = o.shape_prior_fit.first_pose.hinge_interphalangeal =
         o.shape_prior_fit.repose.hinge_interphalangeal = true;
   if (std::getenv("NOBRIDGE")) o.shape_prior_fit.remove_bridges = false;
+  if (std::getenv("FPSWEEPS")) o.shape_prior_fit.first_pose.sweeps = std::atoi(std::getenv("FPSWEEPS"));
+  if (std::getenv("RPSWEEPS")) o.shape_prior_fit.repose.sweeps = std::atoi(std::getenv("RPSWEEPS"));
+  if (std::getenv("FPIT")) o.shape_prior_fit.first_pose.iterations_per_bone = o.shape_prior_fit.repose.iterations_per_bone = std::atoi(std::getenv("FPIT"));
+  if (std::getenv("BRIDGEROUND")) o.shape_prior_fit.bridge_round = std::atoi(std::getenv("BRIDGEROUND"));
+  if (std::getenv("BRIDGEMM")) o.shape_prior_fit.bridge_unexplained_mm = std::atof(std::getenv("BRIDGEMM"));
+  if (std::getenv("WHOLE"))
+    o.pose.root_whole_hand = o.shape_prior_fit.first_pose.root_whole_hand = o.shape_prior_fit.repose.root_whole_hand =
+        std::atoi(std::getenv("WHOLE")) != 0;
   if (std::getenv("NOISE")) o.shape_prior_fit.noise_mm = std::atof(std::getenv("NOISE"));
   if (std::getenv("WIDE")) {
     o.pose.sweeps = 12;
@@ -107,7 +116,21 @@ TEST(RegistrationDev, DISABLED_Stages) {
     sum[t.mesh.labels[i]] += e(i);
     ++cnt[t.mesh.labels[i]];
   }
-  for (int p = 0; p < 16; ++p) std::printf("  part %2d: %.2f\n", p, sum[p] / std::max(1, cnt[p]));
+  {
+    // Mean error vector per part (hand frame: x radial, y distal, z palmar): a shift shows
+    // here, a twist about the digit averages out.
+    TriangleMesh tm;
+    tm.V = s.posed.V;
+    tm.F = t.mesh.F;
+    const Vertices truth_hand = ToHandFrame(r.alignment, tm).V;
+    std::array<Eigen::Vector3d, 16> shift;
+    shift.fill(Eigen::Vector3d::Zero());
+    for (int i = 0; i < e.size(); ++i) shift[t.mesh.labels[i]] += (r.nicp.V.row(i) - truth_hand.row(i)).transpose();
+    for (int p = 0; p < 16; ++p) {
+      const Eigen::Vector3d m = shift[p] / std::max(1, cnt[p]);
+      std::printf("  part %2d: %.2f  mean shift %.2f %.2f %.2f\n", p, sum[p] / std::max(1, cnt[p]), m.x(), m.y(), m.z());
+    }
+  }
   {
     const SurfaceQuery q(s.scan);
     std::printf("registered to scan (scan frame): %.3f\n", Summarize(q.Distances(r.registered.V)).mean);
@@ -182,6 +205,14 @@ TEST(RegistrationDev, DISABLED_Seeds) {
   RegistrationOptions o;
   if (std::getenv("PRIOR")) o.shape_prior = &testing::SharedShapePrior(std::atoi(std::getenv("PRIOR")));
   if (std::getenv("NOBRIDGE")) o.shape_prior_fit.remove_bridges = false;
+  if (std::getenv("FPSWEEPS")) o.shape_prior_fit.first_pose.sweeps = std::atoi(std::getenv("FPSWEEPS"));
+  if (std::getenv("RPSWEEPS")) o.shape_prior_fit.repose.sweeps = std::atoi(std::getenv("RPSWEEPS"));
+  if (std::getenv("FPIT")) o.shape_prior_fit.first_pose.iterations_per_bone = o.shape_prior_fit.repose.iterations_per_bone = std::atoi(std::getenv("FPIT"));
+  if (std::getenv("BRIDGEROUND")) o.shape_prior_fit.bridge_round = std::atoi(std::getenv("BRIDGEROUND"));
+  if (std::getenv("BRIDGEMM")) o.shape_prior_fit.bridge_unexplained_mm = std::atof(std::getenv("BRIDGEMM"));
+  if (std::getenv("WHOLE"))
+    o.pose.root_whole_hand = o.shape_prior_fit.first_pose.root_whole_hand = o.shape_prior_fit.repose.root_whole_hand =
+        std::atoi(std::getenv("WHOLE")) != 0;
   if (std::getenv("SLACK")) {
     const double d = std::atof(std::getenv("SLACK"));
     o.pose.joint_slack_mm = o.shape_prior_fit.first_pose.joint_slack_mm = o.shape_prior_fit.repose.joint_slack_mm = d;
@@ -208,6 +239,131 @@ TEST(RegistrationDev, DISABLED_Seeds) {
     ++count;
   }
   std::printf("mean over %d seeds: %.3f\n", count, sum_mean / std::max(1, count));
+}
+
+// The skinning model's own floor (disabled; SEEDS as above): the subject's true standard
+// shape posed by linear blend skinning with the template's weights and the simulator's
+// true segment motions, against the simulator's posed hand. No fitting involved.
+TEST(RegistrationDev, DISABLED_SkinningFloor) {
+  const auto& t = DevTemplate();
+  static const model::SkinningWeights w = model::ComputeSkinningWeights(t);
+  sim::SubjectOptions so;
+  so.preset = std::getenv("WIDE") ? sim::PosturePreset::kWide : sim::PosturePreset::kStandard;
+  so.write_scan = false;
+  const std::string seeds = std::getenv("SEEDS") ? std::getenv("SEEDS") : "11,12,13,14";
+  for (size_t pos = 0; pos < seeds.size();) {
+    const size_t end = std::min(seeds.find(',', pos), seeds.size());
+    const int seed = std::atoi(seeds.substr(pos, end - pos).c_str());
+    pos = end + 1;
+    const sim::Subject s = sim::SubjectGenerator(t, so).Generate(seed, 0);
+    const sim::HandBody posed(s.shape, s.posture), standard(s.shape, sim::HandPosture{});
+    auto segment_of = [](int part) {
+      if (part == model::kPalm) return int(sim::kSegPalm);
+      if (part <= model::kThumbDistal) return sim::kSegThumbMetacarpal + (part - model::kThumbMetacarpal);
+      return sim::FingerSegment(1 + (part - model::kIndexProximal) / 3, (part - model::kIndexProximal) % 3);
+    };
+    std::vector<Eigen::Affine3d> T(model::kNumBones);
+    for (int b = 0; b < model::kNumBones; ++b) {
+      const int seg = segment_of(model::kBones[b].part);
+      const sim::SegmentFrame& a = standard.segment(seg);
+      const sim::SegmentFrame& c = posed.segment(seg);
+      const Eigen::Matrix3d R = c.axes * a.axes.transpose();
+      T[b].linear() = R;
+      T[b].translation() = c.origin - R * a.origin;
+    }
+    Vertices lbs(t.mesh.NumVertices(), 3);
+    for (int i = 0; i < t.mesh.NumVertices(); ++i) {
+      const Eigen::Vector3d v = s.standard.V.row(i).transpose();
+      Eigen::Vector3d x = Eigen::Vector3d::Zero();
+      for (Eigen::SparseMatrix<double, Eigen::RowMajor>::InnerIterator it(w.W, i); it; ++it) x += it.value() * (T[it.col()] * v);
+      lbs.row(i) = x.transpose();
+    }
+    const Vertices truth = Transform(s.world_from_hand.Inverse(), s.posed.V);
+    const Eigen::VectorXd e = VertexErrors(lbs, truth);
+    std::array<double, 16> sum{};
+    std::array<Eigen::Vector3d, 16> shift;
+    shift.fill(Eigen::Vector3d::Zero());
+    std::array<int, 16> cnt{};
+    for (int i = 0; i < e.size(); ++i) {
+      sum[t.mesh.labels[i]] += e(i);
+      shift[t.mesh.labels[i]] += (lbs.row(i) - truth.row(i)).transpose();
+      ++cnt[t.mesh.labels[i]];
+    }
+    std::printf("seed %d: LBS of the true standard shape by the true motions: %.3f mean, p95 %.3f\n", seed,
+                Summarize(e).mean, Summarize(e).p95);
+    for (int p = 0; p < 16; ++p) {
+      const Eigen::Vector3d m = shift[p] / std::max(1, cnt[p]);
+      std::printf("  part %2d: %.2f  mean shift %.2f %.2f %.2f\n", p, sum[p] / std::max(1, cnt[p]), m.x(), m.y(), m.z());
+    }
+  }
+}
+
+// The articulated pose of the subject's true standard shape on its true posed hand (hand
+// frame, no alignment step), started from the identity or (FROMTRUTH=1) from the true
+// segment motions; REALSCAN=1 fits the artefact scan instead (its forearm stub included).
+TEST(RegistrationDev, DISABLED_PoseOfTheTrueShape) {
+  const auto& t = DevTemplate();
+  static const model::SkinningWeights w = model::ComputeSkinningWeights(t);
+  sim::SubjectOptions so;
+  const int seed = std::getenv("SEED") ? std::atoi(std::getenv("SEED")) : 11;
+  const sim::Subject s = sim::SubjectGenerator(t, so).Generate(seed, 0);
+  const sim::HandBody posed(s.shape, s.posture), standard(s.shape, sim::HandPosture{});
+  auto segment_of = [](int part) {
+    if (part == model::kPalm) return int(sim::kSegPalm);
+    if (part <= model::kThumbDistal) return sim::kSegThumbMetacarpal + (part - model::kThumbMetacarpal);
+    return sim::FingerSegment(1 + (part - model::kIndexProximal) / 3, (part - model::kIndexProximal) % 3);
+  };
+  std::vector<Eigen::Affine3d> T(model::kNumBones);
+  for (int b = 0; b < model::kNumBones; ++b) {
+    const int seg = segment_of(model::kBones[b].part);
+    const Eigen::Matrix3d R = posed.segment(seg).axes * standard.segment(seg).axes.transpose();
+    T[b].linear() = R;
+    T[b].translation() = posed.segment(seg).origin - R * standard.segment(seg).origin;
+  }
+  const Rigid3d hand_from_world = s.world_from_hand.Inverse();
+  TriangleMesh scan;
+  if (std::getenv("REALSCAN")) {
+    scan = s.scan;
+  } else {
+    scan.V = s.posed.V;
+    scan.F = t.mesh.F;
+  }
+  scan.V = Transform(hand_from_world, scan.V);
+  const Vertices truth = Transform(hand_from_world, s.posed.V);
+  const SurfaceQuery q(scan);
+  Vertices fn(scan.NumFaces(), 3);
+  for (int f = 0; f < scan.NumFaces(); ++f) {
+    const Eigen::Vector3d a = scan.V.row(scan.F(f, 0)), b = scan.V.row(scan.F(f, 1)), c = scan.V.row(scan.F(f, 2));
+    fn.row(f) = (b - a).cross(c - a).normalized().transpose();
+  }
+  const model::HandTemplate rest = WithRestShape(t, s.standard.V);
+  ShapePriorOptions po;
+  ArticulatedPoseOptions o = po.first_pose;
+  if (std::getenv("SLACK")) o.joint_slack_mm = std::atof(std::getenv("SLACK"));
+  if (std::getenv("NOHINGE")) o.hinge_interphalangeal = false;
+  if (std::getenv("NOREV")) o.reverse_samples = 0;
+  if (std::getenv("WHOLE")) o.root_whole_hand = true;
+  if (std::getenv("SWEEPS")) o.sweeps = std::atoi(std::getenv("SWEEPS"));
+  if (std::getenv("END")) o.end_distance_mm = std::atof(std::getenv("END"));
+  if (std::getenv("FROMTRUTH")) o.start_distance_mm = o.end_distance_mm;
+  const ArticulatedPose p = FitArticulatedPose(rest, w, q, fn, scan.V, VertexNormals(scan), WristCapVertices(t), o,
+                                               std::getenv("FROMTRUTH") ? &T : nullptr);
+  const Eigen::VectorXd e = VertexErrors(p.V, truth);
+  std::printf("seed %d: pose of the true shape %.3f mean, p95 %.3f, rmse %.3f fitness %.3f\n", seed, Summarize(e).mean,
+              Summarize(e).p95, p.inlier_rmse, p.fitness);
+  std::array<double, 16> sum{};
+  std::array<Eigen::Vector3d, 16> shift;
+  shift.fill(Eigen::Vector3d::Zero());
+  std::array<int, 16> cnt{};
+  for (int i = 0; i < e.size(); ++i) {
+    sum[t.mesh.labels[i]] += e(i);
+    shift[t.mesh.labels[i]] += (p.V.row(i) - truth.row(i)).transpose();
+    ++cnt[t.mesh.labels[i]];
+  }
+  for (int part = 0; part < 16; ++part) {
+    const Eigen::Vector3d m = shift[part] / std::max(1, cnt[part]);
+    std::printf("  part %2d: %.2f  mean shift %.2f %.2f %.2f\n", part, sum[part] / std::max(1, cnt[part]), m.x(), m.y(), m.z());
+  }
 }
 
 }  // namespace

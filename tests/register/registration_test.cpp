@@ -23,20 +23,21 @@ namespace {
 using sim::testing::SharedTemplate;
 
 // What the method reaches today (measured, docs/REGISTRATION.md), NOT the issue's
-// acceptance (correspondence mean 1.0 / p95 2.5 mm, joints 2 mm).
-// With the population shape prior, standard seeds 11, 12, 13: 1.44 / 2.43 / 1.18,
-// 0.65 / 1.35 / 0.44 and 2.43 / 5.96 / 1.50 mm (mean / p95 / joints; seed 13 has its index
+// acceptance (correspondence mean 1.0 / p95 2.5 mm, joints 2 mm). Template digit joints
+// at the centres of rotation.
+// With the population shape prior, standard seeds 11, 12, 13: 1.45 / 2.47 / 1.19,
+// 0.64 / 1.35 / 0.45 and 2.42 / 6.03 / 1.50 mm (mean / p95 / joints; seed 13 has its index
 // and middle fingers fused).
 constexpr double kPriorCorrMean = 2.6;     // mm
 constexpr double kPriorCorrP95 = 6.2;      // mm
 constexpr double kPriorJoints = 1.6;       // mm
-// Without the prior (free per-bone scales): standard seed 12 1.27 / 2.81 / 0.79, the
-// turned seed 31 1.64 / 4.36 / 1.30.
+// Without the prior (free per-bone scales): standard seed 12 1.27 / 2.81 / 0.80, the
+// turned seed 31 1.64 / 4.36 / 1.30 (measured with the ring-centroid joints).
 constexpr double kFreeCorrMean = 1.8;      // mm
 constexpr double kFreeCorrP95 = 4.6;       // mm
 constexpr double kFreeJoints = 1.4;        // mm
-// The left hand (seed 21, without the prior): 1.76 / 3.66 / 1.67.
-constexpr double kLeftCorrMean = 2.0;      // mm
+// The left hand (seed 21, without the prior): 1.69 / 3.74 / 1.64.
+constexpr double kLeftCorrMean = 1.9;      // mm
 constexpr double kLeftCorrP95 = 3.9;       // mm
 constexpr double kLeftJoints = 1.8;        // mm
 // Met as specified by the issue on every scan measured.
