@@ -88,6 +88,25 @@ TEST(TemplateTest, FilesRoundTripAndCorruptionIsReported) {
   EXPECT_EQ(back.mesh.labels, t.mesh.labels);
   EXPECT_EQ((back.mesh.V - t.mesh.V).cwiseAbs().maxCoeff(), 0.0);
   EXPECT_EQ(TemplateShape(back).palm_length, TemplateShape(t).palm_length);
+  for (int j = 0; j < model::kNumJoints; ++j) {
+    EXPECT_EQ(back.joint_vertices[j], t.joint_vertices[j]) << model::kJointNames[j];
+    EXPECT_EQ(back.joint_weights[j], t.joint_weights[j]) << model::kJointNames[j];
+  }
+  EXPECT_FALSE(t.joint_weights[model::kIndexPip].empty());
+
+  // Joint weights that do not sum to 1.
+  {
+    nlohmann::json j = ReadJson(dir / "template.json");
+    j["joint_weights"]["index_pip"][0] = j["joint_weights"]["index_pip"][0].get<double>() + 0.5;
+    WriteJson(dir / "template.json", j);
+    try {
+      model::ReadHandTemplate(dir);
+      FAIL() << "expected InputError";
+    } catch (const InputError& e) {
+      EXPECT_NE(std::string(e.what()).find("joint_weights.index_pip"), std::string::npos) << e.what();
+    }
+    model::WriteHandTemplate(dir, t);
+  }
 
   nlohmann::json j = ReadJson(dir / "template.json");
   j["labels"][5] = 99;
