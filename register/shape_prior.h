@@ -49,7 +49,7 @@ ShapePrior ShapePriorFromModel(const model::ShapeModel& model, const model::Hand
 
 struct ShapePriorOptions {
   Eigen::VectorXd initial_coefficients;  // where the fit starts (empty: the prior's mean)
-  int rounds = 3;                   // shape + repose rounds after the first pose
+  int rounds = 5;                   // shape + repose rounds after the first pose (3: seed 11 1.445, 14 3.177 mm; 5: 1.269, 2.245)
   int shape_iterations = 2;         // match-and-solve rounds per shape step
   double noise_mm = 1.0;            // expected misfit of a match; smaller trusts the data more
   double max_distance_mm = 5.0;     // matches farther than this are left out

@@ -25,12 +25,12 @@ using sim::testing::SharedTemplate;
 // What the method reaches today (measured, docs/REGISTRATION.md), NOT the issue's
 // acceptance (correspondence mean 1.0 / p95 2.5 mm, joints 2 mm). Template digit joints
 // at the centres of rotation.
-// With the population shape prior, standard seeds 11, 12, 13: 1.45 / 2.47 / 1.19,
-// 0.64 / 1.35 / 0.45 and 2.42 / 6.03 / 1.50 mm (mean / p95 / joints; seed 13 has its index
+// With the population shape prior (5 rounds), standard seeds 11, 12, 13: 1.27 / 2.28 / 1.04,
+// 0.57 / 1.38 / 0.34 and 2.27 / 5.67 / 1.39 mm (mean / p95 / joints; seed 13 has its index
 // and middle fingers fused).
-constexpr double kPriorCorrMean = 2.6;     // mm
-constexpr double kPriorCorrP95 = 6.2;      // mm
-constexpr double kPriorJoints = 1.6;       // mm
+constexpr double kPriorCorrMean = 2.4;     // mm
+constexpr double kPriorCorrP95 = 5.9;      // mm
+constexpr double kPriorJoints = 1.5;       // mm
 // Without the prior (free per-bone scales): standard seed 12 1.27 / 2.81 / 0.80, the
 // turned seed 31 1.64 / 4.36 / 1.30 (measured with the ring-centroid joints).
 constexpr double kFreeCorrMean = 1.8;      // mm
