@@ -27,7 +27,8 @@ struct HandTemplate {
   // Empty: joint j is the plain centroid above. Otherwise one weight per entry of
   // joint_vertices[j], summing to 1: the joint is that affine combination, chosen so
   // that on the template it is the centre the digit turns about (a skin ring's
-  // centroid lies 1 to 2 mm off it), and exact under any affine motion of the set.
+  // centroid lies about 1 mm off it), and exact under any affine motion of the set.
+  // Then joint_vertices[j] are the vertices of both adjacent parts around the joint.
   std::array<std::vector<double>, kNumJoints> joint_weights;
   // Fingertip key point d is the centroid of these vertices (the tip's apex patch).
   std::array<std::vector<int>, kNumFingertips> fingertip_vertices;

@@ -49,7 +49,10 @@ ShapePrior ShapePriorFromModel(const model::ShapeModel& model, const model::Hand
 
 struct ShapePriorOptions {
   Eigen::VectorXd initial_coefficients;  // where the fit starts (empty: the prior's mean)
-  int rounds = 5;                   // shape + repose rounds after the first pose (3: seed 11 1.445, 14 3.177 mm; 5: 1.269, 2.245)
+  // Shape + repose rounds after the first pose; each one slides the hand further to its
+  // place along the long axis (mean error seed 11 / 14: 3 rounds 1.445 / 3.177 mm, 5 rounds
+  // 1.269 / 2.245 mm).
+  int rounds = 5;
   int shape_iterations = 2;         // match-and-solve rounds per shape step
   double noise_mm = 1.0;            // expected misfit of a match; smaller trusts the data more
   double max_distance_mm = 5.0;     // matches farther than this are left out

@@ -19,7 +19,7 @@ struct TemplateOptions {
   // vertices of both adjacent parts within this many radii of the digit (the distal
   // segment's proximal radius) around the simulator's centre of rotation, half the
   // weight on each side; 0: the plain centroid of the boundary ring (the paper's
-  // definition, 1 to 2 mm off the centre of rotation).
+  // definition, 0.96 mm mean off the centres of rotation on the template).
   double joint_landmark_radii = 2.5;
   PopulationOptions population;
   void Check() const;
