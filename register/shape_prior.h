@@ -49,7 +49,10 @@ ShapePrior ShapePriorFromModel(const model::ShapeModel& model, const model::Hand
 
 struct ShapePriorOptions {
   Eigen::VectorXd initial_coefficients;  // where the fit starts (empty: the prior's mean)
-  int rounds = 3;                   // shape + repose rounds after the first pose
+  // Shape + repose rounds after the first pose; each one slides the hand further to its
+  // place along the long axis (mean error seed 11 / 14: 3 rounds 1.445 / 3.177 mm, 5 rounds
+  // 1.269 / 2.245 mm).
+  int rounds = 5;
   int shape_iterations = 2;         // match-and-solve rounds per shape step
   double noise_mm = 1.0;            // expected misfit of a match; smaller trusts the data more
   double max_distance_mm = 5.0;     // matches farther than this are left out
@@ -63,6 +66,7 @@ struct ShapePriorOptions {
   // from the fitted hand and within bridge_mm of two neighbouring digits are tissue
   // bridging them; their faces are cut out of the scan for the later rounds and NICP.
   bool remove_bridges = true;
+  int bridge_round = 1;             // the round whose start tests for bridges (0: right after the first pose)
   double bridge_unexplained_mm = 2.0;
   double bridge_mm = 6.0;
   int reverse_samples = 6000;       // scan vertices matched to the template per shape step (0: none)
