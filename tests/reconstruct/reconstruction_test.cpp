@@ -52,10 +52,10 @@ struct SimulatedScan {
 
 struct ScanSetup {
   int silent_cameras = 0;       // the last N cameras never answer
-  std::string blurred, bright;  // camera ids
+  std::string blurred = {}, bright = {};  // camera ids
   double tremor_mm = 0;
-  std::string name;
-  std::string knocked;          // camera id: imaged turned by knock_deg about its own y axis, not in the calibration
+  std::string name = {};
+  std::string knocked = {};     // camera id: imaged turned by knock_deg about its own y axis, not in the calibration
   double knock_deg = 0;
 };
 
@@ -119,8 +119,9 @@ TEST(Reconstruction, FiftyCameraScanMeetsTheAccuracyTargets) {
   EXPECT_GT(a.completeness, 0.98);            // ground-truth area within 1 mm of the scan
   // The wrist cut is conservative (no cut unless 10 mm of forearm is seen beyond
   // the wrist; this subject shows less): when a cut is made it must be capped.
-  if (!report["wrist"].is_null())
+  if (!report["wrist"].is_null()) {
     EXPECT_GT(report["meshing"]["cap_points"].get<int>(), 100) << "the wrist cut was not capped: " << report["wrist"].dump();
+  }
 }
 
 // Everything at once, with COLMAP (the drift check needs its features): 10
