@@ -463,25 +463,34 @@ TEST(WebServer, LivePreviewIsCachedSharedAndPausedDuringCapture) {
   std::this_thread::sleep_for(450ms);
   std::vector<std::thread> burst;
   std::atomic<int> ok{0};
+  const auto burst_start = std::chrono::steady_clock::now();
   for (int i = 0; i < 8; ++i)
     burst.emplace_back([&] { ok += s.Get(tech, "/api/preview/mosaic.jpg")->status == 200; });
   for (auto& t : burst) t.join();
+  const auto burst_time = std::chrono::steady_clock::now() - burst_start;
   EXPECT_EQ(ok, 8);
-  EXPECT_EQ(fake.grabs, 2);
+  // One grab per interval: exactly one new grab when the burst fits in the interval (it
+  // does on an idle machine; under CI load the 8 logins' checks can take longer).
+  const int after_burst = fake.grabs;
+  if (burst_time < o.preview_interval) {
+    EXPECT_EQ(after_burst, 2);
+  } else {
+    EXPECT_LE(after_burst, 2 + static_cast<int>(burst_time / o.preview_interval)) << "more grabs than intervals";
+  }
 
   // A capture frees the cameras and pauses the preview until it ends.
   const auto started = json::parse(s.Post(tech, "/api/sessions", {{"pseudonym", "PV-1"}})->body);
   std::this_thread::sleep_for(450ms);
   p = json::parse(s.Get(tech, "/api/preview")->body);
   EXPECT_EQ(p["paused"], true);
-  EXPECT_EQ(p["frame"], 2);
+  EXPECT_EQ(p["frame"], after_burst);
   EXPECT_GE(fake.releases, 1);
-  EXPECT_EQ(fake.grabs, 2) << "the preview grabbed while a capture ran";
+  EXPECT_EQ(fake.grabs, after_burst) << "the preview grabbed while a capture ran";
   EXPECT_EQ(s.WaitJob(tech, started["job"]["id"])["state"], "done");
   std::this_thread::sleep_for(450ms);
   p = json::parse(s.Get(tech, "/api/preview")->body);
   EXPECT_EQ(p["paused"], false);
-  EXPECT_EQ(p["frame"], 3);
+  EXPECT_EQ(p["frame"], after_burst + 1);
 
   fake.fail = true;
   std::this_thread::sleep_for(450ms);
