@@ -263,6 +263,11 @@ TriangleMesh MeshPointCloud(const PointCloud& points, const SurfaceMeshingOption
     mesh = RemeshIsotropic(mesh, remesh);
     lap("remesh");
   }
+  // Hole filling and remeshing can leave a closed sliver apart from the hand (measured:
+  // genus -1, i.e. two closed pieces, on one capture); the hand is the largest piece.
+  const Eigen::Index faces_now = mesh.F.rows();
+  mesh = LargestComponent(mesh);
+  report.components_dropped_faces += static_cast<int>(faces_now - mesh.F.rows());
   const MeshTopologyReport topology = AnalyzeTopology(mesh);
   report.vertices = topology.num_vertices;
   report.faces = topology.num_faces;
