@@ -106,12 +106,13 @@ std::vector<CalibratedCamera> CamerasForCaptureSet(const capture::CaptureSet& se
   return out;
 }
 
+namespace {
+
 // The drift check on the scan's own features (rig_drift.h): a camera that moved
 // since calibration would put its depth maps in the wrong place, so it is left
 // out of the dense stereo and named; the rig needs recalibrating.
-template <typename UseOf>
 void LeaveOutMovedCameras(const SparseResult& sparse, std::vector<StereoView>& views, const std::vector<RigImage>& rig_images,
-                          const ReconstructionOptions& options, ReconstructionReport& report, const UseOf& use_of) {
+                          const ReconstructionOptions& options, ReconstructionReport& report) {
   std::vector<CalibratedCamera> cameras;
   std::vector<std::string> names;
   for (const RigImage& im : rig_images) {
@@ -129,12 +130,16 @@ void LeaveOutMovedCameras(const SparseResult& sparse, std::vector<StereoView>& v
                             " cameras agree, at least ", options.min_cameras, " needed (recalibrate the rig)"));
   for (const std::string& id : drift.moved) {
     std::erase_if(views, [&](const StereoView& v) { return v.camera.id == id; });
-    CameraUse& use = use_of(id);
-    use.used = false;
-    use.reason = "moved since calibration";
+    for (CameraUse& use : report.cameras)
+      if (use.id == id) {
+        use.used = false;
+        use.reason = "moved since calibration";
+      }
   }
   report.warnings.push_back(Concat("cameras moved since calibration, left out: ", drift.Summary(), " (recalibrate the rig)"));
 }
+
+}  // namespace
 
 ReconstructionResult ReconstructCaptureSet(const capture::CaptureSet& set, const std::vector<CalibratedCamera>& cameras,
                                            const fs::path& workspace, const ReconstructionOptions& options) {
@@ -222,7 +227,7 @@ ReconstructionResult ReconstructCaptureSet(const capture::CaptureSet& set, const
     for (const auto& sc : set.cameras) camera_of_file[sc.file] = sc.id;
     for (const auto& [name, n] : sparse.keypoints_per_image) use_of(camera_of_file.at(name)).keypoints = n;
     for (const auto& [name, n] : sparse.observations_per_image) use_of(camera_of_file.at(name)).sparse_observations = n;
-    LeaveOutMovedCameras(sparse, views, rig_images, options, report, use_of);
+    LeaveOutMovedCameras(sparse, views, rig_images, options, report);
     report.sparse = sparse.ToJson();
     report.sparse["colmap"] = colmap.version();
     report.sparse["dense_patch_match"] = colmap.has_cuda() ? "available (CUDA)" : "not available (no CUDA): CPU dense stereo";
