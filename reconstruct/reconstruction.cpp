@@ -113,13 +113,12 @@ namespace {
 // out of the dense stereo and named; the rig needs recalibrating.
 void LeaveOutMovedCameras(const SparseResult& sparse, std::vector<StereoView>& views, const std::vector<RigImage>& rig_images,
                           const ReconstructionOptions& options, ReconstructionReport& report) {
+  // views and rig_images are the same cameras in the same order; views carry the refined poses.
   std::vector<CalibratedCamera> cameras;
   std::vector<std::string> names;
-  for (const RigImage& im : rig_images) {
-    const ColmapImage* refined = report.poses_refined ? sparse.model.FindImage(im.file) : nullptr;
-    cameras.push_back(im.camera);
-    if (refined) cameras.back().cam_from_world = refined->cam_from_world;
-    names.push_back(im.file);
+  for (size_t i = 0; i < views.size(); ++i) {
+    cameras.push_back(views[i].camera);
+    names.push_back(rig_images[i].file);
   }
   const RigDriftReport drift = CheckRigDrift(sparse.model, sparse.verified_matches, cameras, names, options.drift);
   report.drift = drift.ToJson();
