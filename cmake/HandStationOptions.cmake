@@ -15,13 +15,26 @@ function(hs_add_library name)
   target_link_libraries(${name} PUBLIC ${ARG_PUBLIC_DEPS} PRIVATE hs_warnings ${ARG_PRIVATE_DEPS})
 endfunction()
 
-# hs_add_test(name SOURCES ... DEPS ...): one GoogleTest binary registered with CTest.
+# hs_add_test(name SOURCES ... DEPS ... [SHARED_FIXTURE_SUITES suite...]): one GoogleTest
+# binary registered with CTest, one CTest test per test case. A suite listed in
+# SHARED_FIXTURE_SUITES runs as a single CTest test instead, so that its expensive
+# SetUpTestSuite runs once rather than once per test case.
 function(hs_add_test name)
-  cmake_parse_arguments(ARG "" "TIMEOUT" "SOURCES;DEPS" ${ARGN})
+  cmake_parse_arguments(ARG "" "TIMEOUT" "SOURCES;DEPS;SHARED_FIXTURE_SUITES" ${ARGN})
   add_executable(${name} ${ARG_SOURCES})
   target_link_libraries(${name} PRIVATE ${ARG_DEPS} GTest::gtest GTest::gtest_main hs_warnings)
   if(NOT ARG_TIMEOUT)
     set(ARG_TIMEOUT 600)
   endif()
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT ${ARG_TIMEOUT})
+  set(filter "*")
+  if(ARG_SHARED_FIXTURE_SUITES)
+    list(TRANSFORM ARG_SHARED_FIXTURE_SUITES APPEND ".*" OUTPUT_VARIABLE suites)
+    list(JOIN suites ":" suites)
+    set(filter "-${suites}")
+    foreach(suite IN LISTS ARG_SHARED_FIXTURE_SUITES)
+      add_test(NAME ${suite}.all COMMAND ${name} --gtest_filter=${suite}.*)
+      set_tests_properties(${suite}.all PROPERTIES TIMEOUT ${ARG_TIMEOUT})
+    endforeach()
+  endif()
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 TEST_FILTER ${filter} PROPERTIES TIMEOUT ${ARG_TIMEOUT})
 endfunction()

@@ -179,6 +179,7 @@ nlohmann::json SurfaceMeshingReport::ToJson() const {
                       {"trimmed_faces", trimmed_faces},
                       {"faces_in_dropped_components", components_dropped_faces},
                       {"holes_filled", holes_filled},
+                      {"handle_loops_mm", handle_loops_mm},
                       {"spikes_removed", spikes},
                       {"vertices", vertices},
                       {"faces", faces},
@@ -255,6 +256,13 @@ TriangleMesh MeshPointCloud(const PointCloud& points, const SurfaceMeshingOption
     mesh = LargestComponent(mesh);
     report.holes_filled += FillHoles(mesh);
   }
+  const auto remove_handles = [&] {
+    const HandleRemovalReport handles = RemoveHandles(mesh);
+    report.handle_loops_mm.insert(report.handle_loops_mm.end(), handles.loop_lengths_mm.begin(),
+                                  handles.loop_lengths_mm.end());
+  };
+  remove_handles();
+  lap("remove_handles");
   report.spikes = RemoveSpikes(mesh, options.spike_factor);
   if (options.target_edge_length > 0) {
     RemeshOptions remesh;
@@ -268,6 +276,13 @@ TriangleMesh MeshPointCloud(const PointCloud& points, const SurfaceMeshingOption
   const Eigen::Index faces_now = mesh.F.rows();
   mesh = LargestComponent(mesh);
   report.components_dropped_faces += static_cast<int>(faces_now - mesh.F.rows());
+  if (AnalyzeTopology(mesh).genus > 0) remove_handles();  // remeshing can rarely close a new one
+  if (!report.handle_loops_mm.empty()) {
+    std::string loops;
+    for (double length : report.handle_loops_mm) loops += Concat(loops.empty() ? "" : ", ", std::round(length * 10) / 10, " mm");
+    report.warnings.push_back(Concat("cut ", report.handle_loops_mm.size(), " handle(s) to make the surface genus zero (loops of ",
+                                     loops, "): skin touching skin, or reconstruction noise"));
+  }
   const MeshTopologyReport topology = AnalyzeTopology(mesh);
   report.vertices = topology.num_vertices;
   report.faces = topology.num_faces;

@@ -3,7 +3,8 @@
 // (statistical, then radius), an optional cut (the wrist: the points beyond it
 // go and a flat disc of points closes the section), Poisson reconstruction,
 // trimming of surface the points do not support, the largest component, hole
-// filling, spike removal and isotropic remeshing to a uniform density. The result is checked to be watertight and of genus zero.
+// filling, handle removal (genus zero), spike removal and isotropic remeshing to
+// a uniform density. The result is checked to be watertight and of genus zero.
 #include <Eigen/Core>
 #include <nlohmann/json.hpp>
 #include <optional>
@@ -39,6 +40,7 @@ struct SurfaceMeshingOptions {
 struct SurfaceMeshingReport {
   int points_in = 0, after_statistical = 0, after_radius = 0, cap_points = 0;
   int poisson_depth = 0, poisson_vertices = 0, trimmed_faces = 0, components_dropped_faces = 0, holes_filled = 0, spikes = 0;
+  std::vector<double> handle_loops_mm;  // handles cut to make the surface genus zero (RemoveHandles)
   int vertices = 0, faces = 0;
   bool watertight = false;
   int genus = -1;

@@ -25,5 +25,6 @@ endif()
 # rig (sim board renderer), calibration files, drift check, OpenCV sample images.
 hs_add_test(capture_calibration_test
   SOURCES calibration_test.cpp
-  DEPS hs_capture_calibration hs_sim_board opencv_imgcodecs opencv_aruco opencv_calib3d)
+  DEPS hs_capture_calibration hs_sim_board opencv_imgcodecs opencv_aruco opencv_calib3d
+  SHARED_FIXTURE_SUITES SimRigCalibration)
 target_compile_definitions(capture_calibration_test PRIVATE HS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

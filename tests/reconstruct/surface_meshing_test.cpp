@@ -3,11 +3,13 @@
 
 #include <gtest/gtest.h>
 
+#include <chrono>
 #include <random>
 
 #include "core/error.h"
 #include "core/mesh_measures.h"
 #include "reconstruct/mesh_repair.h"
+#include "sim/isosurface.h"
 
 namespace hs::reconstruct {
 namespace {
@@ -84,6 +86,97 @@ TEST(SurfaceMeshing, RejectsUnusableInput) {
   SurfaceMeshingOptions bad;
   bad.max_poisson_depth = 20;
   EXPECT_THROW(MeshPointCloud(NoisySphere(0), bad), InputError);
+}
+
+double Capsule(const Eigen::Vector3d& p, const Eigen::Vector3d& a, const Eigen::Vector3d& b, double radius) {
+  const Eigen::Vector3d ab = b - a;
+  const double t = std::clamp((p - a).dot(ab) / ab.squaredNorm(), 0.0, 1.0);
+  return (p - a - t * ab).norm() - radius;
+}
+
+// Two fingers (capsules, radius 8 mm, 24 mm apart) on a palm, joined by
+// `bridges` thin bridges of radius 1.5 mm (tissue between touching fingers):
+// genus = bridges.
+TriangleMesh BridgedFingers(int bridges) {
+  const auto field = [bridges](const Eigen::Vector3d& p) {
+    double d = Capsule(p, {-12, 0, 0}, {-12, 60, 0}, 8);
+    d = std::min(d, Capsule(p, {12, 0, 0}, {12, 60, 0}, 8));
+    d = std::min(d, Capsule(p, {-14, -8, 0}, {14, -8, 0}, 12));  // the palm
+    for (int i = 0; i < bridges; ++i) {
+      const double y = 25 + 20 * i;
+      d = std::min(d, Capsule(p, {-12, y, 0}, {12, y, 0}, 1.5));
+    }
+    return d;
+  };
+  return sim::ExtractIsosurface(field, sim::IsoGrid::Uniform(Eigen::AlignedBox3d(Eigen::Vector3d(-32, -25, -15),
+                                                                                 Eigen::Vector3d(32, 72, 15)), 0.7));
+}
+
+TEST(MeshRepair, TorusIsCutAcrossItsTube) {
+  const auto torus = [](const Eigen::Vector3d& p) {
+    return Eigen::Vector2d(Eigen::Vector2d(p.x(), p.y()).norm() - 30, p.z()).norm() - 10;
+  };
+  TriangleMesh mesh = sim::ExtractIsosurface(
+      torus, sim::IsoGrid::Uniform(Eigen::AlignedBox3d(Eigen::Vector3d(-42, -42, -12), Eigen::Vector3d(42, 42, 12)), 1.0));
+  ASSERT_EQ(AnalyzeTopology(mesh).genus, 1);
+  const HandleRemovalReport report = RemoveHandles(mesh);
+  EXPECT_EQ(report.genus_before, 1);
+  EXPECT_EQ(report.genus_after, 0);
+  EXPECT_TRUE(IsWatertight(mesh));
+  ASSERT_EQ(report.loop_lengths_mm.size(), 1u);
+  // The shortest non-separating loop goes round the tube (2 pi 10 mm); the other
+  // generator goes round the hole (at least 2 pi 20 mm).
+  EXPECT_NEAR(report.loop_lengths_mm[0], 2 * M_PI * 10, 0.1 * 2 * M_PI * 10);
+}
+
+TEST(MeshRepair, BridgesBetweenFingersAreCutAndNothingElseChanges) {
+  const TriangleMesh original = BridgedFingers(2);
+  ASSERT_EQ(AnalyzeTopology(original).genus, 2);
+  TriangleMesh mesh = original;
+  const auto start = std::chrono::steady_clock::now();
+  const HandleRemovalReport report = RemoveHandles(mesh);
+  std::cout << original.V.rows() << " vertices, handles cut in "
+            << std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count() << " s, loops (mm):";
+  for (double length : report.loop_lengths_mm) std::cout << " " << length;
+  std::cout << "\n";
+  EXPECT_EQ(report.genus_after, 0);
+  EXPECT_TRUE(IsWatertight(mesh));
+  ASSERT_EQ(report.loop_lengths_mm.size(), 2u);
+  for (double length : report.loop_lengths_mm) EXPECT_LT(length, 2 * M_PI * 1.5 * 1.5) << "not the bridge's girth";
+  // Every vertex that moved or is new lies on a bridge (|x| < 12 mm: between the fingers' axes).
+  int far_changes = 0;
+  for (Eigen::Index i = 0; i < mesh.V.rows(); ++i) {
+    const bool old = i < original.V.rows() && (mesh.V.row(i) - original.V.row(i)).norm() < 1e-9;
+    if (!old && std::abs(mesh.V(i, 0)) > 12) ++far_changes;
+  }
+  EXPECT_EQ(far_changes, 0);
+  EXPECT_NEAR(SurfaceArea(mesh), SurfaceArea(original), 0.02 * SurfaceArea(original));
+}
+
+TEST(MeshRepair, HandlesAreLeftAloneOnAnOpenMesh) {
+  TriangleMesh mesh = BridgedFingers(1);
+  mesh.F.conservativeResize(mesh.F.rows() - 1, 3);  // a hole
+  const Faces before = mesh.F;
+  const HandleRemovalReport report = RemoveHandles(mesh);
+  EXPECT_EQ(report.genus_before, -1);
+  EXPECT_FALSE(report.ok());
+  EXPECT_TRUE(mesh.F == before);
+}
+
+TEST(SurfaceMeshing, TouchingFingersGiveAGenusZeroScanThatSaysSo) {
+  const TriangleMesh truth = BridgedFingers(1);
+  PointCloud points;
+  points.positions = truth.V;
+  points.normals = VertexNormals(truth);
+  SurfaceMeshingReport report;
+  const TriangleMesh mesh = MeshPointCloud(points, {}, &report);
+  std::cout << report.ToJson().dump() << "\n";
+  EXPECT_TRUE(report.watertight);
+  EXPECT_EQ(report.genus, 0);
+  ASSERT_EQ(report.handle_loops_mm.size(), 1u);
+  EXPECT_LT(report.handle_loops_mm[0], 15.0);
+  const std::string warnings = nlohmann::json(report.warnings).dump();
+  EXPECT_NE(warnings.find("cut 1 handle(s)"), std::string::npos) << warnings;
 }
 
 TEST(MeshRepair, SpikesAreFlattened) {

@@ -1,6 +1,7 @@
 hs_add_test(station_test
   SOURCES
     scan_session_test.cpp
+    scan_kill_test.cpp
     model_rebuild_test.cpp
   DEPS hs_station
   TIMEOUT 900)
