@@ -298,6 +298,7 @@ json Server::WithFiles(const catalogue::ScanSession& s) const {
   const fs::path folder = options_.data_dir / SessionFolder(s.id);
   j["report"] = fs::is_regular_file(folder / "export" / "report.html");
   j["deviation"] = fs::is_regular_file(folder / "export" / "deviation.ply");
+  j["measurements"] = fs::is_regular_file(folder / "export" / "measurements.json");
   j["quality"] = nullptr;
   if (const auto q = FindQuality(folder)) {
     try {

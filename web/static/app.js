@@ -180,7 +180,32 @@ async function openQuality(session) {
 
 // ---- 3D viewer (viewer.js, three.js from /vendor/)
 let viewerModule = null;
+// The export's hand measurements (export/measurements.json) beside the 3D view;
+// each row's tooltip is how it was measured.
+const mm = (v) => (typeof v === 'number' ? `${v.toFixed(1)} mm` : '\u2013');
+async function showMeasurements(session) {
+  const box = $('viewer-measurements');
+  box.hidden = true;
+  if (!session.measurements) return;
+  try {
+    const m = await api('GET', `/api/sessions/${session.id}/files/measurements.json`);
+    const d = m.definitions || {};
+    $('viewer-measured-on').textContent = m.measured_on ? `(${m.measured_on})` : '';
+    $('measurements-hand').tBodies[0].replaceChildren(...[
+      ['Hand length', m.hand_length_mm, d.hand_length], ['Hand breadth', m.hand_breadth_mm, d.hand_breadth],
+      ['Wrist circumference', m.wrist_circumference_mm, d.wrist_circumference],
+    ].map(([name, v, how]) => el('tr', { title: how || '' }, el('th', {}, name), el('td', { class: 'mono' }, mm(v)))));
+    $('measurements-digits').tBodies[0].replaceChildren(...['thumb', 'index', 'middle', 'ring', 'little']
+      .filter((k) => m.digits && m.digits[k]).map((k) => el('tr', { 'data-digit': k },
+        el('th', {}, k[0].toUpperCase() + k.slice(1)),
+        el('td', { class: 'mono', title: d.digit_length || '' }, mm(m.digits[k].length_mm)),
+        el('td', { class: 'mono', title: d.digit_circumference || '' }, mm(m.digits[k].circumference_mm)))));
+    box.hidden = false;
+  } catch (e) { notify(`measurements: ${e.message}`); }
+}
+
 async function openResultViewer(session) {
+  showMeasurements(session);
   const status = $('viewer-status');
   $('viewer-session').textContent = `#${session.id} (${session.pseudonym})`;
   $('viewer-card').hidden = false;

@@ -71,6 +71,14 @@ function writeDeviationPly(sessionId) {
     'property double x', 'property double y', 'property double z', 'property uchar red', 'property uchar green', 'property uchar blue',
     `element face ${f.length}`, 'property list uchar int vertex_indices', 'end_header',
     ...v.map((p) => p.join(' ')), ...f.map((t) => `3 ${t.join(' ')}`), ''].join('\n'));
+  // export/measurements.json as station/'s measure stage writes it (figures of a main-job hand).
+  const digit = (length_mm, circumference_mm) => ({ length_mm, circumference_mm });
+  fs.writeFileSync(path.join(folder, 'measurements.json'), JSON.stringify({
+    definitions: { hand_length: 'wrist centre to middle fingertip along the middle digit\'s bones' },
+    digits: { index: digit(89.634, 67.359), little: digit(77.243, 58.408), middle: digit(99.866, 65.566),
+      ring: digit(91.002, 60.462), thumb: digit(65.859, 68.228) },
+    hand_breadth_mm: 65.159, hand_length_mm: 195.147, measured_on: 'fitted model, standard posture',
+    wrist_circumference_mm: 154.173 }));
 }
 
 async function httpStatus(url) {
@@ -177,11 +185,18 @@ async function logIn(browser, url, user, password) {
       await tina.click('#quality-close');
     });
 
-    await check('the 3D viewer shows the deviation mesh with a legend', async () => {
+    await check('the 3D viewer shows the deviation mesh with a legend and the hand measurements', async () => {
       const id = await tina.getAttribute('tr[data-pseudonym="PW-0001"]', 'data-session');
       writeDeviationPly(id);
       await tina.waitForSelector('tr[data-pseudonym="PW-0001"] button[data-action="viewer"]', { timeout: 10000 });
       await tina.click('tr[data-pseudonym="PW-0001"] button[data-action="viewer"]');
+      // The measurements need no WebGL: shown with or without three.js.
+      await tina.waitForSelector('#viewer-measurements:not([hidden])', { timeout: 10000 });
+      const hand = await tina.textContent('#measurements-hand');
+      assert(/Hand length\s*195\.1 mm/.test(hand) && /Wrist circumference\s*154\.2 mm/.test(hand), `hand: ${hand}`);
+      const digits = await tina.$$eval('#measurements-digits tbody tr', (rows) => rows.map((r) => r.textContent));
+      assert(digits.length === 5 && /^Thumb\s*65\.9 mm\s*68\.2 mm$/.test(digits[0]), `digits: ${digits.join(' | ')}`);
+      assert((await tina.getAttribute('#measurements-hand tr', 'title')).includes('middle fingertip'), 'no definition tooltip');
       await tina.waitForSelector('#viewer-status:not([data-state="loading"])', { timeout: 20000 });
       const status = await tina.textContent('#viewer-status');
       if ((await httpStatus(`${url}/vendor/three/package.json`)) !== 200) {
