@@ -15,6 +15,8 @@ void RigPreviewOptions::Check() const {
   if (columns < 1) throw InputError(Concat("preview columns must be >= 1 (got ", columns, ")"));
   if (jpeg_quality < 1 || jpeg_quality > 100)
     throw InputError(Concat("preview jpeg_quality must be in 1..100 (got ", jpeg_quality, ")"));
+  if (small_jpeg_quality < 1 || small_jpeg_quality > 100)
+    throw InputError(Concat("preview small_jpeg_quality must be in 1..100 (got ", small_jpeg_quality, ")"));
   if (grab_timeout.count() <= 0) throw InputError("preview grab_timeout must be > 0");
 }
 
@@ -83,7 +85,10 @@ RigPreviewFrame RigPreview::Grab() {
     cv::putText(tile, c.camera_id, {3, 12}, cv::FONT_HERSHEY_SIMPLEX, 0.38, {120, 255, 255}, 1, cv::LINE_AA);
     f.cameras.push_back(std::move(pc));
   }
-  if (!cv::imencode(".jpg", mosaic, f.jpeg, {cv::IMWRITE_JPEG_QUALITY, options_.jpeg_quality}))
+  cv::Mat half;
+  cv::resize(mosaic, half, cv::Size(), 0.5, 0.5, cv::INTER_AREA);
+  if (!cv::imencode(".jpg", mosaic, f.jpeg, {cv::IMWRITE_JPEG_QUALITY, options_.jpeg_quality}) ||
+      !cv::imencode(".jpg", half, f.jpeg_small, {cv::IMWRITE_JPEG_QUALITY, options_.small_jpeg_quality}))
     throw InputError(Concat("rig ", config_.id, ": preview JPEG encoding failed"));
   const auto t2 = std::chrono::steady_clock::now();
   f.grab_seconds = std::chrono::duration<double>(t1 - t0).count();

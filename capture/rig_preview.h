@@ -25,6 +25,7 @@ struct RigPreviewOptions {
   int tile_width = 128;     // >= 16: width of one camera in the mosaic
   int columns = 10;         // >= 1: tiles per mosaic row (fewer when the rig has fewer cameras)
   int jpeg_quality = 70;    // 1..100
+  int small_jpeg_quality = 45;  // 1..100: the half-size mosaic for slow networks
   std::chrono::milliseconds grab_timeout{500};  // per camera; > 0
   void Check() const;       // InputError naming the field
 };
@@ -37,6 +38,7 @@ struct RigPreviewCamera {
 
 struct RigPreviewFrame {
   std::vector<unsigned char> jpeg;  // the mosaic, tiles in rig order, row by row
+  std::vector<unsigned char> jpeg_small;  // the same at half the width and height (a slow network's)
   int columns = 0, rows = 0, tile_width = 0, tile_height = 0;
   std::vector<RigPreviewCamera> cameras;
   double grab_seconds = 0;    // cameras

@@ -119,6 +119,7 @@ web::PreviewSource RigPreviewSource(const fs::path& rig_file) {
     nlohmann::json cameras = nlohmann::json::array();
     for (const auto& c : f.cameras) cameras.push_back({{"id", c.id}, {"ok", c.ok}, {"reason", c.reason}});
     return web::PreviewImage{std::string(f.jpeg.begin(), f.jpeg.end()),
+                             std::string(f.jpeg_small.begin(), f.jpeg_small.end()),
                              {{"columns", f.columns}, {"rows", f.rows}, {"tile_width", f.tile_width},
                               {"tile_height", f.tile_height}, {"cameras", cameras},
                               {"grab_ms", 1e3 * f.grab_seconds}, {"encode_ms", 1e3 * f.encode_seconds}}};

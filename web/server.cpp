@@ -424,6 +424,7 @@ std::shared_ptr<const Server::PreviewCache> Server::Preview(bool& paused) {
   }
   auto next = std::make_shared<PreviewCache>();
   next->jpeg = std::move(img.jpeg);
+  next->jpeg_small = std::move(img.jpeg_small);
   next->info = std::move(img.info);
   next->frame = last ? last->frame + 1 : 1;
   next->at = std::chrono::steady_clock::now();
@@ -664,6 +665,9 @@ void Server::Routes() {
     out["age_ms"] = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - p->at).count();
     out["interval_ms"] = options_.preview_interval.count();
     out["image"] = Concat("/api/preview/mosaic.jpg?frame=", p->frame);
+    out["image_small"] = Concat("/api/preview/mosaic.jpg?size=small&frame=", p->frame);
+    out["bytes"] = p->jpeg.size();
+    out["bytes_small"] = p->jpeg_small.empty() ? p->jpeg.size() : p->jpeg_small.size();
     return out;
   }));
   http.Get("/api/preview/mosaic.jpg", wrap(kTechnician, false, [this](Request& r) {
@@ -672,7 +676,9 @@ void Server::Routes() {
     r.res.status = 200;
     r.res.set_header("X-Preview-Frame", std::to_string(p->frame));
     r.res.set_header("X-Preview-Paused", paused ? "1" : "0");
-    r.res.set_content(p->jpeg, "image/jpeg");
+    const std::string size = r.http.has_param("size") ? r.http.get_param_value("size") : "full";
+    if (size != "full" && size != "small") throw ApiError(400, Concat("size must be full or small (got '", size, "')"));
+    r.res.set_content(size == "small" && !p->jpeg_small.empty() ? p->jpeg_small : p->jpeg, "image/jpeg");
     return nullptr;
   }));
 

@@ -79,6 +79,7 @@ using RebuildStage = std::function<nlohmann::json(const StageContext&, const std
 // the preview stays paused until it ends.
 struct PreviewImage {
   std::string jpeg;
+  std::string jpeg_small;  // the same at half size, for a slow network (empty: the full one is served)
   nlohmann::json info;  // columns, rows, tile_width, tile_height, cameras [{id, ok, reason}], grab_ms
 };
 struct PreviewSource {
@@ -127,7 +128,7 @@ class Server {
   nlohmann::json WithFiles(const catalogue::ScanSession& s) const;
 
   struct PreviewCache {
-    std::string jpeg;
+    std::string jpeg, jpeg_small;
     nlohmann::json info;
     int64_t frame = 0;
     std::chrono::steady_clock::time_point at;

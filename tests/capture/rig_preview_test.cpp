@@ -43,6 +43,14 @@ TEST(RigPreview, MosaicOfEveryCameraWithTheFailedOnesMarked) {
   // The failed camera's tile is the dark red one.
   const cv::Scalar failed = cv::mean(mosaic(cv::Rect(128 + 8, 20, 112, f.tile_height - 30)));
   EXPECT_GT(failed[2], failed[0] + 40) << failed;
+  // The slow network's picture: half the size, fewer bytes, the same tiles.
+  const cv::Mat small = cv::imdecode(f.jpeg_small, cv::IMREAD_COLOR);
+  ASSERT_FALSE(small.empty());
+  EXPECT_EQ(small.cols, mosaic.cols / 2);
+  EXPECT_EQ(small.rows, mosaic.rows / 2);
+  EXPECT_LT(f.jpeg_small.size(), f.jpeg.size() / 2);
+  const cv::Scalar failed_small = cv::mean(small(cv::Rect(64 + 4, 10, 56, f.tile_height / 2 - 15)));
+  EXPECT_GT(failed_small[2], failed_small[0] + 40) << failed_small;
   // Released cameras are opened again by the next grab.
   preview.Release();
   EXPECT_EQ(preview.Grab().cameras.size(), 3u);
@@ -60,6 +68,9 @@ TEST(RigPreview, BadOptionsAreNamed) {
   } catch (const InputError& e) {
     EXPECT_NE(std::string(e.what()).find("jpeg_quality"), std::string::npos) << e.what();
   }
+  o = {};
+  o.small_jpeg_quality = 101;
+  EXPECT_THROW(RigPreview(PreviewRig(), o), InputError);
 }
 
 TEST(RigPreview, ThumbnailsKeepTheAspectAndFitTheLimit) {

@@ -427,7 +427,7 @@ struct FakePreview {
       if (fail) throw std::runtime_error("camera bus down");
       std::this_thread::sleep_for(30ms);
       const int n = ++grabs;
-      return PreviewImage{Concat("\xFF\xD8 fake mosaic ", n),
+      return PreviewImage{Concat("\xFF\xD8 fake mosaic ", n), Concat("\xFF\xD8 small ", n),
                           {{"columns", 2}, {"rows", 1}, {"cameras", {{{"id", "cam00"}, {"ok", true}, {"reason", ""}},
                                                                      {{"id", "cam01"}, {"ok", false}, {"reason", "timeout"}}}}}};
     };
@@ -457,6 +457,10 @@ TEST(WebServer, LivePreviewIsCachedSharedAndPausedDuringCapture) {
   EXPECT_EQ(img->get_header_value("Content-Type"), "image/jpeg");
   EXPECT_EQ(img->get_header_value("Cache-Control"), "no-store");
   EXPECT_EQ(img->body, "\xFF\xD8 fake mosaic 1");
+  // The half-size picture of the same frame, for a slow network.
+  EXPECT_EQ(p["image_small"], "/api/preview/mosaic.jpg?size=small&frame=1");
+  EXPECT_EQ(s.Get(tech, "/api/preview/mosaic.jpg?size=small&frame=1")->body, "\xFF\xD8 small 1");
+  ExpectJsonError(s.Get(tech, "/api/preview/mosaic.jpg?size=huge"), 400, "size must be full or small");
   EXPECT_EQ(fake.grabs, 1) << "a second request within the interval grabbed again";
 
   // After the interval, a burst of requests shares one new grab.

@@ -103,9 +103,11 @@ function resumeButton(job) {
   } }, 'Resume');
 }
 
-// ---- live preview: one mosaic of every camera, refreshed about 4 times a second.
+// ---- live preview: one mosaic of every camera, refreshed about 4 times a second
+// (on a slow network: the half-size picture once a second, remembered per browser).
 // Latency is measured from the request to the decoded image (window.hsPreviewStats).
-const preview = { running: false, paused: false, stats: { frames: 0, latencies_ms: [], width: 0, height: 0 } };
+const preview = { running: false, paused: false, slow: localStorage.getItem('hs-preview-slow') === '1',
+  stats: { frames: 0, latencies_ms: [], width: 0, height: 0 } };
 window.hsPreviewStats = preview.stats;
 const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
 
@@ -129,7 +131,8 @@ async function startPreview() {
         const info = await api('GET', '/api/preview');
         if (preview.paused) return;
         if (!info.available) { status.textContent = info.message; status.dataset.state = 'unavailable'; $('preview-card').classList.add('off'); return; }
-        await loadImage(img, info.image);
+        const slow = preview.slow && info.image_small;
+        await loadImage(img, slow ? info.image_small : info.image);
         if (preview.paused) return;  // paused while this frame loaded: leave the "paused" line alone
         const ms = performance.now() - t0;
         preview.stats.frames++;
@@ -140,9 +143,10 @@ async function startPreview() {
         const failed = info.cameras.filter((c) => !c.ok);
         status.dataset.state = info.paused ? 'paused' : 'live';
         status.textContent = `${info.cameras.length - failed.length}/${info.cameras.length} cameras, frame ${info.frame}, ` +
-          `${Math.round(ms)} ms request to picture` + (info.paused ? ' (paused while a capture runs)' : '');
+          `${Math.round(ms)} ms request to picture` + (info.paused ? ' (paused while a capture runs)' : '') +
+          (slow ? `; slow network: half size, once a second, ${Math.round(info.bytes_small / 1024)} kB a picture` : '');
         $('preview-failed').textContent = failed.length ? `No picture from ${failed.map((c) => `${c.id} (${c.reason})`).join(', ')}` : '';
-        await sleep(Math.max(0, 250 - (performance.now() - t0)));
+        await sleep(Math.max(0, (slow ? 1000 : 250) - (performance.now() - t0)));
       } catch (e) {
         if (e.status === 401 || preview.paused) return;
         status.dataset.state = 'error';
@@ -400,6 +404,11 @@ document.addEventListener('DOMContentLoaded', async () => {
       $('posture-ok').checked = false;
       refresh();
     } catch (e) { notify(e.message); }
+  });
+  $('preview-slow').checked = preview.slow;
+  $('preview-slow').addEventListener('change', (e) => {
+    preview.slow = e.target.checked;
+    localStorage.setItem('hs-preview-slow', preview.slow ? '1' : '0');
   });
   $('preview-toggle').addEventListener('click', () => {
     preview.paused = !preview.paused;

@@ -139,6 +139,14 @@ async function logIn(browser, url, user, password) {
       await tina.waitForSelector('#preview-status[data-state="stopped"]');
       await tina.click('#preview-toggle');
       await tina.waitForSelector('#preview-status[data-state="live"]', { timeout: 10000 });
+      // A slow network: the half-size picture, once a second; and back.
+      await tina.check('#preview-slow');
+      await tina.waitForFunction(() => window.hsPreviewStats.width === 2 * 128 && window.hsPreviewStats.height === 48,
+        null, { timeout: 10000 });
+      const slowLine = await tina.textContent('#preview-status');
+      assert(/slow network: half size, once a second, \d+ kB/.test(slowLine), `status: ${slowLine}`);
+      await tina.uncheck('#preview-slow');
+      await tina.waitForFunction(() => window.hsPreviewStats.width === 4 * 128, null, { timeout: 10000 });
     });
 
     await check('the posture guide is shown and must be confirmed before a capture', async () => {
