@@ -95,12 +95,15 @@ struct VertexScratch {
   std::vector<float> su, sv, iz;
 };
 
+// Vertices from `static_vertex` on (faces from `static_face` on) are the static
+// scene (the hand rest) and are mapped by cam_from_static, the others by cam_from_rest.
 void RasteriseMesh(const std::vector<Eigen::Vector3d>& V, const Faces& F, const std::vector<Eigen::Vector3d>& face_normals,
-                   const Rigid3d& cam_from_rest, bool with_ids, Raster& r, VertexScratch& scratch) {
+                   const Rigid3d& cam_from_rest, const Rigid3d& cam_from_static, size_t static_vertex, int static_face,
+                   bool with_ids, Raster& r, VertexScratch& scratch) {
   r.inv_z.assign(static_cast<size_t>(r.w) * r.h, 0.0f);
   if (with_ids) r.id.assign(static_cast<size_t>(r.w) * r.h, -1);
-  const Eigen::Matrix3d R = cam_from_rest.rotation.toRotationMatrix();
-  const Eigen::Vector3d T = cam_from_rest.translation;
+  const Eigen::Matrix3d R_rest = cam_from_rest.rotation.toRotationMatrix();
+  const Eigen::Matrix3d R_static = cam_from_static.rotation.toRotationMatrix();
   const size_t nv = V.size();
   scratch.su.resize(nv);
   scratch.sv.resize(nv);
@@ -110,7 +113,8 @@ void RasteriseMesh(const std::vector<Eigen::Vector3d>& V, const Faces& F, const 
   float* iz = scratch.iz.data();
   constexpr double kNear = 5.0;  // mm: nothing of the hand is this close to a camera
   for (size_t i = 0; i < nv; ++i) {
-    const Eigen::Vector3d p = R * V[i] + T;
+    const Eigen::Vector3d p = i < static_vertex ? Eigen::Vector3d(R_rest * V[i] + cam_from_rest.translation)
+                                                : Eigen::Vector3d(R_static * V[i] + cam_from_static.translation);
     if (p.z() < kNear) {
       iz[i] = -1;
       continue;
@@ -119,12 +123,13 @@ void RasteriseMesh(const std::vector<Eigen::Vector3d>& V, const Faces& F, const 
     sv[i] = static_cast<float>(r.fy * p.y() / p.z() + r.cy);
     iz[i] = static_cast<float>(1.0 / p.z());
   }
-  // The camera centre in the rest frame, for back-face culling of the closed mesh.
-  const Eigen::Vector3d centre = -(R.transpose() * T);
+  // The camera centre in the rest (static) frame, for back-face culling of the closed meshes.
+  const Eigen::Vector3d centre_rest = -(R_rest.transpose() * cam_from_rest.translation);
+  const Eigen::Vector3d centre_static = -(R_static.transpose() * cam_from_static.translation);
   for (int f = 0; f < F.rows(); ++f) {
     const int a = F(f, 0), b = F(f, 1), c = F(f, 2);
     if (iz[a] < 0 || iz[b] < 0 || iz[c] < 0) continue;
-    if (face_normals[f].dot(V[a] - centre) >= 0) continue;
+    if (face_normals[f].dot(V[a] - (f < static_face ? centre_rest : centre_static)) >= 0) continue;
     const float x0 = su[a], y0 = sv[a], x1 = su[b], y1 = sv[b], x2 = su[c], y2 = sv[c];
     const int i0 = std::max(0, static_cast<int>(std::ceil(std::min({x0, x1, x2}))));
     const int i1 = std::min(r.w - 1, static_cast<int>(std::floor(std::max({x0, x1, x2}))));
@@ -261,13 +266,97 @@ void RigSceneOptions::Check() const {
   if (!(forearm_length >= 0 && forearm_length <= 400))
     throw InputError(Concat("rig scene: forearm_length must be in [0, 400] mm (got ", forearm_length, ")"));
   tremor.Check();
+  hand_rest.Check();
 }
 
 json RigSceneOptions::ToJson() const {
   return {{"grid_spacing_mm", grid_spacing},
           {"forearm_length_mm", forearm_length},
           {"centre_hand", centre_hand},
-          {"tremor", tremor.ToJson()}};
+          {"tremor", tremor.ToJson()},
+          {"hand_rest", hand_rest.ToJson()}};
+}
+
+void HandRestOptions::Check() const {
+  auto fail = [](const std::string& field, const std::string& want, double got) {
+    throw InputError(Concat("rig scene: hand_rest.", field, " must be ", want, " (got ", got, ")"));
+  };
+  if (!enabled) return;
+  if (!(distal_gap_mm >= 0 && distal_gap_mm <= 100)) fail("distal_gap_mm", "in [0, 100]", distal_gap_mm);
+  if (!(length_mm >= 10 && length_mm <= 300)) fail("length_mm", "in [10, 300]", length_mm);
+  if (!(width_mm >= 10 && width_mm <= 300)) fail("width_mm", "in [10, 300]", width_mm);
+  if (!(height_mm >= 5 && height_mm <= 200)) fail("height_mm", "in [5, 200]", height_mm);
+  const double smallest = std::min({length_mm, width_mm, height_mm});
+  if (!(corner_radius_mm >= 0 && corner_radius_mm <= smallest / 2))
+    fail("corner_radius_mm", Concat("in [0, ", smallest / 2, "] (half the smallest side)"), corner_radius_mm);
+  if (!(compression_mm >= 0 && compression_mm <= 10)) fail("compression_mm", "in [0, 10]", compression_mm);
+  if (!(grid_spacing_mm >= 0.2 && grid_spacing_mm <= 2)) fail("grid_spacing_mm", "in [0.2, 2]", grid_spacing_mm);
+  if (!(albedo > 0 && albedo <= 1)) fail("albedo", "in (0, 1]", albedo);
+}
+
+json HandRestOptions::ToJson() const {
+  return {{"enabled", enabled},           {"distal_gap_mm", distal_gap_mm},
+          {"length_mm", length_mm},       {"width_mm", width_mm},
+          {"height_mm", height_mm},       {"corner_radius_mm", corner_radius_mm},
+          {"compression_mm", compression_mm}, {"grid_spacing_mm", grid_spacing_mm},
+          {"albedo", albedo}};
+}
+
+double HandRest::SignedDistance(const Eigen::Vector3d& p) const {
+  const Eigen::Vector3d q = (p - centre).cwiseAbs() - half_extents + Eigen::Vector3d::Constant(corner_radius);
+  return q.cwiseMax(0.0).norm() + std::min(q.maxCoeff(), 0.0) - corner_radius;
+}
+
+json HandRest::ToJson() const {
+  return {{"centre_mm", {centre.x(), centre.y(), centre.z()}},
+          {"half_extents_mm", {half_extents.x(), half_extents.y(), half_extents.z()}},
+          {"corner_radius_mm", corner_radius},
+          {"albedo", albedo}};
+}
+
+void AddHandRest(RigScene& scene, const HandRestOptions& options) {
+  options.Check();
+  scene.options.hand_rest = options;
+  scene.rest = HandRest{};
+  if (!options.enabled) return;
+  // The forearm between the rest's distal and proximal faces, in the world at rest.
+  const Rigid3d hand_from_world = scene.world_from_hand.Inverse();
+  const double y_distal = -options.distal_gap_mm, y_proximal = -options.distal_gap_mm - options.length_mm;
+  std::vector<Eigen::Vector3d> forearm;
+  double forearm_end = 0;  // hand-frame y of the forearm's proximal end
+  for (int v = 0; v < scene.mesh.NumVertices(); ++v) {
+    Eigen::Vector3d p = scene.mesh.V.row(v).transpose();
+    Eigen::Vector3d q = p;
+    if (scene.left) q.x() = -q.x();  // the mirror comes after world_from_hand
+    const double y = (hand_from_world * q).y();
+    forearm_end = std::min(forearm_end, y);
+    if (y <= y_distal && y >= y_proximal) forearm.push_back(p);
+  }
+  // At least half the rest's length under the forearm.
+  if (forearm.size() < 100 || forearm_end > y_distal - 0.5 * options.length_mm)
+    throw InputError(Concat("rig scene: hand_rest: the forearm does not reach the rest (it ends ", -forearm_end,
+                            " mm proximal of the wrist; the rest spans ", -y_distal, " to ", -y_proximal, " mm)"));
+  Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+  for (const auto& p : forearm) mean += p;
+  mean /= static_cast<double>(forearm.size());
+  HandRest& rest = scene.rest;
+  rest.half_extents = 0.5 * Eigen::Vector3d(options.width_mm, options.length_mm, options.height_mm);
+  rest.corner_radius = options.corner_radius_mm;
+  rest.albedo = options.albedo;
+  // Across and along the arm at the forearm's centre; the top (the face towards -z)
+  // at the forearm's lowest point (largest z) over the rest's footprint, raised
+  // into the arm by the compression of the padding.
+  double lowest = -std::numeric_limits<double>::infinity();
+  for (const auto& p : forearm)
+    if (std::abs(p.x() - mean.x()) <= rest.half_extents.x()) lowest = std::max(lowest, p.z());
+  rest.centre = Eigen::Vector3d(mean.x(), mean.y(), lowest - options.compression_mm + rest.half_extents.z());
+  Eigen::AlignedBox3d box(rest.centre - rest.half_extents, rest.centre + rest.half_extents);
+  box.min() -= Eigen::Vector3d::Constant(2 * options.grid_spacing_mm);
+  box.max() += Eigen::Vector3d::Constant(2 * options.grid_spacing_mm);
+  rest.mesh = ExtractIsosurface([&](const Eigen::Vector3d& p) { return rest.SignedDistance(p); },
+                                IsoGrid::Uniform(box, options.grid_spacing_mm));
+  HS_CHECK(rest.mesh.NumFaces() > 0, "empty hand rest isosurface");
+  FaceAndVertexNormals(rest.mesh);
 }
 
 RigScene MakeRigScene(const HandShape& shape, const HandPosture& posture, const Rigid3d& world_from_hand, bool left,
@@ -345,6 +434,7 @@ RigScene MakeRigScene(const HandShape& shape, const HandPosture& posture, const 
     scene.centre = box.center();
   }
   scene.tremor = Tremor(options.tremor, scene.centre);
+  AddHandRest(scene, options.hand_rest);
   return scene;
 }
 
@@ -475,7 +565,11 @@ struct RigRenderer::Impl {
   };
 
   const RigRenderer& owner;
-  std::vector<Eigen::Vector3d> V, N;        // rest positions and vertex normals
+  // The hand mesh followed by the static rest's mesh (separate closed components).
+  std::vector<Eigen::Vector3d> V, N;        // rest positions (the rest's: world) and vertex normals
+  Faces F;
+  size_t static_vertex = 0;                 // first vertex of the rest (= V.size() without one)
+  int static_face = 0;                      // first face of the rest
   std::vector<Eigen::Vector3d> face_normals;
   std::vector<int> adjacency;  // FaceAdjacency
   std::vector<float> shading;  // per vertex: 1 + #projectors factors (VertexShading)
@@ -489,7 +583,7 @@ struct RigRenderer::Impl {
     Raster raster;
     VertexScratch vertices;
     std::vector<std::uint8_t> cls;
-    cv::Mat fg, bg, depth, coverage, sigma, linear, blurred;
+    cv::Mat fg, fg_rest, bg, depth, coverage, rest_coverage, sigma, linear, blurred;
     std::vector<cv::Mat> layers, channels;
   };
   std::mutex pool_mutex;
@@ -600,7 +694,7 @@ struct RigRenderer::Impl {
     const RigRenderOptions& o = owner.options_;
     const Eigen::Vector3d& p = V[v];
     const Eigen::Vector3d& n = N[v];
-    const double albedo = Albedo(p);
+    const double albedo = static_cast<size_t>(v) < static_vertex ? Albedo(p) : owner.scene_.rest.albedo;
     double dome = 0;
     for (const auto& [dir, weight] : DomeLights()) dome += weight * std::max(0.0, n.dot(dir));
     out[0] = static_cast<float>(albedo * (o.ambient + o.diffuse_light * dome));
@@ -636,7 +730,6 @@ struct RigRenderer::Impl {
   // Radiance (irradiance units) of a surface sample: face `f`, barycentrics (bu, bv),
   // world position p (the pattern stays on the projectors' rays).
   double SampleRadiance(int f, double bu, double bv, const Eigen::Vector3d& p_world) const {
-    const Faces& F = owner.scene_.mesh.F;
     const int stride = static_cast<int>(projectors.size()) + 1;
     const float* s0 = &shading[static_cast<size_t>(F(f, 0)) * stride];
     const float* s1 = &shading[static_cast<size_t>(F(f, 1)) * stride];
@@ -696,7 +789,8 @@ struct RigRenderer::Impl {
 #pragma omp parallel for schedule(dynamic, 1)
     for (int i = 0; i < static_cast<int>(projectors.size()); ++i) {
       VertexScratch vs;
-      RasteriseMesh(V, owner.scene_.mesh.F, face_normals, projectors[i].proj_from_world, false, projectors[i].shadow, vs);
+      RasteriseMesh(V, F, face_normals, projectors[i].proj_from_world, projectors[i].proj_from_world, V.size(),
+                    static_cast<int>(F.rows()), false, projectors[i].shadow, vs);
     }
     const int stride = static_cast<int>(projectors.size()) + 1;
     shading.assign(V.size() * stride, 0.0f);
@@ -722,18 +816,32 @@ RigRenderer::RigRenderer(std::vector<CalibratedCamera> cameras, RigScene scene, 
     impl_->cameras.push_back(std::make_unique<Impl::CameraData>());
   }
   if (!scene_.mesh.HasNormals()) FaceAndVertexNormals(scene_.mesh);
+  if (scene_.rest.Present() && !scene_.rest.mesh.HasNormals()) FaceAndVertexNormals(scene_.rest.mesh);
+  // One vertex and face array: the hand, then the static rest.
   const TriangleMesh& m = scene_.mesh;
-  impl_->V.resize(m.NumVertices());
-  impl_->N.resize(m.NumVertices());
+  const TriangleMesh& rm = scene_.rest.mesh;
+  const int nv = m.NumVertices() + rm.NumVertices(), nf = m.NumFaces() + rm.NumFaces();
+  impl_->static_vertex = static_cast<size_t>(m.NumVertices());
+  impl_->static_face = m.NumFaces();
+  impl_->V.resize(nv);
+  impl_->N.resize(nv);
   for (int v = 0; v < m.NumVertices(); ++v) {
     impl_->V[v] = m.V.row(v).transpose();
     impl_->N[v] = m.normals.row(v).transpose();
   }
-  impl_->adjacency = FaceAdjacency(m.F);
-  impl_->face_normals.resize(m.NumFaces());
-  for (int f = 0; f < m.NumFaces(); ++f) {
-    const Eigen::Vector3d& a = impl_->V[m.F(f, 0)];
-    impl_->face_normals[f] = (impl_->V[m.F(f, 1)] - a).cross(impl_->V[m.F(f, 2)] - a);
+  for (int v = 0; v < rm.NumVertices(); ++v) {
+    impl_->V[m.NumVertices() + v] = rm.V.row(v).transpose();
+    impl_->N[m.NumVertices() + v] = rm.normals.row(v).transpose();
+  }
+  impl_->F.resize(nf, 3);
+  impl_->F.topRows(m.NumFaces()) = m.F;
+  if (rm.NumFaces() > 0) impl_->F.bottomRows(rm.NumFaces()) = rm.F.array() + m.NumVertices();
+  const Faces& F = impl_->F;
+  impl_->adjacency = FaceAdjacency(F);
+  impl_->face_normals.resize(nf);
+  for (int f = 0; f < nf; ++f) {
+    const Eigen::Vector3d& a = impl_->V[F(f, 0)];
+    impl_->face_normals[f] = (impl_->V[F(f, 1)] - a).cross(impl_->V[F(f, 2)] - a);
   }
   const Eigen::Vector3d lum(0.2126, 0.7152, 0.0722);
   impl_->tint = options_.skin_rgb / options_.skin_rgb.dot(lum);
@@ -805,7 +913,8 @@ RenderedView RigRenderer::RenderInternal(int camera_index, const capture::Camera
   const RigRenderOptions& o = options_;
   const CameraIntrinsics& k = cam.intrinsics;
   const int W = cam.width, H = cam.height;
-  const Faces& F = scene_.mesh.F;
+  const Faces& F = im.F;
+  const int static_face = im.static_face;
 
   struct ScratchLease {
     Impl& impl;
@@ -813,11 +922,15 @@ RenderedView RigRenderer::RenderInternal(int camera_index, const capture::Camera
     ~ScratchLease() { impl.ReturnScratch(std::move(s)); }
   } lease{*impl_, impl_->TakeScratch()};
   Impl::Scratch& sc = *lease.s;
-  for (cv::Mat* m : {&sc.fg, &sc.bg, &sc.depth, &sc.coverage}) {
+  for (cv::Mat* m : {&sc.fg, &sc.fg_rest, &sc.bg, &sc.depth, &sc.coverage, &sc.rest_coverage}) {
     m->create(H, W, CV_32FC1);
     m->setTo(0);
   }
-  cv::Mat fg = sc.fg, bg = sc.bg, depth = sc.depth, coverage = sc.coverage;
+  cv::Mat fg = sc.fg, fg_rest = sc.fg_rest, bg = sc.bg, depth = sc.depth, coverage = sc.coverage,
+          rest_coverage = sc.rest_coverage;
+  const Rigid3d& cam_from_static = cam.cam_from_world;  // the rest does not tremble
+  const Eigen::Matrix3d static_from_cam = cam_from_static.rotation.conjugate().toRotationMatrix();
+  const Eigen::Vector3d static_origin = -(static_from_cam * cam_from_static.translation);
 
   const int motion_samples = o.motion_blur_samples;
   const bool steady = scene_.tremor.Steady();
@@ -835,7 +948,8 @@ RenderedView RigRenderer::RenderInternal(int camera_index, const capture::Camera
     const double t = passes == 1 ? time_s : time_s + (pass + 0.5) / passes * exposure_s;
     const Rigid3d world_from_rest = scene_.tremor.WorldFromRest(t);
     const Rigid3d cam_from_rest = cam.cam_from_world * world_from_rest;
-    RasteriseMesh(im.V, F, im.face_normals, cam_from_rest, true, raster, sc.vertices);
+    RasteriseMesh(im.V, F, im.face_normals, cam_from_rest, cam_from_static, im.static_vertex, static_face, true, raster,
+                  sc.vertices);
     // Raster pixel classes: 0 no surface within one pixel, 1 continuous surface,
     // 2 silhouette or occlusion edge (depth jump > 2 mm) within one pixel.
     const int rw = raster.w, rh = raster.h;
@@ -873,11 +987,17 @@ RenderedView RigRenderer::RenderInternal(int camera_index, const capture::Camera
     };
     // Walks from face f across the edge the ray passes beyond until the face
     // containing the ray's crossing (a few steps: faces are about a pixel);
-    // stops at a back face (a silhouette) or a border.
-    auto walk = [&](int f, const Eigen::Vector3d& dir, double& t, double& u, double& v) {
+    // stops at a back face (a silhouette) or a border. The ray is taken in the
+    // frame of f's object (the trembling hand's rest frame, or the world for the
+    // static rest); a walk never leaves its object, and t is the same in both.
+    auto walk = [&](int f, const Eigen::Vector3d& dir_rest, const Eigen::Vector3d& dir_static, double& t, double& u,
+                    double& v) {
+      const bool is_static = f >= static_face;
+      const Eigen::Vector3d& o = is_static ? static_origin : origin;
+      const Eigen::Vector3d& dir = is_static ? dir_static : dir_rest;
       for (int step = 0; step < 8; ++step) {
         if (im.face_normals[f].dot(dir) >= 0) return -1;
-        if (!RayPlaneBarycentric(origin, dir, im.V[F(f, 0)], im.V[F(f, 1)], im.V[F(f, 2)], t, u, v)) return -1;
+        if (!RayPlaneBarycentric(o, dir, im.V[F(f, 0)], im.V[F(f, 1)], im.V[F(f, 2)], t, u, v)) return -1;
         const double w[3] = {1 - u - v, u, v};
         const int k = static_cast<int>(std::min_element(w, w + 3) - w);
         if (w[k] >= -1e-9) return t > 0 ? f : -1;
@@ -888,12 +1008,12 @@ RenderedView RigRenderer::RenderInternal(int camera_index, const capture::Camera
     };
     // The nearest exact hit among the faces the raster proposes around (ri, rj),
     // each the start of a walk to the face the ray crosses.
-    auto find_hit = [&](const Eigen::Vector3d& dir, int ri, int rj, bool edge, int& face, double& t_hit, double& bu,
-                        double& bv) {
+    auto find_hit = [&](const Eigen::Vector3d& dir, const Eigen::Vector3d& dir_static, int ri, int rj, bool edge, int& face,
+                        double& t_hit, double& bu, double& bv) {
       const int c0 = raster.id[static_cast<size_t>(rj) * rw + ri];
       double t, u, v;
       if (!edge && c0 >= 0) {
-        const int f = walk(c0, dir, t, u, v);
+        const int f = walk(c0, dir, dir_static, t, u, v);
         if (f >= 0) {
           face = f, t_hit = t, bu = u, bv = v;
           return true;
@@ -910,7 +1030,7 @@ RenderedView RigRenderer::RenderInternal(int camera_index, const capture::Camera
           const int start = raster.id[static_cast<size_t>(jj) * rw + ii];
           if (start < 0 || std::find(tested, tested + n_tested, start) != tested + n_tested) continue;
           tested[n_tested++] = start;
-          const int f = walk(start, dir, t, u, v);
+          const int f = walk(start, dir, dir_static, t, u, v);
           if (f >= 0 && t < t_hit) face = f, t_hit = t, bu = u, bv = v;
         }
       return face >= 0;
@@ -922,6 +1042,8 @@ RenderedView RigRenderer::RenderInternal(int camera_index, const capture::Camera
       float* bg_row = bg.ptr<float>(y);
       float* depth_row = depth.ptr<float>(y);
       float* cov_row = coverage.ptr<float>(y);
+      float* rest_row = fg_rest.ptr<float>(y);
+      float* rest_cov_row = rest_coverage.ptr<float>(y);
       for (int x = 0; x < W; ++x) {
         const Eigen::Vector2d n_approx = im.Ray(cd, k, x, y, false);
         int ri, rj;
@@ -932,8 +1054,8 @@ RenderedView RigRenderer::RenderInternal(int camera_index, const capture::Camera
         }
         const bool edge = c == 2;
         const int m = (edge || o.supersample_interior) ? ss : 1;
-        double fg_sum = 0, bg_sum = 0, z_sum = 0;
-        int hits = 0;
+        double fg_sum = 0, rest_sum = 0, bg_sum = 0, z_sum = 0;
+        int hits = 0, rest_hits = 0;
         for (int sy = 0; sy < m; ++sy)
           for (int sx = 0; sx < m; ++sx) {
             const double px = x + (m == 1 ? 0.0 : (sx + 0.5) / m - 0.5);
@@ -943,11 +1065,20 @@ RenderedView RigRenderer::RenderInternal(int camera_index, const capture::Camera
             int face = -1;
             double t_hit = 0, bu = 0, bv = 0;
             const Eigen::Vector3d dir = rest_from_cam * Eigen::Vector3d(n.x(), n.y(), 1.0);
+            const Eigen::Vector3d dir_static = static_from_cam * Eigen::Vector3d(n.x(), n.y(), 1.0);
             if (raster_index(n, si, sj) && cls[static_cast<size_t>(sj) * rw + si] != 0 &&
-                find_hit(dir, si, sj, edge || cls[static_cast<size_t>(sj) * rw + si] == 2, face, t_hit, bu, bv)) {
-              const Eigen::Vector3d p = origin + t_hit * dir;
-              fg_sum += im.SampleRadiance(face, bu, bv, world_from_rest * p);
-              z_sum += (R_cam * p + cam_from_rest.translation).z();
+                find_hit(dir, dir_static, si, sj, edge || cls[static_cast<size_t>(sj) * rw + si] == 2, face, t_hit, bu,
+                         bv)) {
+              if (face < static_face) {
+                const Eigen::Vector3d p = origin + t_hit * dir;
+                fg_sum += im.SampleRadiance(face, bu, bv, world_from_rest * p);
+                z_sum += (R_cam * p + cam_from_rest.translation).z();
+              } else {
+                const Eigen::Vector3d p = static_origin + t_hit * dir_static;
+                rest_sum += im.SampleRadiance(face, bu, bv, p);
+                z_sum += (cam_from_static * p).z();
+                ++rest_hits;
+              }
               ++hits;
             } else {
               bg_sum += im.Background(cd, px, py);
@@ -957,6 +1088,8 @@ RenderedView RigRenderer::RenderInternal(int camera_index, const capture::Camera
         fg_row[x] += static_cast<float>(pass_weight * fg_sum * inv);
         bg_row[x] += static_cast<float>(pass_weight * bg_sum * inv);
         cov_row[x] += static_cast<float>(pass_weight * hits * inv);
+        rest_row[x] += static_cast<float>(pass_weight * rest_sum * inv);
+        rest_cov_row[x] += static_cast<float>(pass_weight * rest_hits * inv);
         depth_row[x] += static_cast<float>(pass_weight * z_sum * inv);
       }
     }
@@ -977,9 +1110,10 @@ RenderedView RigRenderer::RenderInternal(int camera_index, const capture::Camera
                        settings.pixel_format != capture::PixelFormat::kMono16);
   std::vector<cv::Mat>& channels = sc.channels;
   channels.resize(colour ? 3 : 0);
+  cv::add(fg_rest, bg, sc.linear);  // the rest is neutral grey: no skin tint
   for (int ch = 0; ch < static_cast<int>(channels.size()); ++ch)  // B, G, R
-    cv::scaleAdd(fg, im.tint(2 - ch), bg, channels[ch]);
-  cv::add(fg, bg, sc.linear);
+    cv::scaleAdd(fg, im.tint(2 - ch), sc.linear, channels[ch]);
+  cv::add(fg, sc.linear, sc.linear);
   cv::Mat& sigma = sc.sigma;
   sigma.create(H, W, CV_32FC1);
   const double focal_mm = k.fx * o.pixel_pitch_um * 1e-3;
@@ -1043,6 +1177,7 @@ RenderedView RigRenderer::RenderInternal(int camera_index, const capture::Camera
     view.radiance = sc.blurred * scale;
     view.depth = depth.clone();
     view.coverage = coverage.clone();
+    view.rest_coverage = rest_coverage.clone();
   }
   const auto format = settings.pixel_format;
   cv::Mat out(H, W, capture::CvTypeOf(format));

@@ -74,16 +74,52 @@ class Tremor {
   std::vector<Term> terms_;
 };
 
+// A padded forearm support, as real rigs have one: a rounded block, matte, with
+// its own albedo, fixed in the rig frame (the tremor does not move it), its top
+// touching the underside of the forearm a little proximal of the wrist. The
+// block is aligned with the rig axes: length along y (the arm), width along x,
+// height along z; it lies on the rig's +z side of the forearm ("down" is +z, the
+// palmar side of a hand placed palm down). Its height and position follow the
+// subject's forearm (the rest is adjusted to the arm), so the rig knows its
+// shape and orientation but not where this subject's arm put it.
+struct HandRestOptions {
+  bool enabled = true;
+  double distal_gap_mm = 10;     // from the wrist plane to the rest's distal face, along the forearm
+  double length_mm = 50;         // along the arm (y)
+  double width_mm = 110;         // across (x): wider than a forearm, so its top is seen beside the arm
+  double height_mm = 40;         // z
+  double corner_radius_mm = 5;   // rounded edges and corners
+  double compression_mm = 1.0;   // the padding gives: the forearm's lowest point sinks this far into the top
+  double grid_spacing_mm = 0.7;  // isosurface grid of the rest's mesh (0.2 .. 2)
+  double albedo = 0.4;           // matte grey fabric (skin is 0.55)
+  void Check() const;            // InputError naming the field ("hand_rest.<field>")
+  nlohmann::json ToJson() const;
+};
+
+// The rest in the scene: an axis-aligned rounded box in the rig frame.
+struct HandRest {
+  Eigen::Vector3d centre = Eigen::Vector3d::Zero();        // world (rig) frame, mm
+  Eigen::Vector3d half_extents = Eigen::Vector3d::Zero();  // x, y, z, mm (including the rounding)
+  double corner_radius = 0;
+  double albedo = 0.4;
+  TriangleMesh mesh;  // closed, outward-oriented, world frame, with vertex normals; empty: no rest
+  bool Present() const { return mesh.NumFaces() > 0; }
+  // Signed distance to the rounded box, mm (< 0 inside).
+  double SignedDistance(const Eigen::Vector3d& p_world) const;
+  nlohmann::json ToJson() const;  // centre_mm, half_extents_mm, corner_radius_mm, albedo
+};
+
 struct RigSceneOptions {
   double grid_spacing = 0.5;     // isosurface grid of the hand mesh, mm (0.2 .. 2)
   double forearm_length = 120.0; // forearm beyond the wrist plane, mm: long enough to leave the images
   bool centre_hand = true;       // move the centre of the hand's bounding box (distal of the wrist) to the rig origin
   TremorOptions tremor;
+  HandRestOptions hand_rest;     // enabled by default: the real rig has one
   void Check() const;
   nlohmann::json ToJson() const;
 };
 
-// The hand surface the rig images.
+// The hand surface the rig images, and the static rest it lies on.
 struct RigScene {
   std::string subject_id;
   std::uint64_t subject_seed = 0;
@@ -96,6 +132,7 @@ struct RigScene {
   TriangleMesh hand;  // the faces of `mesh` distal of the wrist plane (open at the wrist): the reference surface
   Eigen::Vector3d centre = Eigen::Vector3d::Zero();  // tremor pivot, world
   Tremor tremor;
+  HandRest rest;  // static (not moved by the tremor); not part of `mesh` nor of the reference `hand`
   RigSceneOptions options;
 
   // The hand-frame pose at time t: world_from_rest(t) * world_from_hand.
@@ -106,6 +143,10 @@ RigScene MakeRigScene(const HandShape& shape, const HandPosture& posture, const 
                       const RigSceneOptions& options = {});
 // The subject's hand (shape, posture, placement, side) from the foundation's generator.
 RigScene MakeRigScene(const Subject& subject, const RigSceneOptions& options = {});
+// Places a rest under the scene's forearm (MakeRigScene does this when
+// options.hand_rest.enabled); replaces any rest already there. InputError naming
+// the field for bad options, or when the forearm does not reach the rest.
+void AddHandRest(RigScene& scene, const HandRestOptions& options);
 
 // A fixed projector of a random speckle pattern.
 struct SpeckleProjector {
@@ -168,7 +209,8 @@ struct RenderedView {
   cv::Mat image;     // the camera's output (CvTypeOf(settings.pixel_format))
   cv::Mat radiance;  // CV_32FC1, noise-free linear grey level in DN (8-bit scale), after the lens blur
   cv::Mat depth;     // CV_32FC1, camera z of the surface in mm, 0 where background
-  cv::Mat coverage;  // CV_32FC1, fraction of the pixel's samples that hit the hand, 0..1
+  cv::Mat coverage;  // CV_32FC1, fraction of the pixel's samples that hit the hand or the rest, 0..1
+  cv::Mat rest_coverage;  // CV_32FC1, fraction of the pixel's samples that hit the rest, 0..1
   double time_s = 0;
   Rigid3d world_from_rest;  // the hand's motion at time_s
 };

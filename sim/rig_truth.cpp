@@ -90,6 +90,7 @@ RigTruth MakeRigTruth(const RigRenderer& renderer, const std::vector<std::pair<s
   t.scene.F = scene.mesh.F;
   t.hand.V = scene.hand.V;
   t.hand.F = scene.hand.F;
+  if (scene.rest.Present()) t.hand_rest = scene.rest.ToJson();
   return t;
 }
 
@@ -124,12 +125,15 @@ void WriteRigTruth(const fs::path& folder, const RigTruth& t) {
             {"tremor", t.tremor},
             {"scene_options", t.scene_options},
             {"render_options", t.render_options},
+            {"hand_rest", t.hand_rest},
             {"files", {{"scene", "scene.ply"}, {"hand", "hand.ply"}}},
             {"notes", {{"world", "rig frame = world frame of the cameras, mm"},
                        {"world_from_hand", "hand frame: wrist origin, x radial, y distal, z palmar; a left hand is "
                                            "this transform followed by x -> -x"},
                        {"scene", "closed hand + forearm as rendered, world frame, hand at rest"},
                        {"hand", "faces of scene.ply distal of the wrist plane, open at the wrist"},
+                       {"hand_rest", "the static forearm rest (null: none): a box with rounded edges, axis-aligned "
+                                     "in the world frame; not in scene.ply"},
                        {"exposures", "world_from_hand at each camera's exposure: rest pose moved by the tremor"}}}};
   WriteJson(partial / "truth.json", j);
   fs::rename(partial, folder, ec);
@@ -171,6 +175,7 @@ RigTruth ReadRigTruth(const fs::path& folder) {
   t.tremor = j.value("tremor", json::object());
   t.scene_options = j.value("scene_options", json::object());
   t.render_options = j.value("render_options", json::object());
+  t.hand_rest = j.value("hand_rest", json());  // absent in truth files written before the rest
   const json& files = Field(j, "files", what);
   t.scene = ReadMesh(folder / String(files, "scene", what + ": files"));
   t.hand = ReadMesh(folder / String(files, "hand", what + ": files"));

@@ -5,7 +5,7 @@
 //                         (id, width, height, fx, fy, cx, cy, dist, cam_from_world as
 //                         quaternion wxyz + translation, centre), per-camera exposure
 //                         (time, world_from_hand at the exposure, hand-centre offset),
-//                         tremor and render options, file names; millimetres
+//                         tremor and render options, the hand rest (null: none), file names; millimetres
 //   <folder>/scene.ply    the rendered surface: closed hand + forearm, world frame at rest
 //   <folder>/hand.ply     the reference for accuracy checks: the faces distal of the wrist plane
 //
@@ -41,6 +41,7 @@ struct RigTruth {
   std::vector<CalibratedCamera> cameras;
   std::vector<ExposureTruth> exposures;  // one per captured camera
   nlohmann::json tremor, scene_options, render_options;
+  nlohmann::json hand_rest;          // HandRest::ToJson of the static forearm rest; null: none
   TriangleMesh scene;                // scene.ply
   TriangleMesh hand;                 // hand.ply
 

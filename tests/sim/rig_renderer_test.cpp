@@ -64,6 +64,7 @@ RigScene MakeTestScene() {
   for (int d = 1; d <= 4; ++d) posture.pip_flexion[d] = 15;
   RigSceneOptions options;
   options.grid_spacing = 0.8;
+  options.hand_rest.enabled = false;  // the hand alone (HandRestTest adds the rest to a copy)
   const Rigid3d tilt(Eigen::Quaterniond(Eigen::AngleAxisd(0.2, Eigen::Vector3d(1, 0.3, 0).normalized())),
                      Eigen::Vector3d::Zero());
   return MakeRigScene(HandPopulation().Mean(), posture, tilt, false, options);
@@ -547,6 +548,177 @@ TEST(RigRendererTest, BadInputNamesWhatIsWrong) {
   EXPECT_NE(message([&] { r.Render(req); }).find("camera cam0 is configured for 640x360"), std::string::npos);
   EXPECT_NE(message([&] { RigRenderer({cams[0], cams[0]}, SharedScene(), QuietOptions()); }).find("duplicate camera id"),
             std::string::npos);
+}
+
+// The shared hand on the default forearm rest (optionally trembling), and a
+// camera looking down at the rest's top beside the forearm (from -z, radial, distal).
+RigScene SceneOnARest(double tremor_mm = 0) {
+  RigScene scene = tremor_mm > 0 ? TremblingScene(tremor_mm, 100) : SharedScene();
+  AddHandRest(scene, HandRestOptions{});
+  return scene;
+}
+
+CalibratedCamera RestCamera(const RigScene& scene) {
+  CalibratedCamera c = TestCamera("rest", {0, 0, 300}, {0, 1, 0});
+  const Eigen::Vector3d target = scene.rest.centre - Eigen::Vector3d(0, 0, scene.rest.half_extents.z());
+  c.cam_from_world = capture::LookAt(target + Eigen::Vector3d(170, 40, -230), target, {0, 1, 0});
+  return c;
+}
+
+// Pixels fully on the rest with a 3x3 neighbourhood on the rest of continuous depth.
+std::vector<cv::Point> InteriorRestPixels(const RenderedView& v) {
+  std::vector<cv::Point> out;
+  for (int y = 1; y + 1 < v.depth.rows; ++y)
+    for (int x = 1; x + 1 < v.depth.cols; ++x) {
+      float lo = 1e9f, hi = 0;
+      bool all = true;
+      for (int dy = -1; dy <= 1 && all; ++dy)
+        for (int dx = -1; dx <= 1; ++dx) {
+          if (v.rest_coverage.at<float>(y + dy, x + dx) < 1) all = false;
+          lo = std::min(lo, v.depth.at<float>(y + dy, x + dx)), hi = std::max(hi, v.depth.at<float>(y + dy, x + dx));
+        }
+      if (all && hi - lo < 2) out.emplace_back(x, y);
+    }
+  return out;
+}
+
+TEST(HandRestTest, TouchesTheForearmAndStaysOffTheHand) {
+  const RigScene scene = SceneOnARest();
+  const HandRest& rest = scene.rest;
+  ASSERT_TRUE(rest.Present());
+  EXPECT_TRUE(IsWatertight(rest.mesh));
+  EXPECT_GT(SignedVolume(rest.mesh), 0);
+  const HandRestOptions o;
+  EXPECT_NEAR(2 * rest.half_extents.x(), o.width_mm, 1e-9);
+  EXPECT_NEAR(SignedVolume(rest.mesh), o.width_mm * o.length_mm * o.height_mm, 0.02 * o.width_mm * o.length_mm * o.height_mm);
+  // In contact: the forearm's lowest point sinks by the padding's compression, no deeper.
+  double deepest = 0;
+  for (int v = 0; v < scene.mesh.NumVertices(); ++v) deepest = std::min(deepest, rest.SignedDistance(scene.mesh.V.row(v).transpose()));
+  EXPECT_LT(deepest, -0.5 * o.compression_mm);
+  EXPECT_GT(deepest, -o.compression_mm - 0.05);
+  // The hand itself (the reference, distal of the wrist) is clear of the rest; the reference stays the hand only.
+  double nearest_hand = 1e9;
+  for (int v = 0; v < scene.hand.NumVertices(); ++v)
+    nearest_hand = std::min(nearest_hand, rest.SignedDistance(scene.hand.V.row(v).transpose()));
+  EXPECT_GT(nearest_hand, 3.0);
+  EXPECT_EQ(scene.hand.NumFaces(), SharedScene().hand.NumFaces());
+  EXPECT_EQ(scene.mesh.NumFaces(), SharedScene().mesh.NumFaces());
+  // The truth records it.
+  const RigRenderer r({RestCamera(scene)}, scene, QuietOptions());
+  const nlohmann::json truth = MakeRigTruth(r, {}).hand_rest;
+  ASSERT_TRUE(truth.is_object());
+  EXPECT_NEAR(truth["centre_mm"][2].get<double>(), rest.centre.z(), 1e-9);
+}
+
+TEST(HandRestTest, AppearsInTheImagesAtItsExactDepthLitByTheProjectors) {
+  const RigScene scene = SceneOnARest();
+  const CalibratedCamera cam = RestCamera(scene);
+  const RigRenderer r({cam}, scene, QuietOptions());
+  const RenderedView v = r.RenderView(0, Settings(cam), 0, 0);
+  const std::vector<cv::Point> pixels = InteriorRestPixels(v);
+  ASSERT_GT(pixels.size(), 5000u);
+  const SurfaceQuery surface(scene.rest.mesh);
+  double worst = 0;
+  std::vector<double> radiance;
+  for (size_t i = 0; i < pixels.size(); i += 5) {
+    const cv::Point px = pixels[i];
+    const Eigen::Vector2d nrm = cam.intrinsics.Normalize(Eigen::Vector2d(px.x, px.y));
+    const Eigen::Vector3d p_cam = v.depth.at<float>(px) * Eigen::Vector3d(nrm.x(), nrm.y(), 1);
+    worst = std::max(worst, surface.Closest(cam.cam_from_world.Inverse() * p_cam).distance);
+    radiance.push_back(v.radiance.at<float>(px));
+  }
+  EXPECT_LT(worst, 0.02);
+  // Lit and textured: well above the dark background, with speckle contrast.
+  double mean = 0, var = 0;
+  for (double x : radiance) mean += x / radiance.size();
+  for (double x : radiance) var += (x - mean) * (x - mean) / radiance.size();
+  std::cout << "rest: " << pixels.size() << " interior pixels, radiance " << mean << " +- " << std::sqrt(var) << " DN\n";
+  EXPECT_GT(mean, 40);
+  EXPECT_GT(std::sqrt(var) / mean, 0.1);
+  // The hand is in the same image (the rest is under its forearm).
+  cv::Mat hand;
+  cv::compare(v.coverage - v.rest_coverage, 0.5, hand, cv::CMP_GT);
+  EXPECT_GT(cv::countNonZero(hand), 5000);
+}
+
+TEST(HandRestTest, DoesNotMoveWithTheTremor) {
+  const RigScene scene = SceneOnARest(3.0);
+  const CalibratedCamera cam = RestCamera(scene);
+  const RigRenderer r({cam}, scene, QuietOptions());
+  // Two times when the hand centre is more than 1 mm apart.
+  double t2 = 0;
+  for (int i = 1; i < 1000 && t2 == 0; ++i)
+    if ((scene.tremor.WorldFromRest(i * 1e-3) * scene.centre - scene.tremor.WorldFromRest(0) * scene.centre).norm() > 1.0)
+      t2 = i * 1e-3;
+  ASSERT_GT(t2, 0);
+  const RenderedView a = r.RenderView(0, Settings(cam), 0, 0), b = r.RenderView(0, Settings(cam), t2, 0);
+  int rest_pixels = 0, rest_changed = 0, hand_pixels = 0;
+  double rest_change = 0, hand_change = 0;
+  for (const cv::Point& px : InteriorRestPixels(a)) {
+    if (b.rest_coverage.at<float>(px) < 1) continue;  // the moving forearm may cover it now
+    const double d = std::abs(a.depth.at<float>(px) - b.depth.at<float>(px));
+    rest_change = std::max(rest_change, d);
+    rest_changed += d > 1e-4;
+    ++rest_pixels;
+  }
+  for (int y = 0; y < a.depth.rows; ++y)
+    for (int x = 0; x < a.depth.cols; ++x)
+      if (a.coverage.at<float>(y, x) == 1 && b.coverage.at<float>(y, x) == 1 && a.rest_coverage.at<float>(y, x) == 0 &&
+          b.rest_coverage.at<float>(y, x) == 0) {
+        hand_change += std::abs(a.depth.at<float>(y, x) - b.depth.at<float>(y, x));
+        ++hand_pixels;
+      }
+  ASSERT_GT(rest_pixels, 5000);
+  ASSERT_GT(hand_pixels, 5000);
+  // The rest stays put: the same depth, except where a pixel beside the moving
+  // forearm's edge is now supersampled (the mean depth of 2x2 samples on the
+  // rest's surface instead of the centre's: hundredths of a millimetre).
+  std::cout << "rest pixels " << rest_pixels << ", depth changed in " << rest_changed << ", at most " << rest_change
+            << " mm; hand pixels " << hand_pixels << ", mean depth change " << hand_change / hand_pixels << " mm\n";
+  EXPECT_LT(rest_changed, rest_pixels / 50);
+  EXPECT_LT(rest_change, 0.05);
+  EXPECT_GT(hand_change / hand_pixels, 0.1);  // mm: the hand moved
+}
+
+TEST(HandRestTest, BadOptionsNameTheField) {
+  auto message = [](const HandRestOptions& o) {
+    try {
+      o.Check();
+    } catch (const InputError& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  HandRestOptions o;
+  o.width_mm = -5;
+  EXPECT_NE(message(o).find("hand_rest.width_mm"), std::string::npos) << message(o);
+  o = HandRestOptions{};
+  o.corner_radius_mm = 30;
+  EXPECT_NE(message(o).find("hand_rest.corner_radius_mm"), std::string::npos) << message(o);
+  o = HandRestOptions{};
+  o.albedo = 0;
+  EXPECT_NE(message(o).find("hand_rest.albedo"), std::string::npos) << message(o);
+  o.enabled = false;
+  EXPECT_EQ(message(o), "no error");  // a disabled rest is not checked
+  RigSceneOptions so;
+  so.hand_rest.grid_spacing_mm = 5;
+  try {
+    so.Check();
+    ADD_FAILURE() << "no error";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("hand_rest.grid_spacing_mm"), std::string::npos) << e.what();
+  }
+  // A forearm too short to reach the rest.
+  RigScene scene = SharedScene();
+  HandRestOptions far;
+  far.distal_gap_mm = 100;
+  far.length_mm = 100;
+  try {
+    AddHandRest(scene, far);
+    ADD_FAILURE() << "no error";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("the forearm does not reach the rest"), std::string::npos) << e.what();
+  }
 }
 
 TEST(RigTruthTest, RoundTripsAndRecordsTheHandPosePerExposure) {
