@@ -13,6 +13,7 @@ hs_add_library(hs_reconstruct
     dense_stereo.cpp
     mesh_repair.cpp
     reconstruction.cpp
+    rest_removal.cpp
     rig_drift.cpp
     scan_accuracy.cpp
     sparse_reconstruction.cpp

@@ -43,6 +43,7 @@ void ReconstructionOptions::Check() const {
   drift.Check();
   colmap.Check();
   dense.Check();
+  rest.Check();
   wrist.Check();
   meshing.Check();
   if (!(volume.radius > 0)) throw InputError("reconstruction: volume radius must be > 0");
@@ -71,6 +72,7 @@ nlohmann::json ReconstructionReport::ToJson() const {
   j["sparse"] = sparse;
   j["drift"] = drift;
   j["dense"] = dense;
+  j["hand_rest"] = hand_rest;
   j["wrist"] = wrist;
   j["meshing"] = meshing;
   j["volume"] = {{"center", {volume.center.x(), volume.center.y(), volume.center.z()}}, {"radius", volume.radius}};
@@ -264,10 +266,20 @@ ReconstructionResult ReconstructCaptureSet(const capture::CaptureSet& set, const
     throw InputError(Concat("reconstruction refused: ", dense.points.NumPoints(), " consistent dense points, at least ",
                             options.min_dense_points, " needed (did the hand move during the capture?)"));
 
-  // 4. Wrist and meshing.
+  // 4. The forearm rest's points go before anything measures the arm.
+  RestRemovalReport rest;
+  const PointCloud hand_points = RemoveHandRest(dense.points, options.rest, &rest);
+  report.hand_rest = rest.ToJson();
+  if (options.rest.method == RestRemovalMethod::kFit && !rest.found)
+    report.warnings.push_back(Concat("no forearm rest found in the points (the best level plane: ", rest.best_plane_inliers,
+                                     " points, ", rest.best_plane_width, " mm across, ",
+                                     100 * rest.best_plane_fraction_above, " % of the points above it): nothing removed"));
+  lap("rest_removal");
+
+  // 5. Wrist and meshing.
   SurfaceMeshingOptions meshing = options.meshing;
   if (options.cut_wrist && !meshing.cut) {
-    const auto wrist = EstimateWristCut(dense.points, options.wrist);
+    const auto wrist = EstimateWristCut(hand_points, options.wrist);
     if (wrist) {
       meshing.cut = wrist->plane;
       report.wrist = wrist->ToJson();
@@ -276,7 +288,7 @@ ReconstructionResult ReconstructCaptureSet(const capture::CaptureSet& set, const
     }
   }
   SurfaceMeshingReport mesh_report;
-  result.mesh = MeshPointCloud(dense.points, meshing, &mesh_report);
+  result.mesh = MeshPointCloud(hand_points, meshing, &mesh_report);
   report.meshing = mesh_report.ToJson();
   for (const auto& w : mesh_report.warnings) report.warnings.push_back(w);
   lap("meshing");

@@ -10,7 +10,7 @@
 // named) -> COLMAP sparse points with the known poses (drift check; pose
 // refinement by bundle adjustment when the reprojection error says the rig
 // moved; a camera that disagrees with the others is left out) -> working volume from the sparse points -> CPU dense stereo ->
-// wrist estimate -> PCL cleaning and meshing.
+// removal of the forearm rest's points (rest_removal.h) -> wrist estimate -> PCL cleaning and meshing.
 #include <filesystem>
 #include <nlohmann/json.hpp>
 #include <string>
@@ -21,6 +21,7 @@
 #include "core/mesh.h"
 #include "reconstruct/colmap_runner.h"
 #include "reconstruct/dense_stereo.h"
+#include "reconstruct/rest_removal.h"
 #include "reconstruct/rig_drift.h"
 #include "reconstruct/sparse_reconstruction.h"
 #include "reconstruct/surface_meshing.h"
@@ -37,6 +38,7 @@ struct ReconstructionOptions {
   WorkingVolume volume;              // used when run_colmap is off or the sparse points are too few
   double volume_margin_mm = 15;      // added around the sparse points
   DenseStereoOptions dense;
+  RestRemovalOptions rest;           // the rig's forearm rest: found from the points (default), given, or off
   bool cut_wrist = true;
   WristCutOptions wrist;
   SurfaceMeshingOptions meshing;
@@ -61,7 +63,7 @@ struct ReconstructionReport {
   std::string capture_set;
   std::vector<CameraUse> cameras;
   std::vector<std::string> missing;     // in the calibration, not in the set
-  nlohmann::json sparse, drift, dense, wrist, meshing;
+  nlohmann::json sparse, drift, dense, hand_rest, wrist, meshing;
   WorkingVolume volume;
   bool poses_refined = false;
   std::vector<std::pair<std::string, double>> seconds;
@@ -71,7 +73,7 @@ struct ReconstructionReport {
 
 struct ReconstructionResult {
   TriangleMesh mesh;
-  PointCloud points;  // the fused dense points
+  PointCloud points;  // the fused dense points (the rest's points included; report.hand_rest says how many went)
   ReconstructionReport report;
 };
 

@@ -4,6 +4,7 @@ hs_add_library(hs_reconstruct_test_scene
   PUBLIC_DEPS hs_capture hs_core opencv_core)
 hs_add_test(reconstruct_test
   SOURCES colmap_test.cpp dense_stereo_test.cpp surface_meshing_test.cpp reconstruction_calibration_test.cpp rig_drift_test.cpp
+    rest_removal_test.cpp
   DEPS hs_reconstruct hs_reconstruct_test_scene hs_capture_calibration opencv_imgcodecs
   TIMEOUT 900)
 target_compile_definitions(reconstruct_test PRIVATE HS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

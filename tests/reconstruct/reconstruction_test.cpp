@@ -13,6 +13,8 @@
 #include "capture/rig.h"
 #include "capture/sim_camera.h"
 #include "core/error.h"
+#include "core/surface_distance.h"
+#include "reconstruct/rest_removal.h"
 #include "reconstruct/scan_accuracy.h"
 #include "sim/rig_renderer.h"
 #include "sim/subject_generator.h"
@@ -57,6 +59,7 @@ struct ScanSetup {
   std::string name = {};
   std::string knocked = {};     // camera id: imaged turned by knock_deg about its own y axis, not in the calibration
   double knock_deg = 0;
+  bool hand_rest = true;        // the forearm rests on the rig's support (sim::HandRestOptions defaults), as on the real rig
 };
 
 SimulatedScan Capture(const ScanSetup& setup) {
@@ -69,6 +72,7 @@ SimulatedScan Capture(const ScanSetup& setup) {
   const sim::Subject subject = sim::SubjectGenerator(Template(), subject_options).Generate(11, 0);
   sim::RigSceneOptions scene_options;
   scene_options.tremor.amplitude_mm = setup.tremor_mm;
+  scene_options.hand_rest.enabled = setup.hand_rest;
   std::vector<CalibratedCamera> imaging = cameras;
   for (auto& c : imaging)
     if (c.id == setup.knocked) {
@@ -113,7 +117,56 @@ TEST(Reconstruction, FiftyCameraScanMeetsTheAccuracyTargets) {
   EXPECT_EQ(report["meshing"]["genus"].get<int>(), 0);
   EXPECT_EQ(report["cameras_used"].get<int>(), 50);
   const ScanAccuracy a = Accuracy(r.mesh, scan.scene);
-  std::cout << "clean: " << a.ToJson().dump() << "\nseconds " << report["seconds"].dump() << "\n";
+  std::cout << "clean: " << a.ToJson().dump() << "\nseconds " << report["seconds"].dump() << "\nhand_rest "
+            << report["hand_rest"].dump() << "\n";
+  if (scan.scene.rest.Present()) {
+    // The rest is gone from the scan: no vertex inside it beyond the padding's give (the
+    // forearm sinks 1 mm into it; Poisson closes the hidden contact patch) plus a margin.
+    const sim::HandRest& rest = scan.scene.rest;
+    EXPECT_TRUE(report["hand_rest"]["found"].get<bool>()) << report["hand_rest"].dump();
+    EXPECT_GT(report["hand_rest"]["removed"].get<int>(), 5000) << report["hand_rest"].dump();
+    double deepest = 1e9;
+    for (int v = 0; v < r.mesh.NumVertices(); ++v) deepest = std::min(deepest, rest.SignedDistance(r.mesh.V.row(v).transpose()));
+    std::cout << "scan vertex deepest in the rest: " << deepest << " mm\n";
+    EXPECT_GT(deepest, -(scan.scene.options.hand_rest.compression_mm + 1.0));
+    // The removal methods on the same dense points against the simulator's
+    // surfaces (fit: the pipeline's; plane: a level plane; known: the rest's true
+    // box): what each leaves of the rest, and what each takes of the skin.
+    const SurfaceQuery hand_surface(scan.scene.mesh);
+    const int n = r.points.NumPoints();
+    std::vector<char> skin(n), on_rest(n);
+    int skin_total = 0, rest_total = 0;
+    for (int i = 0; i < n; ++i) {
+      const Eigen::Vector3d p = r.points.positions.row(i).transpose();
+      skin[i] = hand_surface.Closest(p).distance < 0.5;
+      on_rest[i] = !skin[i] && std::abs(rest.SignedDistance(p)) < 0.5;
+      skin_total += skin[i];
+      rest_total += on_rest[i];
+    }
+    RestRemovalOptions known, plane;
+    known.method = RestRemovalMethod::kKnown;
+    known.known = RestBox{rest.centre, rest.half_extents, rest.corner_radius};
+    plane.method = RestRemovalMethod::kPlane;
+    for (const RestRemovalOptions& o : {ReconstructionOptions{}.rest, plane, known}) {
+      RestRemovalReport why;
+      const PointCloud kept = RemoveHandRest(r.points, o, &why);
+      // kept is r.points in order with the removed ones left out.
+      int rest_left = 0, skin_removed = 0;
+      for (int i = 0, k = 0; i < n; ++i) {
+        const bool stays = k < kept.NumPoints() && kept.positions.row(k) == r.points.positions.row(i);
+        k += stays;
+        rest_left += stays && on_rest[i];
+        skin_removed += !stays && skin[i];
+      }
+      std::cout << "rest removal " << why.method << ": removed " << why.removed << " of " << why.points_in
+                << "; of the " << rest_total << " points on the rest " << rest_left << " left; of the " << skin_total
+                << " on the skin " << skin_removed << " removed; kept touching " << why.kept_touching << "; " << why.seconds
+                << " s\n";
+      if (o.method == RestRemovalMethod::kPlane) continue;  // measured, not asserted: its top is hardly seen here
+      EXPECT_LT(rest_left, rest_total / 100 + 10) << why.method;
+      EXPECT_LT(skin_removed, skin_total / 200) << why.method;
+    }
+  }
   EXPECT_LT(a.scan_to_reference.mean, 0.2);   // issue 6: mean absolute surface error < 0.2 mm
   EXPECT_LT(a.scan_to_reference.p95, 0.6);    // 95th percentile < 0.6 mm
   EXPECT_GT(a.completeness, 0.98);            // ground-truth area within 1 mm of the scan
