@@ -131,7 +131,8 @@ void BM_PreviewMosaicRequestSim50(benchmark::State& state) {
   hs::web::Stages stages = hs::web::TestStages();
   stages.preview.grab = [preview] {
     const auto f = preview->Grab();
-    return hs::web::PreviewImage{std::string(f.jpeg.begin(), f.jpeg.end()), json{{"cameras", f.cameras.size()}}};
+    return hs::web::PreviewImage{std::string(f.jpeg.begin(), f.jpeg.end()),
+                                 std::string(f.jpeg_small.begin(), f.jpeg_small.end()), json{{"cameras", f.cameras.size()}}};
   };
   stages.preview.release = [preview] { preview->Release(); };
   Station s(stages, {.num_workers = 1, .capacity = 4}, state.range(0) == 0 ? 200ms : 1ms);
