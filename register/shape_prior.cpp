@@ -158,7 +158,7 @@ Eigen::VectorXd SolveShape(const ShapePrior& prior, const SkinnedMaps& skin, con
         y -= w * (skin.M[v] * prior.mean.segment<3>(3 * v) + skin.c[v]);
       }
       J.rightCols(3) = Eigen::Matrix3d::Identity();
-      A_local.noalias() += J.transpose() * J;
+      A_local.selfadjointView<Eigen::Lower>().rankUpdate(J.transpose());  // lower triangle: LDLT reads only it
       rhs_local.noalias() += J.transpose() * y;
     }
 #pragma omp critical
@@ -294,6 +294,8 @@ ShapePriorOptions::ShapePriorOptions() {
 
 void ShapePriorOptions::Check() const {
   HS_CHECK(rounds >= 0 && shape_iterations >= 1, "rounds ", rounds, " shape_iterations ", shape_iterations);
+  HS_CHECK(shape_tolerance_mm >= 0 && anderson_depth >= 0, "shape_tolerance_mm ", shape_tolerance_mm,
+           " anderson_depth ", anderson_depth);
   HS_CHECK(noise_mm > 0 && max_distance_mm > 0, "noise_mm ", noise_mm, " max_distance_mm ", max_distance_mm);
   HS_CHECK(max_normal_angle_deg > 0 && max_normal_angle_deg <= 180, "max_normal_angle_deg ", max_normal_angle_deg);
   HS_CHECK(bridge_unexplained_mm > 0 && bridge_mm > 0, "bridge distances ", bridge_unexplained_mm, " ", bridge_mm);
@@ -309,6 +311,7 @@ nlohmann::json ShapePriorFit::ToJson() const {
           {"coefficients", std::vector<double>(coefficients.data(), coefficients.data() + coefficients.size())},
           {"pose", pose.ToJson()},
           {"bridge_faces_cut", bridge_faces},
+          {"shape_iterations", step_moves_mm.size()},
           {"seconds", seconds}};
 }
 
@@ -363,16 +366,90 @@ ShapePriorFit FitShapePrior(const model::HandTemplate& t, const model::SkinningW
   fit.rest = RestVertices(prior, fit.coefficients);
   // One shape step: coefficients and a translation for the bone transforms T (updated),
   // fit.rest and the posed vertices.
+  // Returns the posed vertices' mean displacement (mm), -1 when too few matches.
   auto ShapeStep = [&](std::vector<Eigen::Affine3d>& T, Vertices& posed) {
     const std::vector<Match> matches = FindMatches(t, posed, *view.query, *view.face_normals, *view.mesh,
                                                    *view.vertex_normals, *boundary, wrist_cap, o.max_distance_mm, o);
-    if (matches.size() < 100) return;
+    if (matches.size() < 100) return -1.0;
     const SkinnedMaps skin = Skin(weights, T);
     Eigen::Vector3d shift;
     fit.coefficients = SolveShape(prior, skin, matches, o.noise_mm, &shift);
     for (Eigen::Affine3d& Tb : T) Tb.pretranslate(shift);
     fit.rest = RestVertices(prior, fit.coefficients);
-    for (int i = 0; i < nv; ++i) posed.row(i) = (skin.M[i] * fit.rest.row(i).transpose() + skin.c[i] + shift).transpose();
+    double moved = 0;
+    for (int i = 0; i < nv; ++i) {
+      const Eigen::RowVector3d x = (skin.M[i] * fit.rest.row(i).transpose() + skin.c[i] + shift).transpose();
+      moved += (x - posed.row(i)).norm();
+      posed.row(i) = x;
+    }
+    return moved / nv;
+  };
+  // The shape steps of one round with Anderson acceleration: the state x = (b, tau), the
+  // coefficients and a translation of the round's bone transforms T; one match-and-solve
+  // is the fixed-point map G(x). Closest-point matches hardly constrain sliding along the
+  // near-cylindrical digits, so plain iteration creeps there by a few hundredths of a mm
+  // per step; the accelerated step extrapolates from the last anderson_depth residuals
+  // G(x) - x (reset when the residual grows).
+  auto AcceleratedShapeSteps = [&](std::vector<Eigen::Affine3d>& T, Vertices& posed) {
+    const int K = prior.NumComponents();
+    const SkinnedMaps skin = Skin(weights, T);
+    auto PosedOf = [&](const Eigen::VectorXd& x) {
+      const Vertices r = RestVertices(prior, x.head(K));
+      const Eigen::Vector3d tau = x.tail<3>();
+      Vertices P(nv, 3);
+      for (int i = 0; i < nv; ++i) P.row(i) = (skin.M[i] * r.row(i).transpose() + skin.c[i] + tau).transpose();
+      return P;
+    };
+    Eigen::VectorXd x(K + 3);
+    x << fit.coefficients, Eigen::Vector3d::Zero();
+    std::vector<Eigen::VectorXd> xs, gs;  // history: states and their images
+    Eigen::VectorXd last_f;
+    SkinnedMaps moved_skin = skin;
+    for (int it = 0; it < o.shape_iterations; ++it) {
+      const std::vector<Match> matches = FindMatches(t, posed, *view.query, *view.face_normals, *view.mesh,
+                                                     *view.vertex_normals, *boundary, wrist_cap, o.max_distance_mm, o);
+      if (matches.size() < 100) break;
+      const Eigen::Vector3d tau = x.tail<3>();
+      for (int i = 0; i < nv; ++i) moved_skin.c[i] = skin.c[i] + tau;
+      Eigen::Vector3d shift;
+      Eigen::VectorXd g(K + 3);
+      g.head(K) = SolveShape(prior, moved_skin, matches, o.noise_mm, &shift);
+      g.tail<3>() = tau + shift;
+      const Eigen::VectorXd f = g - x;
+      const Vertices posed_g = PosedOf(g);
+      const double moved = (posed_g - posed).rowwise().norm().mean();
+      fit.step_moves_mm.push_back(moved);
+      if (last_f.size() > 0 && f.norm() > last_f.norm()) {
+        xs.clear();
+        gs.clear();
+      }
+      xs.push_back(x);
+      gs.push_back(g);
+      last_f = f;
+      if (static_cast<int>(xs.size()) > o.anderson_depth + 1) {
+        xs.erase(xs.begin());
+        gs.erase(gs.begin());
+      }
+      Eigen::VectorXd next = g;
+      const int m = static_cast<int>(xs.size()) - 1;
+      if (m > 0 && moved >= o.shape_tolerance_mm) {
+        Eigen::MatrixXd dF(K + 3, m), dG(K + 3, m);
+        for (int j = 0; j < m; ++j) {
+          dF.col(j) = (gs[j + 1] - xs[j + 1]) - (gs[j] - xs[j]);
+          dG.col(j) = gs[j + 1] - gs[j];
+        }
+        Eigen::MatrixXd A = dF.transpose() * dF;
+        A.diagonal().array() += 1e-10 * std::max(1.0, A.diagonal().maxCoeff());
+        const Eigen::VectorXd gamma = A.ldlt().solve(dF.transpose() * f);
+        next = g - dG * gamma;
+      }
+      x = next;
+      posed = next.isApprox(g) ? posed_g : PosedOf(x);
+      if (moved < o.shape_tolerance_mm) break;
+    }
+    fit.coefficients = x.head(K);
+    fit.rest = RestVertices(prior, fit.coefficients);
+    for (Eigen::Affine3d& Tb : T) Tb.pretranslate(Eigen::Vector3d(x.tail<3>()));
   };
   model::HandTemplate rest = WithRestShape(t, fit.rest);
   fit.pose = FitArticulatedPose(rest, weights, scan_query, scan_face_normals, scan.V, scan_vertex_normals, wrist_cap,
@@ -392,7 +469,16 @@ ShapePriorFit FitShapePrior(const model::HandTemplate& t, const model::SkinningW
     }
     std::vector<Eigen::Affine3d> T = fit.pose.bone_transforms;
     Vertices posed = fit.pose.V;
-    for (int it = 0; it < o.shape_iterations; ++it) ShapeStep(T, posed);
+    if (o.anderson_depth > 0) {
+      AcceleratedShapeSteps(T, posed);
+    } else {
+      for (int it = 0; it < o.shape_iterations; ++it) {
+        const double moved = ShapeStep(T, posed);
+        if (moved < 0) break;
+        fit.step_moves_mm.push_back(moved);
+        if (moved < o.shape_tolerance_mm) break;
+      }
+    }
     rest = WithRestShape(t, fit.rest);
     const std::vector<Eigen::Affine3d> start_pose = Repivot(T, rest);
     fit.pose = FitArticulatedPose(rest, weights, *view.query, *view.face_normals, view.mesh->V, *view.vertex_normals,

@@ -53,7 +53,20 @@ struct ShapePriorOptions {
   // place along the long axis (mean error seed 11 / 14: 3 rounds 1.445 / 3.177 mm, 5 rounds
   // 1.269 / 2.245 mm).
   int rounds = 5;
-  int shape_iterations = 2;         // match-and-solve rounds per shape step
+  // Match-and-solve iterations per shape step (at most). Closest-point matches barely
+  // constrain sliding along the near-cylindrical digits, so the hand creeps to its place
+  // along the long axis by hundredths of a mm per iteration: 10 Anderson-accelerated
+  // iterations instead of 2 plain ones took the mean correspondence error of seeds
+  // 11 / 12 / 13 / 14 / left 21 from 1.269 / 0.574 / 2.267 / 2.245 / 2.064 mm to
+  // 0.503 / 0.424 / 1.041 / 0.916 / 0.640 mm (docs/REGISTRATION.md).
+  int shape_iterations = 10;
+  // > 0: a shape step stops early once an iteration moves the posed hand's vertices by less
+  // than this on average (mm); 0: always shape_iterations.
+  double shape_tolerance_mm = 0.0;
+  // > 0: the shape iterations of a round are Anderson-accelerated over this many past
+  // residuals (0: plain fixed-point iteration). Seed 11: 15 plain iterations 0.549 mm,
+  // 15 accelerated 0.469 mm, 30 plain 0.421 mm.
+  int anderson_depth = 5;
   double noise_mm = 1.0;            // expected misfit of a match; smaller trusts the data more
   double max_distance_mm = 5.0;     // matches farther than this are left out
   double max_reverse_distance_mm = 5.0;  // ... scan -> template matches
@@ -85,6 +98,7 @@ struct ShapePriorFit {
   ArticulatedPose pose;          // of `rest`; pose.V is the posed, fitted hand (hand frame)
   TriangleMesh scan;             // the scan the last round saw (hand frame): bridges cut out
   int bridge_faces = 0;          // scan faces cut out as bridges between fingers
+  std::vector<double> step_moves_mm;  // per shape iteration, the posed vertices' mean displacement
   double seconds = 0.0;
   nlohmann::json ToJson() const;
 };

@@ -43,6 +43,7 @@ TEST(RegistrationDev, DISABLED_Stages) {
   if (std::getenv("NOTWIST")) o.pose.twist = o.shape_prior_fit.first_pose.twist = o.shape_prior_fit.repose.twist = false;
   if (std::getenv("TWIST")) o.pose.twist = o.shape_prior_fit.first_pose.twist = o.shape_prior_fit.repose.twist = true;
   if (std::getenv("ROUNDS")) o.shape_prior_fit.rounds = std::atoi(std::getenv("ROUNDS"));
+  if (std::getenv("SHAPEIT")) o.shape_prior_fit.shape_iterations = std::atoi(std::getenv("SHAPEIT"));
   if (std::getenv("REVALIGN")) o.alignment.reverse_samples = std::atoi(std::getenv("REVALIGN"));
   if (std::getenv("BAND")) {
     const double b = std::atof(std::getenv("BAND"));
@@ -204,6 +205,13 @@ TEST(RegistrationDev, DISABLED_Seeds) {
   so.left_hand_fraction = std::getenv("LEFT") ? 1.0 : 0.0;
   RegistrationOptions o;
   if (std::getenv("PRIOR")) o.shape_prior = &testing::SharedShapePrior(std::atoi(std::getenv("PRIOR")));
+  if (std::getenv("ROUNDS")) o.shape_prior_fit.rounds = std::atoi(std::getenv("ROUNDS"));
+  if (std::getenv("SHAPEIT")) o.shape_prior_fit.shape_iterations = std::atoi(std::getenv("SHAPEIT"));
+  if (std::getenv("SHAPETOL")) o.shape_prior_fit.shape_tolerance_mm = std::atof(std::getenv("SHAPETOL"));
+  if (std::getenv("ANDERSON")) o.shape_prior_fit.anderson_depth = std::atoi(std::getenv("ANDERSON"));
+  if (std::getenv("STRIDE")) o.shape_prior_fit.vertex_stride = std::atoi(std::getenv("STRIDE"));
+  if (std::getenv("REVS")) o.shape_prior_fit.reverse_samples = std::atoi(std::getenv("REVS"));
+  if (std::getenv("NOISE")) o.shape_prior_fit.noise_mm = std::atof(std::getenv("NOISE"));
   if (std::getenv("NOBRIDGE")) o.shape_prior_fit.remove_bridges = false;
   if (std::getenv("FPSWEEPS")) o.shape_prior_fit.first_pose.sweeps = std::atoi(std::getenv("FPSWEEPS"));
   if (std::getenv("RPSWEEPS")) o.shape_prior_fit.repose.sweeps = std::atoi(std::getenv("RPSWEEPS"));
@@ -234,6 +242,11 @@ TEST(RegistrationDev, DISABLED_Seeds) {
                 seed, s.left ? "left" : "right", o.shape_prior ? " prior" : "", c.mean, c.p95, r.residual_matched.mean,
                 r.residual_all.mean, joints, anatomical, r.shape_fit.bridge_faces, r.fused_pairs.size(), r.seconds.total,
                 r.seconds.align, r.seconds.pose, r.seconds.nicp);
+    if (std::getenv("MOVES")) {
+      std::printf("  shape steps %zu:", r.shape_fit.step_moves_mm.size());
+      for (double m : r.shape_fit.step_moves_mm) std::printf(" %.3f", m);
+      std::printf("\n");
+    }
     std::fflush(stdout);
     sum_mean += c.mean;
     ++count;

@@ -25,12 +25,12 @@ using sim::testing::SharedTemplate;
 // What the method reaches today (measured, docs/REGISTRATION.md), NOT the issue's
 // acceptance (correspondence mean 1.0 / p95 2.5 mm, joints 2 mm). Template digit joints
 // at the centres of rotation.
-// With the population shape prior (5 rounds), standard seeds 11, 12, 13: 1.27 / 2.28 / 1.04,
-// 0.57 / 1.38 / 0.34 and 2.27 / 5.67 / 1.39 mm (mean / p95 / joints; seed 13 has its index
-// and middle fingers fused).
-constexpr double kPriorCorrMean = 2.4;     // mm
-constexpr double kPriorCorrP95 = 5.9;      // mm
-constexpr double kPriorJoints = 1.5;       // mm
+// With the population shape prior (5 rounds of 10 Anderson-accelerated shape iterations),
+// standard seeds 11, 12, 13: 0.50 / 1.13 / 0.27, 0.42 / 1.00 / 0.22 and 1.04 / 3.18 / 0.51 mm
+// (mean / p95 / joints; seed 13 has its index and middle fingers fused).
+constexpr double kPriorCorrMean = 1.1;     // mm
+constexpr double kPriorCorrP95 = 3.3;      // mm
+constexpr double kPriorJoints = 0.6;       // mm
 // Without the prior (free per-bone scales): standard seed 12 1.27 / 2.81 / 0.80, the
 // turned seed 31 1.64 / 4.36 / 1.30 (measured with the ring-centroid joints).
 constexpr double kFreeCorrMean = 1.8;      // mm
@@ -114,8 +114,8 @@ const Registered& Standard(std::uint64_t seed, bool prior) {
 }
 
 // The acceptance figures on the standard preset. NOT MET yet (docs/REGISTRATION.md:
-// seed 12 meets them with the shape prior, seeds 11 and 13 do not: fused fingers and the
-// palm's place along the forearm), so disabled; run with --gtest_also_run_disabled_tests.
+// seeds 11, 12, 14 and the left 21 meet them with the shape prior, seed 13 does not: its
+// fused index and middle fingers), so disabled; run with --gtest_also_run_disabled_tests.
 TEST(Registration, DISABLED_StandardPresetMeetsAcceptance) {
   for (std::uint64_t seed : {11u, 12u, 13u}) {
     const Registered& c = Standard(seed, /*prior=*/true);
