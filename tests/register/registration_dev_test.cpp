@@ -210,6 +210,12 @@ TEST(RegistrationDev, DISABLED_Seeds) {
   if (std::getenv("SHAPETOL")) o.shape_prior_fit.shape_tolerance_mm = std::atof(std::getenv("SHAPETOL"));
   if (std::getenv("ANDERSON")) o.shape_prior_fit.anderson_depth = std::atoi(std::getenv("ANDERSON"));
   if (std::getenv("STRIDE")) o.shape_prior_fit.vertex_stride = std::atoi(std::getenv("STRIDE"));
+  if (std::getenv("BAND")) {
+    const double b = std::atof(std::getenv("BAND"));
+    o.shape_prior_fit.proximal_band_mm = o.shape_prior_fit.first_pose.root_proximal_band_mm =
+        o.shape_prior_fit.repose.root_proximal_band_mm = b;
+  }
+  if (std::getenv("SBAND")) o.shape_prior_fit.proximal_band_mm = std::atof(std::getenv("SBAND"));
   if (std::getenv("REVS")) o.shape_prior_fit.reverse_samples = std::atoi(std::getenv("REVS"));
   if (std::getenv("NOISE")) o.shape_prior_fit.noise_mm = std::atof(std::getenv("NOISE"));
   if (std::getenv("NOBRIDGE")) o.shape_prior_fit.remove_bridges = false;
