@@ -115,7 +115,8 @@ const Registered& Standard(std::uint64_t seed, bool prior) {
 
 // The acceptance figures on the standard preset. NOT MET yet (docs/REGISTRATION.md:
 // seeds 11, 12, 14 and the left 21 meet them with the shape prior, seed 13 does not: its
-// fused index and middle fingers), so disabled; run with --gtest_also_run_disabled_tests.
+// palm and thumb metacarpal end 1.5 mm distal along a short forearm stub), so disabled;
+// run with --gtest_also_run_disabled_tests.
 TEST(Registration, DISABLED_StandardPresetMeetsAcceptance) {
   for (std::uint64_t seed : {11u, 12u, 13u}) {
     const Registered& c = Standard(seed, /*prior=*/true);
