@@ -133,6 +133,8 @@ void RegisterScanCommands(CLI::App& app) {
   o.push_back(cmd->add_option("--calibration", c.calibration, "rig calibration (`capture calibrate`; default: nominal cameras)"));
   o.push_back(cmd->add_flag("--no-colmap", [&c](std::int64_t) { c.run_colmap = false; }, "skip COLMAP in the reconstruction"));
   o.push_back(cmd->add_option("--registration-preset", c.registration_preset, "standard | wide")->capture_default_str());
+  o.push_back(cmd->add_flag("--no-shape-prior", [&c](std::int64_t) { c.registration_shape_prior = false; },
+                            "register without the model as a shape prior (faster, less accurate)"));
   o.push_back(cmd->add_option("--components", c.components, "model components to fit")->capture_default_str());
   o.push_back(cmd->add_flag("--continue-after-retake", c.continue_after_retake, "go on when the quality gate says retake"));
   o.push_back(cmd->add_flag("--no-pdf", [&c](std::int64_t) { c.pdf = false; }, "no PDF report (HTML only)"));

@@ -19,6 +19,7 @@
 #include "model/ssm_fit.h"
 #include "reconstruct/reconstruction.h"
 #include "register/registration.h"
+#include "register/shape_prior.h"
 #include "capture/hand_coverage.h"
 #include "sim/rig_truth.h"
 #include "station/model_bundle.h"
@@ -109,6 +110,7 @@ json ScanSessionConfig::ToJson() const {
           {"calibration", calibration},
           {"run_colmap", run_colmap},
           {"registration_preset", registration_preset},
+          {"registration_shape_prior", registration_shape_prior},
           {"components", components},
           {"continue_after_retake", continue_after_retake},
           {"pdf", pdf}};
@@ -125,6 +127,7 @@ ScanSessionConfig ScanSessionConfig::FromJson(const json& j, const std::string& 
     c.calibration = j.at("calibration").get<std::string>();
     c.run_colmap = j.at("run_colmap").get<bool>();
     c.registration_preset = j.at("registration_preset").get<std::string>();
+    c.registration_shape_prior = j.value("registration_shape_prior", false);  // sessions before it: without
     c.components = j.at("components").get<int>();
     c.continue_after_retake = j.at("continue_after_retake").get<bool>();
     c.pdf = j.at("pdf").get<bool>();
@@ -331,9 +334,21 @@ json ScanSession::RunStage(SessionStage stage, const fs::path& out) {
     }
     case SessionStage::kRegister: {
       const TriangleMesh scan = ReadMesh(StageFolder(SessionStage::kReconstruct) / "scan.ply");
-      const reg::RegistrationResult r = reg::RegisterScan(cache.bundle.hand_template, cache.bundle.weights, scan,
-                                                          RegistrationOptionsForPreset(config_.registration_preset));
-      WriteRegistrationOutputs(out, r, {{"preset", config_.registration_preset}, {"template_id", cache.bundle.hand_template.id}});
+      reg::RegistrationOptions options = RegistrationOptionsForPreset(config_.registration_preset);
+      std::optional<reg::ShapePrior> prior;
+      std::string prior_off;
+      if (config_.registration_shape_prior) {
+        try {
+          prior = reg::ShapePriorFromModel(cache.bundle.file.model, cache.bundle.hand_template);
+          options.shape_prior = &*prior;
+        } catch (const InputError& e) {  // e.g. a kernel model: registered without the prior, said so
+          prior_off = Concat("registered without the shape prior: ", e.what());
+        }
+      }
+      reg::RegistrationResult r = reg::RegisterScan(cache.bundle.hand_template, cache.bundle.weights, scan, options);
+      if (!prior_off.empty()) r.warnings.push_back(prior_off);
+      WriteRegistrationOutputs(out, r, {{"preset", config_.registration_preset}, {"shape_prior", prior.has_value()},
+                                        {"template_id", cache.bundle.hand_template.id}});
       return stage_summary({{"chirality", reg::ChiralityName(r.chirality)}, {"residual_mean_mm", r.residual_matched.mean},
                             {"warnings", r.warnings}},
                            Concat(reg::ChiralityName(r.chirality), " hand, residual ", r.residual_matched.mean,

@@ -49,6 +49,9 @@ struct ScanSessionConfig {
   std::string calibration;            // `capture calibrate`'s file
   bool run_colmap = true;
   std::string registration_preset = "standard";  // standard | wide
+  // The session's model as the registration's shape prior (register/shape_prior.h): 0.42 to
+  // 1.04 mm mean on five simulated subjects against 1.3 to 4.1 mm without (docs/REGISTRATION.md).
+  bool registration_shape_prior = true;
   int components = 20;
   bool continue_after_retake = false; // a "retake" verdict stops the session unless set
   bool pdf = true;                    // report.pdf by headless Chromium when it is installed

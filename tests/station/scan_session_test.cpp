@@ -116,16 +116,17 @@ TEST(ScanSession, SimulatedScanToFittedModelResumesAndRecovers) {
   EXPECT_TRUE(ReadMesh(out / "deviation.ply").HasColors());
   EXPECT_EQ(json::parse(ReadTextFile(out / "coefficients.json"))["components"], 8);
 
-  // Against the simulator's truth. Registration sets the level (1.88 mm per vertex measured in
-  // this setting; 2.05 to 2.82 mm in full sessions with COLMAP on this hand).
+  // Against the simulator's truth. Registration with the model as shape prior: 0.545 mm per
+  // vertex, joints 0.370 mm, fit in the scan posture 0.763 mm measured in this setting (1.88 mm
+  // registration without the prior).
   const json e = ReadJson(session.StageFolder(SessionStage::kEvaluate) / "evaluation.json");
   std::printf("%s\n", e["summary"]["line"].get<std::string>().c_str());
   EXPECT_LT(e["truth_consistency_mm"].get<double>(), 0.5);
   EXPECT_LT(e["summary"]["scan_mean_mm"].get<double>(), 0.2);
   EXPECT_GT(e["summary"]["completeness"].get<double>(), 0.97);
-  EXPECT_LT(e["summary"]["registration_mean_mm"].get<double>(), 3.5);
-  EXPECT_LT(e["summary"]["joints_mean_mm"].get<double>(), 2.5);
-  EXPECT_LT(e["summary"]["fit_scan_posture_mean_mm"].get<double>(), 3.5);
+  EXPECT_LT(e["summary"]["registration_mean_mm"].get<double>(), 1.0);  // issue 4's goal
+  EXPECT_LT(e["summary"]["joints_mean_mm"].get<double>(), 1.0);
+  EXPECT_LT(e["summary"]["fit_scan_posture_mean_mm"].get<double>(), 1.5);
   for (const auto& [name, m] : e["measurements"].items())
     std::printf("  %-24s fitted %7.2f true %7.2f mm\n", name.c_str(), m["fitted_mm"].get<double>(), m["true_mm"].get<double>());
   EXPECT_LT(e["summary"]["worst_measurement_error_mm"].get<double>(), 5.0);  // 3.9 mm measured (a 12-subject model)
