@@ -125,8 +125,7 @@ struct Loop {
 // leftover edge or lies on the dual cycle a leftover edge closes in the cotree
 // (the loop's only non-tree edge is e, so its crossings with those dual cycles,
 // a basis of the cohomology, are the memberships of e).
-Loop ShortestNonSeparatingLoop(const EdgeGraph& graph, int base, int num_faces) {
-  const ShortestPathTree tree = Dijkstra(graph, base);
+Loop ShortestNonSeparatingLoop(const EdgeGraph& graph, const ShortestPathTree& tree, int base, int num_faces) {
   const int num_edges = static_cast<int>(graph.ends.size());
   std::vector<char> in_tree(num_edges, 0);
   for (int e : tree.parent_edge)
@@ -210,18 +209,26 @@ Loop ShortestNonSeparatingLoop(const EdgeGraph& graph, int base, int num_faces) 
   return best;
 }
 
-// `count` vertices spread over the surface: each the farthest (along edges) from those before.
-std::vector<int> SpreadVertices(const EdgeGraph& graph, int count) {
+Loop ShortestNonSeparatingLoop(const EdgeGraph& graph, int base, int num_faces) {
+  return ShortestNonSeparatingLoop(graph, Dijkstra(graph, base), base, num_faces);
+}
+
+// The shortest loop found from `count` bases spread over the surface: vertex 0,
+// then each time the vertex farthest (along edges) from the bases so far, their
+// shortest-path trees serving both the spreading and the loop search.
+Loop ShortestLoopFromSpreadBases(const EdgeGraph& graph, int count, int num_faces) {
   const int n = static_cast<int>(graph.first.size()) - 1;
-  std::vector<int> picked{0};
-  std::vector<double> nearest = Dijkstra(graph, 0).distance;
-  while (static_cast<int>(picked.size()) < std::min(count, n)) {
-    const int next = static_cast<int>(std::max_element(nearest.begin(), nearest.end()) - nearest.begin());
-    picked.push_back(next);
-    const std::vector<double> d = Dijkstra(graph, next).distance;
-    for (int i = 0; i < n; ++i) nearest[i] = std::min(nearest[i], d[i]);
+  std::vector<double> nearest(n, std::numeric_limits<double>::infinity());
+  Loop best;
+  int base = 0;
+  for (int j = 0; j < std::min(count, n); ++j) {
+    const ShortestPathTree tree = Dijkstra(graph, base);
+    Loop candidate = ShortestNonSeparatingLoop(graph, tree, base, num_faces);
+    if (candidate.length < best.length) best = std::move(candidate);
+    for (int i = 0; i < n; ++i) nearest[i] = std::min(nearest[i], tree.distance[i]);
+    base = static_cast<int>(std::max_element(nearest.begin(), nearest.end()) - nearest.begin());
   }
-  return picked;
+  return best;
 }
 
 // Cuts the mesh open along a simple non-separating loop: every loop vertex gets a
@@ -372,11 +379,7 @@ HandleRemovalReport RemoveHandles(TriangleMesh& mesh, int max_handles) {
   while (topology.genus > 0 && static_cast<int>(report.loop_lengths_mm.size()) < max_handles) {
     const EdgeGraph graph(mesh);
     const int num_faces = static_cast<int>(mesh.F.rows());
-    Loop loop;
-    for (int base : SpreadVertices(graph, kSpreadBases)) {
-      Loop candidate = ShortestNonSeparatingLoop(graph, base, num_faces);
-      if (candidate.length < loop.length) loop = std::move(candidate);
-    }
+    Loop loop = ShortestLoopFromSpreadBases(graph, kSpreadBases, num_faces);
     // The shortest non-separating loop through a vertex of the shortest one is that
     // loop itself (two shortest paths and an edge): search again from vertices of
     // the best loop so far until it stops getting shorter.

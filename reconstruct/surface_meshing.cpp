@@ -276,14 +276,17 @@ TriangleMesh MeshPointCloud(const PointCloud& points, const SurfaceMeshingOption
   const Eigen::Index faces_now = mesh.F.rows();
   mesh = LargestComponent(mesh);
   report.components_dropped_faces += static_cast<int>(faces_now - mesh.F.rows());
-  if (AnalyzeTopology(mesh).genus > 0) remove_handles();  // remeshing can rarely close a new one
+  MeshTopologyReport topology = AnalyzeTopology(mesh);
+  if (topology.genus > 0) {  // remeshing can rarely close a new handle
+    remove_handles();
+    topology = AnalyzeTopology(mesh);
+  }
   if (!report.handle_loops_mm.empty()) {
     std::string loops;
     for (double length : report.handle_loops_mm) loops += Concat(loops.empty() ? "" : ", ", std::round(length * 10) / 10, " mm");
     report.warnings.push_back(Concat("cut ", report.handle_loops_mm.size(), " handle(s) to make the surface genus zero (loops of ",
                                      loops, "): skin touching skin, or reconstruction noise"));
   }
-  const MeshTopologyReport topology = AnalyzeTopology(mesh);
   report.vertices = topology.num_vertices;
   report.faces = topology.num_faces;
   report.watertight = topology.watertight;

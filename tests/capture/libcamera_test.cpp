@@ -12,6 +12,7 @@
 #include "capture/libcamera/libcamera_io.h"
 #include "capture/rig.h"
 #include "core/error.h"
+#include "tests/input_error_message.h"
 
 namespace hs::capture {
 namespace {
@@ -247,14 +248,7 @@ CameraSettings Bgr(int w = 96, int h = 64) {
   return s;
 }
 
-std::string MessageOf(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const InputError& e) {
-    return e.what();
-  }
-  return "(no error)";
-}
+using hs::testing::InputErrorMessage;
 
 TEST(LibcameraBackend, EnumeratesAndOpensByIdWithErrorsNamingTheCamera) {
   auto fake = std::make_shared<FakeLibcamera>();
@@ -264,15 +258,15 @@ TEST(LibcameraBackend, EnumeratesAndOpensByIdWithErrorsNamingTheCamera) {
   EXPECT_EQ(list[0].backend, "libcamera");
   EXPECT_EQ(list[0].address, kImx477);
   EXPECT_EQ(list[0].model, "imx477");
-  const std::string unknown = MessageOf([&] { backend.Open("/base/imx219@10"); });
+  const std::string unknown = InputErrorMessage([&] { backend.Open("/base/imx219@10"); });
   EXPECT_NE(unknown.find("imx219@10': not found"), std::string::npos) << unknown;
   EXPECT_NE(unknown.find(kImx477), std::string::npos) << unknown;  // lists what there is
   auto cam = backend.Open(kImx477);
-  const std::string busy = MessageOf([&] { backend.Open(kImx477); });
+  const std::string busy = InputErrorMessage([&] { backend.Open(kImx477); });
   EXPECT_NE(busy.find("in use by another process"), std::string::npos) << busy;
   fake->manager_fails = true;
   EXPECT_TRUE(backend.Enumerate().empty());
-  const std::string down = MessageOf([&] { backend.Open(kImx477); });
+  const std::string down = InputErrorMessage([&] { backend.Open(kImx477); });
   EXPECT_NE(down.find("CameraManager did not start"), std::string::npos) << down;
 }
 
@@ -318,7 +312,7 @@ TEST(LibcameraBackend, TriggeredRequestsDeliverFramesWithControlsAndTimestamps) 
   cam->Close();
   EXPECT_EQ(fake->state->releases.load(), 1);
   EXPECT_EQ(fake->state->stops.load(), 1);
-  const std::string closed = MessageOf([&] { cam->Trigger(); });
+  const std::string closed = InputErrorMessage([&] { cam->Trigger(); });
   EXPECT_NE(closed.find("camera cam07 (libcamera " + kImx477 + "): camera is closed"), std::string::npos) << closed;
 }
 
@@ -344,21 +338,21 @@ TEST(LibcameraBackend, ConfigurationTheCameraAdjustsIsRefusedNamingBoth) {
   auto cam = backend.Open(kImx477);
   CameraSettings mono = Bgr(32, 32);
   mono.pixel_format = PixelFormat::kMono8;
-  const std::string format = MessageOf([&] { cam->Configure(mono); });
+  const std::string format = InputErrorMessage([&] { cam->Configure(mono); });
   EXPECT_NE(format.find("asked for Mono8, camera offers RGB888"), std::string::npos) << format;
   CameraSettings deep = Bgr(32, 32);
   deep.pixel_format = PixelFormat::kMono16;
-  const std::string mono16 = MessageOf([&] { cam->Configure(deep); });
+  const std::string mono16 = InputErrorMessage([&] { cam->Configure(deep); });
   EXPECT_NE(mono16.find("Mono16 is not supported"), std::string::npos) << mono16;
-  const std::string size = MessageOf([&] { cam->Configure(Bgr(96, 64)); });
+  const std::string size = InputErrorMessage([&] { cam->Configure(Bgr(96, 64)); });
   EXPECT_NE(size.find("asked for 96x64, camera offers 64x64"), std::string::npos) << size;
-  const std::string start = MessageOf([&] { cam->Start(); });
+  const std::string start = InputErrorMessage([&] { cam->Start(); });
   EXPECT_NE(start.find("start before Configure()"), std::string::npos) << start;
   CameraSettings bayer = Bgr(64, 48);
   bayer.pixel_format = PixelFormat::kBayerRG8;
   cam->Configure(bayer);
   cam->Start();
-  const std::string streaming = MessageOf([&] { cam->Configure(bayer); });
+  const std::string streaming = InputErrorMessage([&] { cam->Configure(bayer); });
   EXPECT_NE(streaming.find("configure while streaming"), std::string::npos) << streaming;
   cam->Trigger();
   GrabResult r = cam->Grab(milliseconds(500));
@@ -468,7 +462,7 @@ TEST(LibcameraBackend, SystemEnumerationWorksWithoutCameras) {
     EXPECT_FALSE(c.id.empty());
   }
   if (!cameras.empty()) GTEST_SKIP() << cameras.size() << " real camera(s) present; the no-camera case is not testable here";
-  const std::string message = MessageOf([&] { backend.Open("/base/soc/i2c0mux/i2c@1/imx219@10"); });
+  const std::string message = InputErrorMessage([&] { backend.Open("/base/soc/i2c0mux/i2c@1/imx219@10"); });
   EXPECT_NE(message.find("imx219"), std::string::npos) << message;
   EXPECT_TRUE(backend.Enumerate().empty());  // a second call reuses the one CameraManager
 }

@@ -5,10 +5,10 @@
 
 #include <gtest/gtest.h>
 
-#include <functional>
 #include <random>
 
 #include "core/error.h"
+#include "tests/input_error_message.h"
 
 namespace hs::reconstruct {
 namespace {
@@ -153,14 +153,7 @@ TEST(RestRemoval, WithoutARestNothingGoes) {
 }
 
 TEST(RestRemoval, MalformedConfigurationNamesTheField) {
-  auto message = [](const std::function<void()>& f) {
-    try {
-      f();
-    } catch (const InputError& e) {
-      return std::string(e.what());
-    }
-    return std::string("no error");
-  };
+  const auto& message = hs::testing::InputErrorMessage;
   RestRemovalOptions o;
   o.method = RestRemovalMethod::kKnown;
   EXPECT_NE(message([&] { o.Check(); }).find("hand_rest.known"), std::string::npos);

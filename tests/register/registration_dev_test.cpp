@@ -29,6 +29,27 @@ const model::HandTemplate& DevTemplate() {
   return t;
 }
 
+// The simulator's true rigid motion of every template bone, standard -> posed
+// posture, in the hand frame: each bone follows the simulator segment it lies on.
+std::vector<Eigen::Affine3d> TrueBoneMotions(const sim::Subject& s) {
+  const sim::HandBody posed(s.shape, s.posture), standard(s.shape, sim::HandPosture{});
+  const auto segment_of = [](int part) {
+    if (part == model::kPalm) return int(sim::kSegPalm);
+    if (part <= model::kThumbDistal) return sim::kSegThumbMetacarpal + (part - model::kThumbMetacarpal);
+    return sim::FingerSegment(1 + (part - model::kIndexProximal) / 3, (part - model::kIndexProximal) % 3);
+  };
+  std::vector<Eigen::Affine3d> T(model::kNumBones);
+  for (int b = 0; b < model::kNumBones; ++b) {
+    const int seg = segment_of(model::kBones[b].part);
+    const sim::SegmentFrame& a = standard.segment(seg);
+    const sim::SegmentFrame& c = posed.segment(seg);
+    const Eigen::Matrix3d R = c.axes * a.axes.transpose();
+    T[b].linear() = R;
+    T[b].translation() = c.origin - R * a.origin;
+  }
+  return T;
+}
+
 TEST(RegistrationDev, DISABLED_Stages) {
   const auto& t = DevTemplate();
   static const model::SkinningWeights w = model::ComputeSkinningWeights(t);
@@ -275,21 +296,7 @@ TEST(RegistrationDev, DISABLED_SkinningFloor) {
     const int seed = std::atoi(seeds.substr(pos, end - pos).c_str());
     pos = end + 1;
     const sim::Subject s = sim::SubjectGenerator(t, so).Generate(seed, 0);
-    const sim::HandBody posed(s.shape, s.posture), standard(s.shape, sim::HandPosture{});
-    auto segment_of = [](int part) {
-      if (part == model::kPalm) return int(sim::kSegPalm);
-      if (part <= model::kThumbDistal) return sim::kSegThumbMetacarpal + (part - model::kThumbMetacarpal);
-      return sim::FingerSegment(1 + (part - model::kIndexProximal) / 3, (part - model::kIndexProximal) % 3);
-    };
-    std::vector<Eigen::Affine3d> T(model::kNumBones);
-    for (int b = 0; b < model::kNumBones; ++b) {
-      const int seg = segment_of(model::kBones[b].part);
-      const sim::SegmentFrame& a = standard.segment(seg);
-      const sim::SegmentFrame& c = posed.segment(seg);
-      const Eigen::Matrix3d R = c.axes * a.axes.transpose();
-      T[b].linear() = R;
-      T[b].translation() = c.origin - R * a.origin;
-    }
+    const std::vector<Eigen::Affine3d> T = TrueBoneMotions(s);
     Vertices lbs(t.mesh.NumVertices(), 3);
     for (int i = 0; i < t.mesh.NumVertices(); ++i) {
       const Eigen::Vector3d v = s.standard.V.row(i).transpose();
@@ -326,19 +333,7 @@ TEST(RegistrationDev, DISABLED_PoseOfTheTrueShape) {
   sim::SubjectOptions so;
   const int seed = std::getenv("SEED") ? std::atoi(std::getenv("SEED")) : 11;
   const sim::Subject s = sim::SubjectGenerator(t, so).Generate(seed, 0);
-  const sim::HandBody posed(s.shape, s.posture), standard(s.shape, sim::HandPosture{});
-  auto segment_of = [](int part) {
-    if (part == model::kPalm) return int(sim::kSegPalm);
-    if (part <= model::kThumbDistal) return sim::kSegThumbMetacarpal + (part - model::kThumbMetacarpal);
-    return sim::FingerSegment(1 + (part - model::kIndexProximal) / 3, (part - model::kIndexProximal) % 3);
-  };
-  std::vector<Eigen::Affine3d> T(model::kNumBones);
-  for (int b = 0; b < model::kNumBones; ++b) {
-    const int seg = segment_of(model::kBones[b].part);
-    const Eigen::Matrix3d R = posed.segment(seg).axes * standard.segment(seg).axes.transpose();
-    T[b].linear() = R;
-    T[b].translation() = posed.segment(seg).origin - R * standard.segment(seg).origin;
-  }
+  const std::vector<Eigen::Affine3d> T = TrueBoneMotions(s);
   const Rigid3d hand_from_world = s.world_from_hand.Inverse();
   TriangleMesh scan;
   if (std::getenv("REALSCAN")) {

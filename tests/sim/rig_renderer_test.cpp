@@ -20,6 +20,7 @@
 #include "sim/hand_shape.h"
 #include "sim/rig_renderer.h"
 #include "sim/rig_truth.h"
+#include "tests/input_error_message.h"
 
 namespace hs::sim {
 namespace {
@@ -512,14 +513,7 @@ TEST(RigRendererTest, RigCapturesInParallelAsRenderedOneByOne) {
 }
 
 TEST(RigRendererTest, BadInputNamesWhatIsWrong) {
-  auto message = [](const std::function<void()>& f) {
-    try {
-      f();
-    } catch (const InputError& e) {
-      return std::string(e.what());
-    }
-    return std::string("no error");
-  };
+  const auto& message = hs::testing::InputErrorMessage;
   RigRenderOptions o;
   o.supersampling = 0;
   EXPECT_NE(message([&] { o.Check(); }).find("supersampling"), std::string::npos);
@@ -681,14 +675,7 @@ TEST(HandRestTest, DoesNotMoveWithTheTremor) {
 }
 
 TEST(HandRestTest, BadOptionsNameTheField) {
-  auto message = [](const HandRestOptions& o) {
-    try {
-      o.Check();
-    } catch (const InputError& e) {
-      return std::string(e.what());
-    }
-    return std::string("no error");
-  };
+  const auto message = [](const HandRestOptions& o) { return hs::testing::InputErrorMessage([&] { o.Check(); }); };
   HandRestOptions o;
   o.width_mm = -5;
   EXPECT_NE(message(o).find("hand_rest.width_mm"), std::string::npos) << message(o);
