@@ -145,6 +145,10 @@ void RegisterScanCommands(CLI::App& app) {
   o.push_back(cmd->add_flag("--sim-left", s.left, "simulated subject: a left hand"));
   o.push_back(cmd->add_option("--sim-tremor-mm", s.tremor_mm, "simulated subject: RMS tremor, mm")->capture_default_str());
   o.push_back(cmd->add_option("--sim-jitter-ms", s.jitter_ms, "simulated rig: exposure skew, ms")->capture_default_str());
+  o.push_back(cmd->add_option("--sim-supersampling", s.supersampling,
+                              "simulated rig: samples per axis at edge pixels (1: faster, coarser edges)")
+                  ->capture_default_str()
+                  ->check(CLI::Range(1, 4)));
   cmd->callback([a] {
     a->sim.rig = a->config.rig;
     RunScan(*a);

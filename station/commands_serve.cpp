@@ -57,11 +57,14 @@ web::CaptureStage RigCaptureStage(const fs::path& rig_file) {
 }
 
 // The scan stage with a model: the whole chain as a scan session (station/scan_session.h)
-// at <data>/<out_rel>; a simulated rig images a simulated subject (seed 1000 + session id).
-// A resumed job continues the session where the interrupted attempt stopped.
-// `model_file` is checked by the caller (Serve loads it once at start).
-web::CaptureStage ScanChainStage(const fs::path& rig_file, const fs::path& model_file, bool run_colmap) {
+// at <data>/<out_rel>; a simulated rig images a simulated subject (`sim`, with seed
+// 1000 + session id). A resumed job continues the session where the interrupted attempt
+// stopped. `model_file` is checked by the caller (Serve loads it once at start).
+web::CaptureStage ScanChainStage(const fs::path& rig_file, const fs::path& model_file, bool run_colmap,
+                                 SimCaptureSpec sim) {
   const bool simulated = IsSimulatedRig(capture::LoadRigConfig(rig_file));
+  sim.rig = rig_file.string();
+  sim.Check();
   return [=](const web::StageContext& ctx, const std::string& out_rel) {
     const fs::path folder = ctx.data_dir / out_rel;
     std::optional<ScanSession> session;
@@ -75,8 +78,7 @@ web::CaptureStage ScanChainStage(const fs::path& rig_file, const fs::path& model
       c.rig = rig_file.string();
       c.run_colmap = run_colmap;
       if (simulated) {
-        c.sim = SimCaptureSpec{};
-        c.sim->rig = c.rig;
+        c.sim = sim;
         c.sim->seed = 1000 + static_cast<std::uint64_t>(ctx.params.value("session_id", 0));
       }
       session.emplace(ScanSession::Create(folder, c));
@@ -142,6 +144,7 @@ std::string Thumbnail(const fs::path& image, int max_px) {
 struct ServeArgs {
   std::string data, ui = HS_WEB_STATIC_DIR, vendor = HS_WEB_VENDOR_DIR, bind = "127.0.0.1", rig, model;
   bool no_colmap = false;
+  SimCaptureSpec sim;
   int port = 8080, workers = 2, capacity = 32, session_minutes = 480;
   bool test_stages = false;
 };
@@ -172,7 +175,7 @@ void Serve(const ServeArgs& a) {
     } else {
       // Loaded once: a bad model file fails here, not on the first job.
       auto base = std::make_shared<const ModelBundle>(LoadModelBundle(a.model));
-      stages.capture = ScanChainStage(a.rig, a.model, !a.no_colmap);
+      stages.capture = ScanChainStage(a.rig, a.model, !a.no_colmap, a.sim);
       stages.rebuild = ModelRebuildStage(std::move(base));
     }
   }
@@ -224,6 +227,12 @@ void RegisterServeCommands(CLI::App& app) {
   serve->add_option("--model", serve_args->model,
                     "shape model (.hsm with template and weights): each capture runs the whole scan chain");
   serve->add_flag("--no-colmap", serve_args->no_colmap, "scan chain without COLMAP (faster, no drift check)");
+  serve->add_option("--sim-preset", serve_args->sim.preset, "simulated rig: the subjects' posture, standard | wide")
+      ->capture_default_str();
+  serve->add_option("--sim-supersampling", serve_args->sim.supersampling,
+                    "simulated rig: samples per axis at edge pixels (1: faster, coarser edges)")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 4));
   serve->add_option("--workers", serve_args->workers, "jobs running at once")->capture_default_str();
   serve->add_option("--capacity", serve_args->capacity, "jobs waiting at most (more get 503)")->capture_default_str();
   serve->add_option("--session-minutes", serve_args->session_minutes, "login session lifetime")->capture_default_str();

@@ -106,6 +106,9 @@ json ToJson(const catalogue::Job& j) {
           {"created_utc", j.created_utc}, {"updated_utc", j.updated_utc}};
 }
 
+constexpr const char* kExportedDocumentCsp =
+    "default-src 'none'; img-src 'self'; style-src 'unsafe-inline'; form-action 'none'; base-uri 'none'; frame-ancestors 'none'";
+
 std::string MimeType(const fs::path& p) {
   const std::string ext = p.extension().string();
   if (ext == ".html") return "text/html; charset=utf-8";
@@ -457,7 +460,7 @@ void Server::Routes() {
     res.set_header("X-Content-Type-Options", "nosniff");
     res.set_header("X-Frame-Options", "DENY");
     res.set_header("Referrer-Policy", "no-referrer");
-    res.set_header("Content-Security-Policy", csp_);
+    if (!res.has_header("Content-Security-Policy")) res.set_header("Content-Security-Policy", csp_);
     if (req.path.rfind("/api/", 0) == 0) res.set_header("Cache-Control", "no-store");
   });
 
@@ -590,6 +593,9 @@ void Server::Routes() {
     if (name.find("..") != std::string::npos || !fs::is_regular_file(file)) throw ApiError(404, "no such file");
     catalogue_->Audit(r.who(), "view.session_file", s->subject_id, Concat("session ", s->id, ": ", name));
     r.res.status = 200;
+    // An exported document (the report) runs no script at all and loads nothing but its own
+    // pictures; its inline style sheet is allowed, as it is part of the document.
+    r.res.set_header("Content-Security-Policy", kExportedDocumentCsp);
     r.res.set_content(ReadTextFile(file), MimeType(file));
     return nullptr;
   }));

@@ -5,8 +5,14 @@ hs_add_test(web_test
   DEPS hs_web PkgConfig::HTTPLIB
   TIMEOUT 120)
 
-# The browser test: real headless Chromium (Debian's) driven by playwright-core
-# from npm against `handstation serve`. Exit code 77 (skip) without node/chromium.
+# The browser tests: real headless Chromium (Debian's) driven by playwright-core from
+# npm against `handstation serve`. Exit code 77 (skip) without node/chromium.
+set(browser_dir ${CMAKE_CURRENT_SOURCE_DIR}/browser)
 add_test(NAME web_browser_test
-  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/browser/run.sh $<TARGET_FILE:handstation> ${CMAKE_CURRENT_BINARY_DIR}/browser)
+  COMMAND ${browser_dir}/run.sh ui_test.js $<TARGET_FILE:handstation> ${CMAKE_CURRENT_BINARY_DIR}/browser)
 set_tests_properties(web_browser_test PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 240)
+# The whole scan chain from the browser, on the simulated 50-camera rig.
+add_test(NAME web_browser_chain_test
+  COMMAND ${browser_dir}/run.sh chain_test.js $<TARGET_FILE:handstation> ${CMAKE_CURRENT_BINARY_DIR}/browser
+          ${PROJECT_SOURCE_DIR}/config/rigs/sim-50.yaml)
+set_tests_properties(web_browser_chain_test PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 1200)

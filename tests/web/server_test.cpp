@@ -247,6 +247,13 @@ TEST(WebServer, SessionScanTrainingRebuildRetireExport) {
     ASSERT_EQ(report->status, 200) << report->body;
     EXPECT_EQ(report->get_header_value("Content-Type"), "text/html; charset=utf-8");
     EXPECT_NE(report->body.find("test report"), std::string::npos);
+    // The report's own inline style sheet applies; no script runs in it, nothing else loads.
+    const std::string csp = report->get_header_value("Content-Security-Policy");
+    EXPECT_NE(csp.find("default-src 'none'"), std::string::npos) << csp;
+    EXPECT_NE(csp.find("style-src 'unsafe-inline'"), std::string::npos) << csp;
+    EXPECT_NE(csp.find("form-action 'none'"), std::string::npos) << csp;
+    EXPECT_EQ(csp.find("script-src"), std::string::npos) << csp;
+    EXPECT_EQ(report->get_header_value_count("Content-Security-Policy"), 1u);
     ExpectJsonError(s.Get(tech, files + "missing.pdf"), 404, "no such file");
     ExpectJsonError(s.Get(tech, files + "..%2Fcapture.json"), 404, "no such route");
     ExpectJsonError(s.Get(tech, files + "x..html"), 404, "no such file");

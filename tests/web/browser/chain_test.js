@@ -1,0 +1,229 @@
+// The whole scan chain driven from the browser: `handstation serve --model` on the
+// simulated 50-camera rig (no COLMAP, supersampling 1: both have their own tests), a
+// technician in headless Chromium watches the preview of all 50 cameras, confirms the
+// posture, starts a session and follows the stages live until the report; then the
+// quality verdict, the report (HTML and PDF), the 3D result of the fitted model and its
+// measurements, all as the chain wrote them. Prints the time from the click to the
+// report as the technician sees it, and each stage's time from the session.
+//   chain_test.js <handstation> <work folder> <rig file>
+'use strict';
+const { chromium } = require('playwright-core');
+const { spawn, spawnSync } = require('child_process');
+const fs = require('fs');
+const os = require('os');
+const path = require('path');
+
+const [exe, work, rig] = process.argv.slice(2);
+const data = fs.mkdtempSync(path.join(os.tmpdir(), 'hs_browser_chain_'));
+const CHAIN_ORDER = ['capture', 'quality', 'reconstruct', 'register', 'correct', 'fit', 'restore', 'measure', 'evaluate', 'export'];
+let passed = 0;
+let failed = 0;
+
+async function check(name, fn) {
+  try {
+    await fn();
+    passed++;
+    console.log(`ok - ${name}`);
+  } catch (e) {
+    failed++;
+    console.log(`FAILED - ${name}: ${e.message.split('\n')[0]}`);
+  }
+}
+function assert(cond, what) { if (!cond) throw new Error(what); }
+
+function handstation(args, input) {
+  const r = spawnSync(exe, args, { input, encoding: 'utf8' });
+  if (r.status !== 0) throw new Error(`handstation ${args.slice(0, 2).join(' ')}: ${r.stderr || r.stdout}`);
+  return r.stdout;
+}
+
+// A small posture-invariant model (12 simulated subjects) with its template and weights,
+// as tests/station/station_test_util.h builds it.
+function buildModel(dir) {
+  const pop = path.join(dir, 'pop');
+  const template = path.join(pop, 'template');
+  const weights = path.join(dir, 'w.bbw');
+  const model = path.join(dir, 'model.hsm');
+  handstation(['sim', 'population', '--count', '12', '--seed', '1', '--no-scan', '--out', pop]);
+  handstation(['model', 'skinning-weights', '--template', template, '--out', weights]);
+  for (const s of fs.readdirSync(pop).filter((n) => n.startsWith('subject_'))) {
+    handstation(['model', 'correct-posture', '--template', template, '--weights', weights,
+      '--in', path.join(pop, s, 'posed.ply'), '--out', path.join(pop, s, 'corrected.ply')]);
+  }
+  handstation(['model', 'build', '--method', 'pca', '--in', pop, '--filter', 'corrected.ply', '--template', template,
+    '--weights', weights, '--out', model]);
+  return model;
+}
+
+function startServer(model) {
+  const server = spawn(exe, ['serve', '--data', data, '--port', '0', '--rig', rig, '--model', model, '--no-colmap',
+    '--sim-supersampling', '1', '--workers', '1'], { stdio: ['ignore', 'pipe', 'pipe'] });
+  let log = '';
+  return new Promise((resolve, reject) => {
+    const timer = setTimeout(() => reject(new Error(`server did not start: ${log}`)), 60000);
+    const onData = (chunk) => {
+      log += chunk;
+      const m = /http:\/\/127\.0\.0\.1:(\d+)\//.exec(log);
+      if (m) { clearTimeout(timer); resolve({ server, url: `http://127.0.0.1:${m[1]}`, log: () => log }); }
+    };
+    server.stdout.on('data', onData);
+    server.stderr.on('data', onData);
+    server.on('exit', (code) => { clearTimeout(timer); reject(new Error(`server exited ${code}: ${log}`)); });
+  });
+}
+
+(async () => {
+  const modelDir = fs.mkdtempSync(path.join(os.tmpdir(), 'hs_browser_chain_model_'));
+  const t_model = Date.now();
+  const model = buildModel(modelDir);
+  console.log(`# model of 12 simulated subjects built in ${((Date.now() - t_model) / 1000).toFixed(1)} s`);
+  handstation(['account', 'add', '--data', data, '--username', 'tina', '--role', 'technician'], 'tina-password\n');
+  handstation(['account', 'add', '--data', data, '--username', 'cora', '--role', 'curator'], 'cora-password\n');
+  const station = await startServer(model);
+  const browser = await chromium.launch({ executablePath: process.env.CHROMIUM, headless: true,
+    args: ['--no-sandbox', '--use-angle=swiftshader', '--enable-unsafe-swiftshader'] });
+  const logIn = async (user, password) => {
+    const page = await (await browser.newContext({ viewport: { width: 1280, height: 900 } })).newPage();
+    page.on('pageerror', (e) => console.log(`# page error (${user}): ${e.message}`));
+    await page.goto(station.url);
+    await page.fill('#login-user', user);
+    await page.fill('#login-pass', password);
+    await page.click('#login-submit');
+    return page;
+  };
+  const row = 'tr[data-pseudonym="CHAIN-01"]';
+  let sessionId = null;
+  try {
+    const tina = await logIn('tina', 'tina-password');
+    await check('the preview shows all 50 cameras of the rig', async () => {
+      await tina.waitForSelector('#preview-status[data-state="live"]', { timeout: 30000 });
+      await tina.waitForFunction(() => window.hsPreviewStats.frames >= 2, null, { timeout: 30000 });
+      const line = await tina.textContent('#preview-status');
+      assert(/50\/50 cameras/.test(line), `preview: ${line}`);
+    });
+
+    await check('a session started in the browser runs the whole chain to the report, live', async () => {
+      await tina.check('#posture-ok');
+      await tina.fill('#pseudonym', 'CHAIN-01');
+      await tina.selectOption('#consent', 'given');
+      const t0 = Date.now();
+      await tina.click('#start-session');
+      await tina.waitForSelector(`${row}`, { timeout: 10000 });
+      sessionId = await tina.getAttribute(row, 'data-session');
+      const seen = [];
+      let paused = false;
+      for (;;) {
+        const text = (await tina.textContent(`${row} .progress-text`).catch(() => '')) || '';
+        const m = /^\d+% (\w+)(?: \.\.\.|:)/.exec(text.trim());  // "40% register ..." or "50% register: <summary>"
+        const stage = m && CHAIN_ORDER.includes(m[1]) ? m[1] : null;
+        if (stage && seen[seen.length - 1] !== stage) seen.push(stage);
+        if ((await tina.getAttribute('#preview-status', 'data-state')) === 'paused') paused = true;
+        if (await tina.$(`${row} .badge[data-state="failed"]`)) throw new Error(`the chain failed: ${text}`);
+        if (await tina.$(`${row} a[data-action="report"]`)) break;
+        if (Date.now() - t0 > 900000) throw new Error(`no report after 900 s (stages seen: ${seen.join(', ')})`);
+        await tina.waitForTimeout(500);
+      }
+      const seconds = (Date.now() - t0) / 1000;
+      console.log(`# capture to report through the server, as the technician sees it: ${seconds.toFixed(1)} s`);
+      console.log(`# stages seen live: ${seen.join(', ')}`);
+      const order = seen.map((s) => CHAIN_ORDER.indexOf(s));
+      assert(order.every((v, i) => i === 0 || v > order[i - 1]), `stages out of order: ${seen.join(', ')}`);
+      for (const s of ['capture', 'reconstruct', 'register']) assert(seen.includes(s), `stage ${s} not shown (${seen.join(', ')})`);
+      assert(paused, 'the preview did not pause for the capture');
+      const session = JSON.parse(fs.readFileSync(path.join(data, 'captures', `session_${sessionId}`, 'session.json'), 'utf8'));
+      console.log(`# stage seconds: ${CHAIN_ORDER.map((s) => `${s} ${(session.stages[s]?.seconds ?? NaN).toFixed(1)}`).join(', ')}`);
+      for (const s of CHAIN_ORDER) assert(session.stages[s]?.state === 'done', `stage ${s}: ${JSON.stringify(session.stages[s])}`);
+      console.log(`# ${session.stages.evaluate.summary.line}`);
+    });
+
+    await check('the quality verdict of the chain is accept with 50 cameras checked', async () => {
+      await tina.waitForSelector(`${row} .badge[data-state="accept"]`, { timeout: 10000 });
+      await tina.click(`${row} button[data-action="quality"]`);
+      await tina.waitForSelector('#quality-card:not([hidden]) #quality-verdict .badge[data-state="accept"]', { timeout: 10000 });
+      const verdict = await tina.textContent('#quality-verdict');
+      assert(/50 cameras checked/.test(verdict), `verdict: ${verdict}`);
+      assert((await tina.$$('#quality-thumbs figure')).length === 0, 'failed cameras shown for an accepted capture');
+      await tina.click('#quality-close');
+    });
+
+    await check('the report opens, in HTML with its pictures and in PDF', async () => {
+      const href = await tina.getAttribute(`${row} a[data-action="report"]`, 'href');
+      const [report] = await Promise.all([tina.context().waitForEvent('page'), tina.click(`${row} a[data-action="report"]`)]);
+      await report.waitForLoadState('load');
+      assert(report.url().endsWith(href), `opened ${report.url()}`);
+      const body = await report.textContent('body');
+      assert(/CHAIN-01/.test(body), 'the report does not name the patient');
+      const images = await report.$$eval('img', (all) => all.map((i) => ({ src: i.getAttribute('src'), w: i.naturalWidth })));
+      assert(images.length >= 2, `the report has ${images.length} pictures`);
+      for (const i of images) assert(i.w > 0, `picture ${i.src} did not load`);
+      // Its own style sheet applies (the served document's CSP allows it and nothing else).
+      const font = await report.evaluate(() => getComputedStyle(document.body).fontFamily);
+      assert(/system-ui/.test(font), `the report's style sheet did not apply (font ${font})`);
+      await report.close();
+      const pdf = await tina.evaluate(async (id) => {
+        const r = await fetch(`/api/sessions/${id}/files/report.pdf`);
+        return { status: r.status, head: new TextDecoder().decode((await r.arrayBuffer()).slice(0, 5)) };
+      }, sessionId);
+      const exported = JSON.parse(fs.readFileSync(path.join(data, 'captures', `session_${sessionId}`, 'export', 'report.json'), 'utf8'));
+      if (exported.report_pdf) assert(pdf.status === 200 && pdf.head === '%PDF-', `report.pdf: ${pdf.status} ${pdf.head}`);
+      else console.log(`# no PDF on this machine: ${exported.pdf_missing_because}`);
+    });
+
+    await check('the 3D result shows the fitted hand with its deviation and the measurements', async () => {
+      await tina.click(`${row} button[data-action="viewer"]`);
+      await tina.waitForSelector('#viewer-measurements:not([hidden])', { timeout: 20000 });
+      const hand = await tina.textContent('#measurements-hand');
+      const length = Number((/Hand length\s*([\d.]+) mm/.exec(hand) || [])[1]);
+      assert(length > 150 && length < 230, `hand length ${length} mm (${hand})`);
+      assert((await tina.$$('#measurements-digits tbody tr')).length === 5, 'five digits');
+      await tina.waitForSelector('#viewer-status:not([data-state="loading"])', { timeout: 60000 });
+      const status = await tina.textContent('#viewer-status');
+      const three = await tina.evaluate(async () => (await fetch('/vendor/three/package.json')).status);
+      if (three !== 200) {
+        assert(/three\.js is not installed/.test(status), `without three.js the viewer said: ${status}`);
+        console.log('# three.js not installed (build target web_vendor): checked the viewer says so');
+        return;
+      }
+      assert((await tina.getAttribute('#viewer-status', 'data-state')) === 'ready', `viewer: ${status}`);
+      const vertices = Number((/([\d,]+) vertices/.exec(status) || ['', '0'])[1].replace(/,/g, ''));
+      assert(vertices > 10000, `viewer: ${status}`);
+      const drawn = await tina.evaluate(() => {
+        const src = document.querySelector('#viewer-canvas canvas');
+        const c = document.createElement('canvas');
+        c.width = src.width; c.height = src.height;
+        const g = c.getContext('2d');
+        g.drawImage(src, 0, 0);
+        const d = g.getImageData(0, 0, c.width, c.height).data;
+        const bg = [d[0], d[1], d[2]];
+        let hand = 0;
+        for (let i = 0; i < d.length; i += 4) if (Math.abs(d[i] - bg[0]) + Math.abs(d[i + 1] - bg[1]) + Math.abs(d[i + 2] - bg[2]) > 30) hand++;
+        return hand / (c.width * c.height);
+      });
+      assert(drawn > 0.05, `the hand covers ${(100 * drawn).toFixed(1)} % of the view`);
+      console.log(`# viewer: ${status}; the hand covers ${(100 * drawn).toFixed(0)} % of the view`);
+      await tina.screenshot({ path: path.join(work, 'chain_result.png'), fullPage: true });
+    });
+
+    await check('the curator sees the scan with its registered mesh', async () => {
+      const cora = await logIn('cora', 'cora-password');
+      await cora.waitForSelector('#scans-table tr[data-pseudonym="CHAIN-01"]', { timeout: 10000 });
+      const scans = await cora.evaluate(async () => (await fetch('/api/scans')).json());
+      const scan = scans.find((s) => s.pseudonym === 'CHAIN-01');
+      assert(scan && scan.has_mesh, `scan: ${JSON.stringify(scan)}`);
+      await cora.context().close();
+    });
+  } finally {
+    await browser.close();
+    station.server.kill('SIGTERM');
+    await new Promise((r) => station.server.on('exit', r));
+    if (failed) console.log(station.log());
+    fs.rmSync(data, { recursive: true, force: true });
+    fs.rmSync(modelDir, { recursive: true, force: true });
+  }
+  console.log(`${passed} passed, ${failed} failed`);
+  process.exit(failed ? 1 : 0);
+})().catch((e) => {
+  console.log(`FAILED - ${e.message}`);
+  console.log(`${passed} passed, ${failed + 1} failed`);
+  process.exit(1);
+});
