@@ -21,5 +21,5 @@ target_compile_definitions(calibration_bench PRIVATE HS_SOURCE_DIR="${PROJECT_SO
 hs_add_benchmark(register_bench SOURCES register_bench.cpp DEPS hs_register hs_sim)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
-hs_add_benchmark(web_bench SOURCES web_bench.cpp DEPS hs_web hs_capture PkgConfig::HTTPLIB)
+hs_add_benchmark(web_bench SOURCES web_bench.cpp DEPS hs_web hs_capture hs_station PkgConfig::HTTPLIB)
 target_compile_definitions(web_bench PRIVATE HS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

@@ -12,6 +12,9 @@
 #include <filesystem>
 #include <unistd.h>
 
+#include "capture/sim_camera.h"
+#include "sim/template_builder.h"
+#include "station/sim_preview.h"
 #include "web/job_queue.h"
 #include "web/server.h"
 
@@ -107,8 +110,25 @@ BENCHMARK(BM_StatusLatencyWhileJobsRun)->Iterations(300)->Unit(benchmark::kMicro
 // backend's test pattern), shrunk to 128x96 tiles, one JPEG mosaic of 10x5 tiles.
 hs::capture::RigConfig Sim50() { return hs::capture::LoadRigConfig(fs::path(HS_SOURCE_DIR) / "config/rigs/sim-50.yaml"); }
 
+// Arg 0: the sim backend's test pattern; arg 1: the simulated hand (station/sim_preview.h,
+// as `serve --model` shows it; its pictures are made before the timing starts).
 void BM_PreviewGrabSim50(benchmark::State& state) {
-  hs::capture::RigPreview preview(Sim50());
+  hs::capture::BackendRegistry hand_registry;
+  hs::capture::BackendRegistry* registry = &hs::capture::Backends();
+  if (state.range(0) == 1) {
+    hs::station::SimCaptureSpec spec;
+    spec.seed = 1000;
+    spec.grid = 1.0;
+    spec.supersampling = 1;
+    auto hand = std::make_shared<hs::station::SimulatedHandPreview>(Sim50(), hs::capture::RigPreviewOptions{}, spec,
+                                                                     hs::sim::BuildTemplate());
+    state.counters["hand_ready_s"] = hand->WaitUntilReady();
+    hand_registry.Register("sim", [hand] {
+      return std::make_unique<hs::capture::SimBackend>(hs::capture::SimBackendOptions{}, hand);
+    });
+    registry = &hand_registry;
+  }
+  hs::capture::RigPreview preview(Sim50(), {}, *registry);
   size_t bytes = 0;
   double grab = 0, encode = 0;
   for (auto _ : state) {
@@ -121,7 +141,7 @@ void BM_PreviewGrabSim50(benchmark::State& state) {
   state.counters["grab_ms"] = 1e3 * grab / state.iterations();
   state.counters["mosaic_jpeg_ms"] = 1e3 * encode / state.iterations();
 }
-BENCHMARK(BM_PreviewGrabSim50)->Iterations(20)->UseRealTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_PreviewGrabSim50)->Arg(0)->Arg(1)->Iterations(20)->UseRealTime()->Unit(benchmark::kMillisecond);
 
 // GET /api/preview/mosaic.jpg over HTTP, request to the last byte. Arg 0: the
 // server's 200 ms cache (what a refreshing page mostly gets); arg 1: a 1 ms

@@ -20,20 +20,24 @@ void RigPreviewOptions::Check() const {
   if (grab_timeout.count() <= 0) throw InputError("preview grab_timeout must be > 0");
 }
 
-RigPreview::RigPreview(RigConfig config, RigPreviewOptions options, BackendRegistry& registry)
-    : config_(std::move(config)), options_(options), registry_(registry) {
-  options_.Check();
-  if (config_.cameras.empty()) throw InputError(Concat("rig ", config_.id, ": no cameras to preview"));
-  if (options_.camera_width > 0) {
-    for (RigCameraConfig& c : config_.cameras) {
+RigConfig PreviewRigConfig(RigConfig config, const RigPreviewOptions& options) {
+  options.Check();
+  if (options.camera_width > 0) {
+    for (RigCameraConfig& c : config.cameras) {
       CameraSettings& s = c.settings;
-      if (s.width > options_.camera_width) {
+      if (s.width > options.camera_width) {
         // Even sizes keep Bayer patterns and binned modes valid.
-        s.height = std::max(2, (s.height * options_.camera_width / s.width) & ~1);
-        s.width = options_.camera_width & ~1;
+        s.height = std::max(2, (s.height * options.camera_width / s.width) & ~1);
+        s.width = options.camera_width & ~1;
       }
     }
   }
+  return config;
+}
+
+RigPreview::RigPreview(RigConfig config, RigPreviewOptions options, BackendRegistry& registry)
+    : config_(PreviewRigConfig(std::move(config), options)), options_(options), registry_(registry) {
+  if (config_.cameras.empty()) throw InputError(Concat("rig ", config_.id, ": no cameras to preview"));
 }
 
 RigPreview::~RigPreview() = default;

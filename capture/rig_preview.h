@@ -45,6 +45,9 @@ struct RigPreviewFrame {
   double encode_seconds = 0;  // mosaic + JPEG
 };
 
+// The rig as the preview opens it: every camera asked for camera_width (when it is wider).
+RigConfig PreviewRigConfig(RigConfig config, const RigPreviewOptions& options);
+
 class RigPreview {
  public:
   RigPreview(RigConfig config, RigPreviewOptions options = {}, BackendRegistry& registry = Backends());

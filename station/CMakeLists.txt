@@ -5,6 +5,7 @@ hs_add_library(hs_station
     commands_sim.cpp
     commands_sim_capture.cpp
     sim_capture.cpp
+    sim_preview.cpp
     model_bundle.cpp
     model_rebuild.cpp
     stage_outputs.cpp

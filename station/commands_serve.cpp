@@ -19,6 +19,7 @@
 #include "station/model_rebuild.h"
 #include "station/scan_session.h"
 #include "station/sim_capture.h"
+#include "station/sim_preview.h"
 #include "web/server.h"
 
 namespace hs::station {
@@ -112,12 +113,35 @@ web::RebuildStage ModelRebuildStage(std::shared_ptr<const ModelBundle> base) {
   };
 }
 
-// The live preview: the rig's cameras at low resolution through capture/'s backends.
-web::PreviewSource RigPreviewSource(const fs::path& rig_file) {
-  auto preview = std::make_shared<capture::RigPreview>(capture::LoadRigConfig(rig_file));
+// The live preview: the rig's cameras at low resolution through capture/'s backends. On a
+// simulated rig with a hand template (a station with a model) the sim cameras show the
+// simulated hand (`sim`'s subject, seed 1000: the chain's subjects are 1000 + session id)
+// instead of the sim backend's test pattern.
+web::PreviewSource RigPreviewSource(const fs::path& rig_file, const model::HandTemplate* hand_template,
+                                    const SimCaptureSpec& sim) {
+  struct Preview {
+    capture::BackendRegistry registry;  // the simulated hand's sim backend, when there is one
+    std::unique_ptr<capture::RigPreview> rig;
+  };
+  auto preview = std::make_shared<Preview>();
+  const capture::RigConfig config = capture::LoadRigConfig(rig_file);
+  const capture::RigPreviewOptions options;
+  capture::BackendRegistry* registry = &capture::Backends();
+  if (hand_template && IsSimulatedRig(config)) {
+    SimCaptureSpec still = sim;
+    still.rig = rig_file.string();
+    still.seed = 1000;
+    still.grid = 1.0;  // tiles of 128 x 96 px: a coarser isosurface makes the hand in a second or two
+    auto hand = std::make_shared<SimulatedHandPreview>(config, options, still, *hand_template);
+    preview->registry.Register("sim", [hand] {
+      return std::make_unique<capture::SimBackend>(capture::SimBackendOptions{}, hand);
+    });
+    registry = &preview->registry;
+  }
+  preview->rig = std::make_unique<capture::RigPreview>(config, options, *registry);
   web::PreviewSource source;
   source.grab = [preview] {
-    const capture::RigPreviewFrame f = preview->Grab();
+    const capture::RigPreviewFrame f = preview->rig->Grab();
     nlohmann::json cameras = nlohmann::json::array();
     for (const auto& c : f.cameras) cameras.push_back({{"id", c.id}, {"ok", c.ok}, {"reason", c.reason}});
     return web::PreviewImage{std::string(f.jpeg.begin(), f.jpeg.end()),
@@ -126,7 +150,7 @@ web::PreviewSource RigPreviewSource(const fs::path& rig_file) {
                               {"tile_height", f.tile_height}, {"cameras", cameras},
                               {"grab_ms", 1e3 * f.grab_seconds}, {"encode_ms", 1e3 * f.encode_seconds}}};
   };
-  source.release = [preview] { preview->Release(); };
+  source.release = [preview] { preview->rig->Release(); };
   return source;
 }
 
@@ -168,13 +192,14 @@ void Serve(const ServeArgs& a) {
   if (!a.test_stages) {
     if (a.rig.empty()) throw InputError("--rig: needed unless --test-stages (e.g. config/rigs/sim-50.yaml)");
     capture::RegisterAvailableBackends();
-    stages.preview = RigPreviewSource(a.rig);
     stages.thumbnail = Thumbnail;
     if (a.model.empty()) {
+      stages.preview = RigPreviewSource(a.rig, nullptr, a.sim);
       stages.capture = RigCaptureStage(a.rig);
     } else {
       // Loaded once: a bad model file fails here, not on the first job.
       auto base = std::make_shared<const ModelBundle>(LoadModelBundle(a.model));
+      stages.preview = RigPreviewSource(a.rig, &base->hand_template, a.sim);
       stages.capture = ScanChainStage(a.rig, a.model, !a.no_colmap, a.sim);
       stages.rebuild = ModelRebuildStage(std::move(base));
     }

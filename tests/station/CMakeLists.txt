@@ -3,6 +3,7 @@ hs_add_test(station_test
     scan_session_test.cpp
     scan_kill_test.cpp
     model_rebuild_test.cpp
+    sim_preview_test.cpp
   DEPS hs_station
   TIMEOUT 900)
 target_compile_definitions(station_test PRIVATE HS_HANDSTATION_EXE="$<TARGET_FILE:handstation>"

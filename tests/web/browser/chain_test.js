@@ -95,11 +95,33 @@ function startServer(model) {
   let sessionId = null;
   try {
     const tina = await logIn('tina', 'tina-password');
-    await check('the preview shows all 50 cameras of the rig', async () => {
+    await check('the preview shows the simulated hand in all 50 cameras of the rig', async () => {
       await tina.waitForSelector('#preview-status[data-state="live"]', { timeout: 30000 });
+      // Until the simulated hand is placed (a few seconds after the start) the tiles say so.
+      await tina.waitForFunction(() => /50\/50 cameras/.test(document.querySelector('#preview-status').textContent),
+        null, { timeout: 60000 });
       await tina.waitForFunction(() => window.hsPreviewStats.frames >= 2, null, { timeout: 30000 });
-      const line = await tina.textContent('#preview-status');
-      assert(/50\/50 cameras/.test(line), `preview: ${line}`);
+      // The hand: bright skin in every tile against the rig's dark interior (the sim
+      // backend's test pattern would be grey speckle everywhere).
+      const tiles = await tina.evaluate(async () => {
+        const img = document.querySelector('#preview-img');
+        await img.decode();
+        const c = document.createElement('canvas');
+        c.width = img.naturalWidth; c.height = img.naturalHeight;
+        const g = c.getContext('2d');
+        g.drawImage(img, 0, 0);
+        const { tile_width: tw, tile_height: th, columns } = await (await fetch('/api/preview')).json();
+        const out = [];
+        for (let i = 0; i < 50; i++) {
+          const d = g.getImageData((i % columns) * tw, Math.floor(i / columns) * th, tw, th).data;
+          let bright = 0, dark = 0;
+          for (let k = 0; k < d.length; k += 4) { bright += d[k] > 90; dark += d[k] < 30; }
+          out.push({ bright: bright / (tw * th), dark: dark / (tw * th) });
+        }
+        return out;
+      });
+      const without = tiles.map((t, i) => (t.bright > 0.03 && t.dark > 0.2 ? -1 : i)).filter((i) => i >= 0);
+      assert(without.length === 0, `no hand seen in the tiles of cameras ${without.join(', ')}: ${JSON.stringify(tiles[without[0]])}`);
     });
 
     await check('a session started in the browser runs the whole chain to the report, live', async () => {
