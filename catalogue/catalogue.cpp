@@ -131,6 +131,10 @@ CREATE INDEX model_scans_scan ON model_scans(scan_id);
 CREATE INDEX jobs_owner ON jobs(owner_id);
 CREATE INDEX audit_subject ON audit_log(subject_id);
 )sql",
+      // 2: accounts can be disabled (an admin's decision; their login sessions end with it).
+      R"sql(
+ALTER TABLE accounts ADD COLUMN disabled INTEGER NOT NULL DEFAULT 0;
+)sql",
   };
   return migrations;
 }
@@ -359,10 +363,7 @@ std::string Catalogue::IntegrityCheck() {
 
 // ---------------------------------------------------------------- accounts
 
-Account Catalogue::CreateAccount(const std::string& username, const std::string& password, Role role) {
-  static const std::regex re("[A-Za-z0-9_.-]{1,64}");
-  if (!std::regex_match(username, re))
-    throw InputError(Concat("username '", username, "': 1 to 64 of A-Z a-z 0-9 _ . -"));
+std::string Catalogue::HashPassword(const std::string& password) const {
   if (password.size() < 8) throw InputError("password: at least 8 characters");
   if (password.size() > 1024) throw InputError("password: at most 1024 characters");
   char hash[crypto_pwhash_STRBYTES];
@@ -375,6 +376,14 @@ Account Catalogue::CreateAccount(const std::string& username, const std::string&
                                                                  : crypto_pwhash_MEMLIMIT_INTERACTIVE;
   if (crypto_pwhash_str_alg(hash, password.data(), password.size(), ops, mem, crypto_pwhash_ALG_ARGON2ID13) != 0)
     throw std::runtime_error("crypto_pwhash_str: out of memory");
+  return hash;
+}
+
+Account Catalogue::CreateAccount(const std::string& username, const std::string& password, Role role) {
+  static const std::regex re("[A-Za-z0-9_.-]{1,64}");
+  if (!std::regex_match(username, re))
+    throw InputError(Concat("username '", username, "': 1 to 64 of A-Z a-z 0-9 _ . -"));
+  const std::string hash = HashPassword(password);
   std::lock_guard lock(mutex_);
   Transaction t(*this);
   {
@@ -383,7 +392,7 @@ Account Catalogue::CreateAccount(const std::string& username, const std::string&
     if (dup.Step()) throw InputError(Concat("username '", username, "': already exists"));
   }
   Statement(db_, "INSERT INTO accounts(username, role, password_hash, created_utc) VALUES(?, ?, ?, ?)")
-      .Bind(1, username).Bind(2, RoleName(role)).Bind(3, std::string(hash)).Bind(4, UtcNow()).Run();
+      .Bind(1, username).Bind(2, RoleName(role)).Bind(3, hash).Bind(4, UtcNow()).Run();
   Account a{sqlite3_last_insert_rowid(db_), username, role};
   AuditLocked(a, "account.create", 0, Concat("role ", RoleName(role)));
   t.Commit();
@@ -395,7 +404,7 @@ std::optional<Account> Catalogue::Authenticate(const std::string& username, cons
   std::string hash;
   {
     std::lock_guard lock(mutex_);
-    Statement s(db_, "SELECT id, username, role, password_hash FROM accounts WHERE username = ?");
+    Statement s(db_, "SELECT id, username, role, password_hash, disabled FROM accounts WHERE username = ?");
     s.Bind(1, username);
     if (!s.Step()) {
       // Same cost as a real check, so response time does not reveal which usernames exist.
@@ -407,7 +416,7 @@ std::optional<Account> Catalogue::Authenticate(const std::string& username, cons
       }();
       hash = dummy;
     } else {
-      a = Account{s.Int(0), s.Text(1), ParseRole(s.Text(2))};
+      a = Account{s.Int(0), s.Text(1), ParseRole(s.Text(2)), s.Int(4) != 0};
       hash = s.Text(3);
     }
   }
@@ -426,10 +435,36 @@ int Catalogue::NumAccounts() {
 
 std::vector<Account> Catalogue::ListAccounts() {
   std::lock_guard lock(mutex_);
-  Statement s(db_, "SELECT id, username, role FROM accounts ORDER BY username");
+  Statement s(db_, "SELECT id, username, role, disabled FROM accounts ORDER BY username");
   std::vector<Account> out;
-  while (s.Step()) out.push_back({s.Int(0), s.Text(1), ParseRole(s.Text(2))});
+  while (s.Step()) out.push_back({s.Int(0), s.Text(1), ParseRole(s.Text(2)), s.Int(3) != 0});
   return out;
+}
+
+void Catalogue::ChangePassword(const Account& account, const std::string& new_password, const std::string& keep_token) {
+  const std::string hash = HashPassword(new_password);
+  std::lock_guard lock(mutex_);
+  Transaction t(*this);
+  Statement(db_, "UPDATE accounts SET password_hash = ? WHERE id = ?").Bind(1, hash).Bind(2, account.id).Run();
+  // Every other login of the account ends: whoever knew the old password is out.
+  Statement(db_, "DELETE FROM login_sessions WHERE account_id = ? AND token_hash <> ?")
+      .Bind(1, account.id).Bind(2, HashToken(keep_token)).Run();
+  AuditLocked(account, "account.password_change", 0, "");
+  t.Commit();
+}
+
+std::optional<Account> Catalogue::SetAccountDisabled(int64_t account_id, bool disabled, const Account& actor) {
+  std::lock_guard lock(mutex_);
+  Transaction t(*this);
+  Statement find(db_, "SELECT id, username, role FROM accounts WHERE id = ?");
+  find.Bind(1, account_id);
+  if (!find.Step()) return std::nullopt;
+  const Account a{find.Int(0), find.Text(1), ParseRole(find.Text(2)), disabled};
+  Statement(db_, "UPDATE accounts SET disabled = ? WHERE id = ?").Bind(1, disabled ? 1 : 0).Bind(2, account_id).Run();
+  if (disabled) Statement(db_, "DELETE FROM login_sessions WHERE account_id = ?").Bind(1, account_id).Run();
+  AuditLocked(actor, disabled ? "account.disable" : "account.enable", 0, a.username);
+  t.Commit();
+  return a;
 }
 
 LoginSession Catalogue::CreateLoginSession(const Account& account, std::chrono::seconds ttl) {
@@ -455,7 +490,7 @@ SessionLookup Catalogue::LookupLoginSession(const std::string& token) {
   std::lock_guard lock(mutex_);
   Statement s(db_,
               "SELECT l.csrf_token, l.expires_unix, a.id, a.username, a.role FROM login_sessions l "
-              "JOIN accounts a ON a.id = l.account_id WHERE l.token_hash = ?");
+              "JOIN accounts a ON a.id = l.account_id WHERE l.token_hash = ? AND a.disabled = 0");
   s.Bind(1, HashToken(token));
   if (!s.Step()) return out;
   out.session.csrf_token = s.Text(0);

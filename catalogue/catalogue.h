@@ -52,6 +52,7 @@ struct Account {
   int64_t id = 0;
   std::string username;
   Role role = Role::kTechnician;
+  bool disabled = false;  // by an admin: no login, and its login sessions are gone
 };
 
 struct LoginSession {
@@ -148,7 +149,7 @@ struct RecoveryReport {
 
 class Catalogue {
  public:
-  static constexpr int kSchemaVersion = 1;
+  static constexpr int kSchemaVersion = 2;
 
   // Opens (creating if needed) <data_dir>/catalogue.sqlite and applies missing
   // migrations. InputError naming the file if it is not a catalogue or is newer
@@ -164,9 +165,14 @@ class Catalogue {
 
   // Accounts. InputError for an empty/duplicate username or a password under 8 characters.
   Account CreateAccount(const std::string& username, const std::string& password, Role role);
+  // The account when the password is right (check `disabled` before letting it in).
   std::optional<Account> Authenticate(const std::string& username, const std::string& password);
   int NumAccounts();
   std::vector<Account> ListAccounts();
+  // InputError for a password under 8 characters; ends the account's other login sessions.
+  void ChangePassword(const Account& account, const std::string& new_password, const std::string& keep_token);
+  // nullopt for an unknown id; disabling ends the account's login sessions.
+  std::optional<Account> SetAccountDisabled(int64_t account_id, bool disabled, const Account& actor);
 
   LoginSession CreateLoginSession(const Account& account, std::chrono::seconds ttl);
   SessionLookup LookupLoginSession(const std::string& token);
@@ -230,6 +236,7 @@ class Catalogue {
   class Transaction;
   void Exec(const std::string& sql);
   void Migrate();
+  std::string HashPassword(const std::string& password) const;  // Argon2id; InputError for a bad length
   std::vector<int> FlagModelsOfScanLocked(int64_t scan_id, const std::string& reason);
   std::vector<int> RetireScanLocked(int64_t scan_id, const std::string& reason);
   void AuditLocked(const Account& actor, const std::string& action, int64_t subject_id, const std::string& details);

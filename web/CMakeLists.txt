@@ -3,7 +3,7 @@ find_package(PkgConfig REQUIRED)
 pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
 
 hs_add_library(hs_web
-  SOURCES job_queue.cpp server.cpp
+  SOURCES job_queue.cpp login_throttle.cpp server.cpp
   PUBLIC_DEPS hs_catalogue hs_core Threads::Threads
   PRIVATE_DEPS PkgConfig::HTTPLIB)
 # Where `handstation serve` finds the UI unless --ui says otherwise.

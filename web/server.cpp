@@ -120,6 +120,8 @@ std::string MimeType(const fs::path& p) {
   if (ext == ".ico") return "image/x-icon";
   if (ext == ".pdf") return "application/pdf";
   if (ext == ".json") return "application/json";
+  if (ext == ".stl") return "model/stl";
+  if (ext == ".obj") return "model/obj";
   return "application/octet-stream";
 }
 
@@ -200,6 +202,7 @@ void ServerOptions::Check() const {
   HS_CHECK(preview_interval.count() > 0, "preview_interval=", preview_interval.count());
   jobs.Check();
   catalogue.Check();
+  login_throttle.Check();
 }
 
 Stages TestStages(std::chrono::milliseconds step, int steps) {
@@ -266,6 +269,7 @@ Server::Server(ServerOptions options, Stages stages) : options_(std::move(option
     vendor_root_ = fs::canonical(options_.vendor_dir);
   catalogue_ = std::make_unique<catalogue::Catalogue>(options_.data_dir, options_.catalogue);
   recovery_ = catalogue_->MarkInterruptedWork();
+  login_throttle_ = std::make_unique<LoginThrottle>(options_.login_throttle);
   queue_ = std::make_unique<JobQueue>(options_.jobs);
   http_ = std::make_unique<httplib::Server>();
   Routes();
@@ -522,8 +526,17 @@ void Server::Routes() {
   http.Post("/api/login", wrap(kPublic, true, [this](Request& r) {
     const std::string user = RequireString(r.body, "username", 64);
     const std::string pass = RequireString(r.body, "password", 1024);
+    if (const auto wait = login_throttle_->Refused(user, r.http.remote_addr)) {
+      r.res.set_header("Retry-After", std::to_string(wait->count()));
+      throw ApiError(429, Concat("too many failed logins: try again in ", wait->count(), " s"));
+    }
     const std::optional<Account> a = catalogue_->Authenticate(user, pass);
-    if (!a) throw ApiError(401, "wrong username or password");
+    if (!a) {
+      login_throttle_->Failed(user, r.http.remote_addr);
+      throw ApiError(401, "wrong username or password");
+    }
+    login_throttle_->Succeeded(user);
+    if (a->disabled) throw ApiError(403, "this account is disabled: ask a station administrator");
     const catalogue::LoginSession s = catalogue_->CreateLoginSession(*a, options_.session_ttl);
     r.res.set_header("Set-Cookie", Concat(kCookie, "=", s.token, "; Path=/; HttpOnly; SameSite=Strict; Max-Age=",
                                           options_.session_ttl.count()));
@@ -539,11 +552,40 @@ void Server::Routes() {
     return json{{"username", r.who().username}, {"role", catalogue::RoleName(r.who().role)},
                 {"csrf_token", r.session.csrf_token}, {"expires_unix", r.session.expires_unix}};
   }));
+  http.Post("/api/me/password", wrap(kAnyone, true, [this](Request& r) {
+    const std::string current = RequireString(r.body, "current_password", 1024);
+    const std::string next = RequireString(r.body, "new_password", 1024);
+    const std::string& user = r.who().username;
+    if (const auto wait = login_throttle_->Refused(user, r.http.remote_addr)) {
+      r.res.set_header("Retry-After", std::to_string(wait->count()));
+      throw ApiError(429, Concat("too many failed logins: try again in ", wait->count(), " s"));
+    }
+    if (!catalogue_->Authenticate(user, current)) {
+      login_throttle_->Failed(user, r.http.remote_addr);
+      throw ApiError(403, "the current password is wrong");
+    }
+    if (next == current) throw ApiError(400, "new_password: the same as the current one");
+    try {
+      catalogue_->ChangePassword(r.who(), next, r.session.token);
+    } catch (const InputError& e) {
+      throw ApiError(400, Concat("new_password: ", e.what()));
+    }
+    return json{{"ok", true}};
+  }));
   http.Get("/api/accounts", wrap(kAdmin, false, [this](Request&) {
     json out = json::array();
     for (const auto& a : catalogue_->ListAccounts())
-      out.push_back({{"id", a.id}, {"username", a.username}, {"role", catalogue::RoleName(a.role)}});
+      out.push_back({{"id", a.id}, {"username", a.username}, {"role", catalogue::RoleName(a.role)}, {"disabled", a.disabled}});
     return out;
+  }));
+  http.Post(R"(/api/accounts/(\d+)/disabled)", wrap(kAdmin, true, [this](Request& r) {
+    const int64_t id = PathId(r.http);
+    if (!r.body.contains("disabled") || !r.body["disabled"].is_boolean()) throw ApiError(400, "disabled: expected true or false");
+    const bool disabled = r.body["disabled"].get<bool>();
+    if (disabled && id == r.who().id) throw ApiError(409, "an administrator cannot disable their own account");
+    const auto a = catalogue_->SetAccountDisabled(id, disabled, r.who());
+    if (!a) throw ApiError(404, "no such account");
+    return json{{"id", a->id}, {"username", a->username}, {"role", catalogue::RoleName(a->role)}, {"disabled", a->disabled}};
   }));
   http.Post("/api/accounts", wrap(kAdmin, true, [this](Request& r) {
     const Account a = catalogue_->CreateAccount(RequireString(r.body, "username", 64),
@@ -584,6 +626,27 @@ void Server::Routes() {
   }));
 
   // A session's exports (report, pictures, meshes): one file name, no folders.
+  // What the session's export holds (the clinic's and the splint designer's files).
+  http.Get(R"(/api/sessions/(\d+)/files)", wrap(kSessionReader, false, [this](Request& r) {
+    const auto s = catalogue_->FindScanSession(PathId(r.http));
+    if (!s || (r.who().role == Role::kTechnician && s->technician != r.who().username))
+      throw ApiError(404, "no such session");
+    const fs::path folder = options_.data_dir / SessionFolder(s->id) / "export";
+    static const std::regex kServedName("[A-Za-z0-9_][A-Za-z0-9_.-]{0,127}");
+    json files = json::array();
+    std::error_code ec;
+    if (fs::is_directory(folder, ec)) {
+      std::vector<fs::directory_entry> entries{fs::directory_iterator(folder), fs::directory_iterator()};
+      std::sort(entries.begin(), entries.end());
+      for (const auto& e : entries) {
+        const std::string name = e.path().filename().string();
+        if (!e.is_regular_file() || !std::regex_match(name, kServedName) || name.find("..") != std::string::npos) continue;
+        files.push_back({{"name", name}, {"bytes", static_cast<std::uint64_t>(e.file_size())}});
+      }
+    }
+    catalogue_->Audit(r.who(), "view.session_files", s->subject_id, Concat("session ", s->id, ": ", files.size(), " files"));
+    return json{{"session_id", s->id}, {"files", files}};
+  }));
   http.Get(R"(/api/sessions/(\d+)/files/([A-Za-z0-9_][A-Za-z0-9_.-]{0,127}))", wrap(kSessionReader, false, [this](Request& r) {
     const auto s = catalogue_->FindScanSession(PathId(r.http));
     if (!s || (r.who().role == Role::kTechnician && s->technician != r.who().username))

@@ -23,6 +23,7 @@
 
 #include "catalogue/catalogue.h"
 #include "web/job_queue.h"
+#include "web/login_throttle.h"
 
 namespace httplib {
 class Server;
@@ -42,6 +43,7 @@ struct ServerOptions {
   std::chrono::milliseconds preview_interval{200};  // > 0: the rig preview is grabbed at most this often
   JobQueueOptions jobs;
   catalogue::CatalogueOptions catalogue;
+  LoginThrottleOptions login_throttle;     // failed logins in a row before a wait (per username and per address)
   void Check() const;
 };
 
@@ -148,6 +150,7 @@ class Server {
   std::filesystem::path vendor_root_;  // canonical vendor_dir; empty when not installed
   std::unique_ptr<catalogue::Catalogue> catalogue_;
   catalogue::RecoveryReport recovery_;
+  std::unique_ptr<LoginThrottle> login_throttle_;
   std::unique_ptr<httplib::Server> http_;
   std::unique_ptr<JobQueue> queue_;
   std::thread listener_;

@@ -36,7 +36,29 @@ TEST(Catalogue, CreatesSchemaInWalModeAndReopens) {
   EXPECT_EQ(QueryText(dir.path / "catalogue.sqlite", "PRAGMA journal_mode"), "wal");
   Catalogue again(dir.path);  // migrations are not applied twice
   EXPECT_EQ(again.SchemaVersion(), Catalogue::kSchemaVersion);
-  EXPECT_EQ(QueryText(dir.path / "catalogue.sqlite", "SELECT COUNT(*) FROM schema_version"), "1");
+  EXPECT_EQ(QueryText(dir.path / "catalogue.sqlite", "SELECT COUNT(*) FROM schema_version"),
+            std::to_string(Catalogue::kSchemaVersion));  // one row per migration
+}
+
+TEST(Catalogue, AVersionOneCatalogueIsMigratedKeepingItsAccounts) {
+  TempDir dir("cat_migrate");
+  {
+    Catalogue c{dir.path, {.password_cost = CatalogueOptions::PasswordCost::kTestOnly}};
+    c.CreateAccount("tina", "tina-password", Role::kTechnician);
+  }
+  {  // back to what a version-1 station wrote: no disabled column, one schema row
+    sqlite3* h = nullptr;
+    ASSERT_EQ(sqlite3_open((dir.path / "catalogue.sqlite").c_str(), &h), SQLITE_OK);
+    ASSERT_EQ(sqlite3_exec(h, "ALTER TABLE accounts DROP COLUMN disabled; DELETE FROM schema_version WHERE version = 2",
+                           nullptr, nullptr, nullptr), SQLITE_OK);
+    sqlite3_close(h);
+  }
+  Catalogue c{dir.path, {.password_cost = CatalogueOptions::PasswordCost::kTestOnly}};
+  EXPECT_EQ(c.SchemaVersion(), 2);
+  const auto a = c.Authenticate("tina", "tina-password");
+  ASSERT_TRUE(a.has_value());
+  EXPECT_FALSE(a->disabled);
+  EXPECT_EQ(c.IntegrityCheck(), "ok");
 }
 
 TEST(Catalogue, RejectsNewerSchemaAndNonDatabaseFiles) {
@@ -92,6 +114,41 @@ TEST(Catalogue, LoginSessionsAreStoredHashedAndExpire) {
   const LoginSession s2 = c.CreateLoginSession(a, std::chrono::seconds(60));
   c.DeleteLoginSession(s2.token);
   EXPECT_EQ(c.LookupLoginSession(s2.token).status, LookupStatus::kUnknown);
+}
+
+TEST(Catalogue, APasswordChangeEndsTheOtherLoginsAndADisabledAccountHasNone) {
+  TempDir dir("cat_accounts");
+  Catalogue c{dir.path, {.password_cost = CatalogueOptions::PasswordCost::kTestOnly}};
+  const Account admin = c.CreateAccount("ada", "admin-password", Role::kAdmin);
+  const Account tina = c.CreateAccount("tina", "tina-password", Role::kTechnician);
+  const LoginSession here = c.CreateLoginSession(tina, std::chrono::seconds(60));
+  const LoginSession elsewhere = c.CreateLoginSession(tina, std::chrono::seconds(60));
+  EXPECT_THROW(c.ChangePassword(tina, "short", here.token), InputError);
+  EXPECT_TRUE(c.Authenticate("tina", "tina-password"));  // a refused change changes nothing
+  c.ChangePassword(tina, "a new passphrase", here.token);
+  EXPECT_FALSE(c.Authenticate("tina", "tina-password"));
+  EXPECT_TRUE(c.Authenticate("tina", "a new passphrase"));
+  EXPECT_EQ(c.LookupLoginSession(here.token).status, LookupStatus::kOk);
+  EXPECT_EQ(c.LookupLoginSession(elsewhere.token).status, LookupStatus::kUnknown);
+
+  EXPECT_FALSE(c.SetAccountDisabled(999, true, admin).has_value());
+  const auto disabled = c.SetAccountDisabled(tina.id, true, admin);
+  ASSERT_TRUE(disabled.has_value());
+  EXPECT_TRUE(disabled->disabled);
+  EXPECT_EQ(c.LookupLoginSession(here.token).status, LookupStatus::kUnknown);
+  const auto again = c.Authenticate("tina", "a new passphrase");  // the password is right, the account is off
+  ASSERT_TRUE(again.has_value());
+  EXPECT_TRUE(again->disabled);
+  const LoginSession sneaked = c.CreateLoginSession(*again, std::chrono::seconds(60));  // a caller forgetting the check
+  EXPECT_EQ(c.LookupLoginSession(sneaked.token).status, LookupStatus::kUnknown);
+  const auto accounts = c.ListAccounts();
+  ASSERT_EQ(accounts.size(), 2u);
+  EXPECT_TRUE(accounts[1].disabled);  // ordered by name: ada, tina
+  c.SetAccountDisabled(tina.id, false, admin);
+  EXPECT_FALSE(c.Authenticate("tina", "a new passphrase")->disabled);
+  EXPECT_EQ(QueryText(dir.path / "catalogue.sqlite", "SELECT COUNT(*) FROM audit_log WHERE action IN "
+                                                     "('account.password_change', 'account.disable', 'account.enable')"),
+            "3");
 }
 
 struct Fixture {

@@ -113,6 +113,103 @@ TEST(WebServer, LoginMeLogout) {
   ExpectJsonError(s.Get(l, "/api/me"), 401, "not logged in");
 }
 
+TEST(LoginThrottle, WaitsDoubleAfterTheFreeFailuresAndASuccessClearsThem) {
+  LoginThrottle t({.free_failures = 3, .first_wait = 10s, .max_wait = 60s, .address_free_failures = 5});
+  const auto t0 = LoginThrottle::Clock::now();
+  for (int i = 0; i < 2; ++i) {
+    EXPECT_FALSE(t.Refused("tina", "10.0.0.1", t0));
+    t.Failed("tina", "10.0.0.1", t0);
+  }
+  EXPECT_FALSE(t.Refused("tina", "10.0.0.1", t0));
+  t.Failed("tina", "10.0.0.1", t0);  // the third in a row: 10 s
+  EXPECT_EQ(t.Refused("tina", "10.0.0.2", t0 + 1s), 9s);  // from anywhere
+  EXPECT_FALSE(t.Refused("tom", "10.0.0.2", t0 + 1s));    // other accounts are not locked out
+  EXPECT_FALSE(t.Refused("tina", "10.0.0.1", t0 + 10s));
+  t.Failed("tina", "10.0.0.1", t0 + 10s);  // 20 s, then 40 s, then at most 60 s
+  EXPECT_EQ(t.Refused("tina", "10.0.0.1", t0 + 10s), 20s);
+  t.Failed("tina", "10.0.0.1", t0 + 30s);
+  EXPECT_EQ(t.Refused("tina", "10.0.0.1", t0 + 30s), 40s);
+  // The address has failed 5 times now, over any usernames: it waits too, from its own first wait.
+  EXPECT_EQ(t.Refused("tom", "10.0.0.1", t0 + 30s), 10s);
+  t.Failed("tina", "10.0.0.1", t0 + 70s);
+  EXPECT_EQ(t.Refused("tina", "10.0.0.9", t0 + 70s), 60s);
+  t.Succeeded("tina");
+  EXPECT_FALSE(t.Refused("tina", "10.0.0.9", t0 + 70s));
+  EXPECT_THROW(LoginThrottle({.free_failures = 0}), InputError);
+  EXPECT_THROW(LoginThrottle({.first_wait = 10s, .max_wait = 5s}), InputError);
+}
+
+TEST(WebServer, RepeatedWrongPasswordsAreThrottledEvenBeforeTheRightOne) {
+  ServerOptions o;
+  o.login_throttle.free_failures = 3;
+  o.login_throttle.first_wait = 2s;
+  Station s("web_throttle", o);
+  auto c = s.Client();
+  const std::string wrong = R"({"username":"tech1","password":"wrong-password"})";
+  for (int i = 0; i < 3; ++i) ExpectJsonError(c.Post("/api/login", wrong, "application/json"), 401, "wrong username or password");
+  const auto refused = c.Post("/api/login", R"({"username":"tech1","password":"tech1-password"})", "application/json");
+  ExpectJsonError(refused, 429, "too many failed logins: try again in 2 s");
+  EXPECT_EQ(refused->get_header_value("Retry-After"), "2");
+  s.LogIn("tech2");  // another account logs in meanwhile
+  std::this_thread::sleep_for(2100ms);
+  s.LogIn("tech1");
+}
+
+TEST(WebServer, PasswordChangeNeedsTheCurrentOneAndEndsTheOtherLogins) {
+  Station s("web_password");
+  const Login here = s.LogIn("tech1"), elsewhere = s.LogIn("tech1");
+  ExpectJsonError(s.Post(here, "/api/me/password", {{"current_password", "nope-nope"}, {"new_password", "a new passphrase"}}),
+                  403, "current password is wrong");
+  ExpectJsonError(s.Post(here, "/api/me/password", {{"current_password", "tech1-password"}, {"new_password", "short"}}),
+                  400, "new_password: password: at least 8 characters");
+  ExpectJsonError(s.Post(here, "/api/me/password", {{"current_password", "tech1-password"}}), 400, "new_password");
+  ExpectJsonError(s.Post(here, "/api/me/password", {{"current_password", "tech1-password"}, {"new_password", "x1x2x3x4x5"}}, false),
+                  403, "X-CSRF-Token");
+  EXPECT_EQ(s.Get(elsewhere, "/api/me")->status, 200);  // nothing changed so far
+  const auto changed =
+      s.Post(here, "/api/me/password", {{"current_password", "tech1-password"}, {"new_password", "a new passphrase"}});
+  ASSERT_EQ(changed->status, 200) << changed->body;
+  EXPECT_EQ(s.Get(here, "/api/me")->status, 200);
+  ExpectJsonError(s.Get(elsewhere, "/api/me"), 401, "");
+  auto c = s.Client();
+  ExpectJsonError(c.Post("/api/login", R"({"username":"tech1","password":"tech1-password"})", "application/json"), 401, "wrong");
+  EXPECT_EQ(c.Post("/api/login", R"({"username":"tech1","password":"a new passphrase"})", "application/json")->status, 200);
+}
+
+TEST(WebServer, AnAdminDisablesAnAccountAndItsLoginsEnd) {
+  Station s("web_disable");
+  const Login admin = s.LogIn("admin"), tech = s.LogIn("tech1"), cur = s.LogIn("cur");
+  const json accounts = json::parse(s.Get(admin, "/api/accounts")->body);
+  int64_t tech_id = 0, admin_id = 0;
+  for (const auto& a : accounts) {
+    EXPECT_EQ(a["disabled"], false);
+    if (a["username"] == "tech1") tech_id = a["id"];
+    if (a["username"] == "admin") admin_id = a["id"];
+  }
+  const std::string path = "/api/accounts/" + std::to_string(tech_id) + "/disabled";
+  ExpectJsonError(s.Post(cur, path, {{"disabled", true}}), 403, "");
+  ExpectJsonError(s.Post(admin, path, {{"disabled", "yes"}}), 400, "disabled: expected true or false");
+  ExpectJsonError(s.Post(admin, "/api/accounts/999/disabled", {{"disabled", true}}), 404, "no such account");
+  ExpectJsonError(s.Post(admin, "/api/accounts/" + std::to_string(admin_id) + "/disabled", {{"disabled", true}}), 409,
+                  "cannot disable their own account");
+  EXPECT_EQ(s.Get(tech, "/api/me")->status, 200);
+  const auto off = s.Post(admin, path, {{"disabled", true}});
+  ASSERT_EQ(off->status, 200) << off->body;
+  EXPECT_EQ(json::parse(off->body)["disabled"], true);
+  ExpectJsonError(s.Get(tech, "/api/me"), 401, "");
+  auto c = s.Client();
+  ExpectJsonError(c.Post("/api/login", R"({"username":"tech1","password":"tech1-password"})", "application/json"), 403,
+                  "this account is disabled");
+  ExpectJsonError(c.Post("/api/login", R"({"username":"tech1","password":"wrong-password"})", "application/json"), 401,
+                  "wrong username or password");  // says nothing more without the password
+  ASSERT_EQ(s.Post(admin, path, {{"disabled", false}})->status, 200);
+  s.LogIn("tech1");
+  const json audit = json::parse(s.Get(admin, "/api/audit")->body);
+  int changes = 0;
+  for (const auto& a : audit) changes += a["action"] == "account.disable" || a["action"] == "account.enable";
+  EXPECT_EQ(changes, 2);
+}
+
 TEST(WebServer, StateChangesNeedTheCsrfToken) {
   Station s("web_csrf");
   const Login l = s.LogIn("tech1");
@@ -254,6 +351,15 @@ TEST(WebServer, SessionScanTrainingRebuildRetireExport) {
     EXPECT_NE(csp.find("form-action 'none'"), std::string::npos) << csp;
     EXPECT_EQ(csp.find("script-src"), std::string::npos) << csp;
     EXPECT_EQ(report->get_header_value_count("Content-Security-Policy"), 1u);
+    // The list of the export's files, to the same readers.
+    const auto listed = s.Get(tech, files.substr(0, files.size() - 1));
+    ASSERT_EQ(listed->status, 200) << listed->body;
+    const json list = json::parse(listed->body)["files"];
+    ASSERT_EQ(list.size(), 1u) << list.dump();
+    EXPECT_EQ(list[0]["name"], "report.html");
+    EXPECT_EQ(list[0]["bytes"], report->body.size());
+    ExpectJsonError(s.Get(s.LogIn("tech2"), files.substr(0, files.size() - 1)), 404, "no such session");
+    EXPECT_EQ(s.Get(cur, files.substr(0, files.size() - 1))->status, 200);
     ExpectJsonError(s.Get(tech, files + "missing.pdf"), 404, "no such file");
     ExpectJsonError(s.Get(tech, files + "..%2Fcapture.json"), 404, "no such route");
     ExpectJsonError(s.Get(tech, files + "x..html"), 404, "no such file");

@@ -208,8 +208,42 @@ async function showMeasurements(session) {
   } catch (e) { notify(`measurements: ${e.message}`); }
 }
 
+// The session's export, each file with what it is for; downloaded under the
+// session's pseudonym so files of different patients do not mix.
+const EXPORT_FILES = {
+  'fitted_restored.stl': 'fitted model in the patient\'s posture (STL, mm): for the splint',
+  'fitted_restored.obj': 'fitted model in the patient\'s posture (OBJ)',
+  'fitted_restored.ply': 'fitted model in the patient\'s posture (PLY)',
+  'fitted_standard.stl': 'fitted model in the standard posture (STL)',
+  'fitted_standard.obj': 'fitted model in the standard posture (OBJ)',
+  'fitted_standard.ply': 'fitted model in the standard posture (PLY)',
+  'scan.stl': 'the scan mesh (STL, mm)',
+  'scan.ply': 'the scan mesh (PLY)',
+  'deviation.ply': 'fitted model coloured by its deviation from the scan (PLY)',
+  'coefficients.json': 'shape model coefficients',
+  'measurements.json': 'hand measurements',
+  'report.html': 'the report',
+  'report.pdf': 'the report (PDF)',
+};
+const kB = (n) => (n >= 1 << 20 ? `${(n / (1 << 20)).toFixed(1)} MB` : `${Math.max(1, Math.round(n / 1024))} kB`);
+async function showFiles(session) {
+  const box = $('viewer-files');
+  box.hidden = true;
+  try {
+    const r = await api('GET', `/api/sessions/${session.id}/files`);
+    const files = r.files.filter((f) => EXPORT_FILES[f.name] || /\.(png|json)$/.test(f.name));
+    $('files-table').tBodies[0].replaceChildren(...files.map((f) => el('tr', { 'data-file': f.name },
+      el('td', {}, el('a', { href: `/api/sessions/${session.id}/files/${f.name}`, download: `${session.pseudonym}_${f.name}`,
+        'data-action': 'download' }, f.name)),
+      el('td', {}, EXPORT_FILES[f.name] || (f.name.endsWith('.png') ? 'picture' : 'data')),
+      el('td', { class: 'mono' }, kB(f.bytes)))));
+    box.hidden = files.length === 0;
+  } catch (e) { notify(`files: ${e.message}`); }
+}
+
 async function openResultViewer(session) {
   showMeasurements(session);
+  showFiles(session);
   const status = $('viewer-status');
   $('viewer-session').textContent = `#${session.id} (${session.pseudonym})`;
   $('viewer-card').hidden = false;
@@ -365,7 +399,16 @@ async function refreshCurator() {
 
 async function refreshAdmin() {
   const [accounts, audit] = await Promise.all([api('GET', '/api/accounts'), api('GET', '/api/audit')]);
-  $('accounts-table').tBodies[0].replaceChildren(...accounts.map((a) => el('tr', {}, el('td', {}, a.username), el('td', {}, a.role))));
+  $('accounts-table').tBodies[0].replaceChildren(...accounts.map((a) => el('tr', { 'data-username': a.username },
+    el('td', {}, a.username), el('td', {}, a.role), el('td', {}, badge(a.disabled ? 'disabled' : 'active', a.disabled ? 'failed' : 'done')),
+    el('td', {}, a.username === state.me.username ? '' : el('button', { class: 'small ghost', 'data-action': a.disabled ? 'enable' : 'disable',
+      onclick: async () => {
+        try {
+          await api('POST', `/api/accounts/${a.id}/disabled`, { disabled: !a.disabled });
+          notify(`Account ${a.username} ${a.disabled ? 'enabled' : 'disabled: its sign-ins have ended'}.`, 'ok');
+          refresh();
+        } catch (e) { notify(e.message); }
+      } }, a.disabled ? 'Enable' : 'Disable')))));
   $('audit-table').tBodies[0].replaceChildren(...audit.slice(0, 50).map((a) => el('tr', {},
     el('td', {}, utc(a.at_utc)), el('td', {}, a.actor), el('td', { class: 'mono' }, a.action),
     el('td', {}, a.subject_id || ''), el('td', {}, a.details))));
@@ -388,6 +431,21 @@ document.addEventListener('DOMContentLoaded', async () => {
       $('login-pass').value = '';
       enter(me);
     } catch (e) { notify(e.message); }
+  });
+  $('password-open').addEventListener('click', () => {
+    $('password-current').value = '';
+    $('password-new').value = '';
+    $('password-error').textContent = '';
+    $('password-dialog').showModal();
+  });
+  $('password-form').addEventListener('submit', async (ev) => {
+    if (ev.submitter && ev.submitter.value === 'cancel') return;
+    ev.preventDefault();
+    try {
+      await api('POST', '/api/me/password', { current_password: $('password-current').value, new_password: $('password-new').value });
+      $('password-dialog').close();
+      notify('Password changed; your other sign-ins have ended.', 'ok');
+    } catch (e) { $('password-error').textContent = e.message; }
   });
   $('logout').addEventListener('click', async () => {
     try { await api('POST', '/api/logout'); } catch (e) { /* already gone */ }

@@ -223,6 +223,25 @@ function startServer(model) {
       });
       assert(drawn > 0.05, `the hand covers ${(100 * drawn).toFixed(1)} % of the view`);
       console.log(`# viewer: ${status}; the hand covers ${(100 * drawn).toFixed(0)} % of the view`);
+    });
+
+    await check('the splint designer\'s files are listed and download', async () => {
+      await tina.waitForSelector('#viewer-files:not([hidden]) tr[data-file="fitted_restored.stl"]', { timeout: 10000 });
+      const names = await tina.$$eval('#files-table tbody tr', (rows) => rows.map((r) => r.dataset.file));
+      for (const f of ['fitted_restored.stl', 'fitted_standard.obj', 'scan.stl', 'coefficients.json', 'report.pdf'])
+        assert(names.includes(f), `${f} not listed (${names.join(', ')})`);
+      const link = '#files-table tr[data-file="fitted_restored.stl"] a[data-action="download"]';
+      assert((await tina.getAttribute(link, 'download')) === 'CHAIN-01_fitted_restored.stl', 'download name');
+      const [download] = await Promise.all([tina.waitForEvent('download'), tina.click(link)]);
+      const file = path.join(work, 'downloaded.stl');
+      await download.saveAs(file);
+      // Binary STL: 80-byte header, triangle count, 50 bytes a triangle.
+      const stl = fs.readFileSync(file);
+      const triangles = stl.readUInt32LE(80);
+      assert(triangles > 10000 && stl.length === 84 + 50 * triangles, `STL of ${stl.length} bytes, ${triangles} triangles`);
+      const exported = fs.readFileSync(path.join(data, 'captures', `session_${sessionId}`, 'export', 'fitted_restored.stl'));
+      assert(stl.equals(exported), 'the download differs from the exported file');
+      fs.rmSync(file);
       await tina.screenshot({ path: path.join(work, 'chain_result.png'), fullPage: true });
     });
 

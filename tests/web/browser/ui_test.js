@@ -102,6 +102,7 @@ async function logIn(browser, url, user, password) {
   addAccount('tina', 'technician', 'tina-password');
   addAccount('tom', 'technician', 'tom-password');
   addAccount('cora', 'curator', 'cora-password');
+  addAccount('ada', 'admin', 'ada-password');
   let station = await startServer();
   const { url } = station;
   // SwiftShader gives headless Chromium WebGL for the 3D viewer without a GPU.
@@ -280,12 +281,46 @@ async function logIn(browser, url, user, password) {
       assert(noCsrf === 403, `POST without CSRF token gave ${noCsrf}`);
     });
 
+    await check('a changed password needs the current one and signs out the other browser', async () => {
+      const elsewhere = await logIn(browser, url, 'tom', 'tom-password');
+      await elsewhere.waitForSelector('#tech-view', { state: 'visible', timeout: 10000 });
+      await tom.click('#password-open');
+      await tom.fill('#password-current', 'not-toms-password');
+      await tom.fill('#password-new', 'a new passphrase');
+      await tom.click('#password-confirm');
+      await tom.waitForSelector('#password-error:has-text("the current password is wrong")', { timeout: 5000 });
+      await tom.fill('#password-current', 'tom-password');
+      await tom.click('#password-confirm');
+      await tom.waitForSelector('#notice.ok:has-text("Password changed")', { timeout: 5000 });
+      assert(!(await tom.isVisible('#password-dialog')), 'the dialog stayed open');
+      await elsewhere.waitForSelector('#login-view', { state: 'visible', timeout: 10000 });  // its next refresh
+      await tom.waitForTimeout(1100);
+      assert(await tom.isVisible('#tech-view'), 'the browser that changed it was signed out');
+      await elsewhere.context().close();
+    });
+
     await check('logging out ends the session', async () => {
       await tom.click('#logout');
       await tom.waitForSelector('#login-view', { state: 'visible' });
       const status = await tom.evaluate(async () => (await fetch('/api/sessions')).status);
       assert(status === 401, `after logout GET /api/sessions gave ${status}`);
     });
+    await check('an admin disables an account: it cannot sign in until enabled again', async () => {
+      const ada = await logIn(browser, url, 'ada', 'ada-password');
+      await ada.waitForSelector('#accounts-table tr[data-username="tom"] button[data-action="disable"]', { timeout: 10000 });
+      assert((await ada.$$('#accounts-table tr[data-username="ada"] button')).length === 0, 'an admin is offered to disable herself');
+      await ada.click('#accounts-table tr[data-username="tom"] button[data-action="disable"]');
+      await ada.waitForSelector('#accounts-table tr[data-username="tom"] .badge[data-state="disabled"]', { timeout: 10000 });
+      const page = await logIn(browser, url, 'tom', 'a new passphrase');
+      await page.waitForSelector('#notice.error:has-text("this account is disabled")', { timeout: 10000 });
+      await ada.click('#accounts-table tr[data-username="tom"] button[data-action="enable"]');
+      await ada.waitForSelector('#accounts-table tr[data-username="tom"] .badge[data-state="active"]', { timeout: 10000 });
+      await page.click('#login-submit');
+      await page.waitForSelector('#tech-view', { state: 'visible', timeout: 10000 });
+      await page.context().close();
+      await ada.context().close();
+    });
+
     await check('a station killed during a model rebuild restarts with the job interrupted and resumable', async () => {
       await cora.waitForTimeout(1100);  // the retire above is refreshed into the page
       await cora.click('#rebuild');
