@@ -79,7 +79,7 @@ function startServer(model) {
   console.log(`# model of 12 simulated subjects built in ${((Date.now() - t_model) / 1000).toFixed(1)} s`);
   handstation(['account', 'add', '--data', data, '--username', 'tina', '--role', 'technician'], 'tina-password\n');
   handstation(['account', 'add', '--data', data, '--username', 'cora', '--role', 'curator'], 'cora-password\n');
-  const station = await startServer(model);
+  let station = await startServer(model);
   const browser = await chromium.launch({ executablePath: process.env.CHROMIUM, headless: true,
     args: ['--no-sandbox', '--use-angle=swiftshader', '--enable-unsafe-swiftshader'] });
   const logIn = async (user, password) => {
@@ -93,8 +93,10 @@ function startServer(model) {
   };
   const row = 'tr[data-pseudonym="CHAIN-01"]';
   let sessionId = null;
+  let chainDone = false;  // the checks after the chain need its result
+  const needChain = () => assert(chainDone, 'not checked: the chain did not finish');
   try {
-    const tina = await logIn('tina', 'tina-password');
+    let tina = await logIn('tina', 'tina-password');
     await check('the preview shows the simulated hand in all 50 cameras of the rig', async () => {
       await tina.waitForSelector('#preview-status[data-state="live"]', { timeout: 30000 });
       // Until the simulated hand is placed (a few seconds after the start) the tiles say so.
@@ -124,7 +126,7 @@ function startServer(model) {
       assert(without.length === 0, `no hand seen in the tiles of cameras ${without.join(', ')}: ${JSON.stringify(tiles[without[0]])}`);
     });
 
-    await check('a session started in the browser runs the whole chain to the report, live', async () => {
+    await check('a session started in the browser runs the whole chain to the report, live, through a station killed in the reconstruction', async () => {
       await tina.check('#posture-ok');
       await tina.fill('#pseudonym', 'CHAIN-01');
       await tina.selectOption('#consent', 'given');
@@ -134,11 +136,30 @@ function startServer(model) {
       sessionId = await tina.getAttribute(row, 'data-session');
       const seen = [];
       let paused = false;
+      let killed = null;  // the session's capture stage as it was when the station was killed
+      const sessionFile = () => JSON.parse(fs.readFileSync(path.join(data, 'captures', `session_${sessionId}`, 'session.json'), 'utf8'));
       for (;;) {
         const text = (await tina.textContent(`${row} .progress-text`).catch(() => '')) || '';
         const m = /^\d+% (\w+)(?: \.\.\.|:)/.exec(text.trim());  // "40% register ..." or "50% register: <summary>"
         const stage = m && CHAIN_ORDER.includes(m[1]) ? m[1] : null;
         if (stage && seen[seen.length - 1] !== stage) seen.push(stage);
+        if (stage === 'reconstruct' && !killed) {
+          // The station dies (SIGKILL) two seconds into the reconstruction; restarted, the
+          // technician finds the job interrupted and resumes it: the chain goes on from the
+          // reconstruction, the capture is kept as it was.
+          await tina.waitForTimeout(2000);
+          killed = sessionFile().stages.capture;
+          station.server.kill('SIGKILL');
+          await new Promise((r) => station.server.on('exit', r));
+          station = await startServer(model);
+          await tina.context().close();
+          tina = await logIn('tina', 'tina-password');
+          await tina.waitForSelector(`${row} .badge[data-state="interrupted"]`, { timeout: 20000 });
+          const state = sessionFile().stages;
+          assert(state.capture.state === 'done' && state.reconstruct.state === 'running', `after the kill: ${JSON.stringify(state)}`);
+          await tina.click(`${row} button[data-action="resume"]`);
+          continue;
+        }
         if ((await tina.getAttribute('#preview-status', 'data-state')) === 'paused') paused = true;
         if (await tina.$(`${row} .badge[data-state="failed"]`)) throw new Error(`the chain failed: ${text}`);
         if (await tina.$(`${row} a[data-action="report"]`)) break;
@@ -146,19 +167,27 @@ function startServer(model) {
         await tina.waitForTimeout(500);
       }
       const seconds = (Date.now() - t0) / 1000;
-      console.log(`# capture to report through the server, as the technician sees it: ${seconds.toFixed(1)} s`);
+      console.log(`# click to report through the server, with the kill, restart and resume: ${seconds.toFixed(1)} s`);
       console.log(`# stages seen live: ${seen.join(', ')}`);
       const order = seen.map((s) => CHAIN_ORDER.indexOf(s));
       assert(order.every((v, i) => i === 0 || v > order[i - 1]), `stages out of order: ${seen.join(', ')}`);
       for (const s of ['capture', 'reconstruct', 'register']) assert(seen.includes(s), `stage ${s} not shown (${seen.join(', ')})`);
       assert(paused, 'the preview did not pause for the capture');
       const session = JSON.parse(fs.readFileSync(path.join(data, 'captures', `session_${sessionId}`, 'session.json'), 'utf8'));
-      console.log(`# stage seconds: ${CHAIN_ORDER.map((s) => `${s} ${(session.stages[s]?.seconds ?? NaN).toFixed(1)}`).join(', ')}`);
+      const stageSeconds = CHAIN_ORDER.map((s) => session.stages[s]?.seconds ?? NaN);
+      console.log(`# stage seconds: ${CHAIN_ORDER.map((s, i) => `${s} ${stageSeconds[i].toFixed(1)}`).join(', ')}; ` +
+        `capture to report without the simulator's evaluate stage ${stageSeconds.reduce((a, b, i) => a + (CHAIN_ORDER[i] === 'evaluate' ? 0 : b), 0).toFixed(1)} s`);
       for (const s of CHAIN_ORDER) assert(session.stages[s]?.state === 'done', `stage ${s}: ${JSON.stringify(session.stages[s])}`);
+      assert(killed, 'the station was not killed in the reconstruction');
+      assert(JSON.stringify(session.stages.capture) === JSON.stringify(killed), `the capture changed: ${JSON.stringify(session.stages.capture)}`);
+      const leftovers = fs.readdirSync(path.join(data, 'captures', `session_${sessionId}`)).filter((n) => n.endsWith('.partial'));
+      assert(leftovers.length === 0, `left behind: ${leftovers.join(', ')}`);
       console.log(`# ${session.stages.evaluate.summary.line}`);
+      chainDone = true;
     });
 
     await check('the quality verdict of the chain is accept with 50 cameras checked', async () => {
+      needChain();
       await tina.waitForSelector(`${row} .badge[data-state="accept"]`, { timeout: 10000 });
       await tina.click(`${row} button[data-action="quality"]`);
       await tina.waitForSelector('#quality-card:not([hidden]) #quality-verdict .badge[data-state="accept"]', { timeout: 10000 });
@@ -169,6 +198,7 @@ function startServer(model) {
     });
 
     await check('the report opens, in HTML with its pictures and in PDF', async () => {
+      needChain();
       const href = await tina.getAttribute(`${row} a[data-action="report"]`, 'href');
       const [report] = await Promise.all([tina.context().waitForEvent('page'), tina.click(`${row} a[data-action="report"]`)]);
       await report.waitForLoadState('load');
@@ -192,6 +222,7 @@ function startServer(model) {
     });
 
     await check('the 3D result shows the fitted hand with its deviation and the measurements', async () => {
+      needChain();
       await tina.click(`${row} button[data-action="viewer"]`);
       await tina.waitForSelector('#viewer-measurements:not([hidden])', { timeout: 20000 });
       const hand = await tina.textContent('#measurements-hand');
@@ -226,6 +257,7 @@ function startServer(model) {
     });
 
     await check('the splint designer\'s files are listed and download', async () => {
+      needChain();
       await tina.waitForSelector('#viewer-files:not([hidden]) tr[data-file="fitted_restored.stl"]', { timeout: 10000 });
       const names = await tina.$$eval('#files-table tbody tr', (rows) => rows.map((r) => r.dataset.file));
       for (const f of ['fitted_restored.stl', 'fitted_standard.obj', 'scan.stl', 'coefficients.json', 'report.pdf'])
@@ -246,6 +278,7 @@ function startServer(model) {
     });
 
     await check('the curator sees the scan with its registered mesh', async () => {
+      needChain();
       const cora = await logIn('cora', 'cora-password');
       await cora.waitForSelector('#scans-table tr[data-pseudonym="CHAIN-01"]', { timeout: 10000 });
       const scans = await cora.evaluate(async () => (await fetch('/api/scans')).json());
