@@ -20,7 +20,7 @@ TEST(SimulatedHandPreview, ShowsTheHandAtThePreviewSizeOnceReady) {
   spec.seed = 1000;
   spec.grid = 1.0;
   spec.supersampling = 1;
-  SimulatedHandPreview preview(rig, options, spec, sim::BuildTemplate());
+  SimulatedHandPreview preview(rig, options, spec, sim::BuildTemplate({.target_edge_length = 3.0}));  // a coarse template: quicker
   const capture::RigConfig small = capture::PreviewRigConfig(rig, options);
   capture::FrameRequest request;
   request.camera_id = "cam00";
