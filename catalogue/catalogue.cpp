@@ -933,10 +933,11 @@ void Catalogue::Audit(const Account& actor, const std::string& action, int64_t s
   AuditLocked(actor, action, subject_id, details);
 }
 
-std::vector<AuditEntry> Catalogue::ListAudit(int limit) {
+std::vector<AuditEntry> Catalogue::ListAudit(int limit, int64_t subject_id) {
   std::lock_guard lock(mutex_);
-  Statement s(db_, "SELECT id, at_utc, actor, action, COALESCE(subject_id, 0), details FROM audit_log ORDER BY id DESC LIMIT ?");
-  s.Bind(1, limit);
+  Statement s(db_, "SELECT id, at_utc, actor, action, COALESCE(subject_id, 0), details FROM audit_log "
+                   "WHERE ? = 0 OR subject_id = ? ORDER BY id DESC LIMIT ?");
+  s.Bind(1, subject_id).Bind(2, subject_id).Bind(3, limit);
   std::vector<AuditEntry> out;
   while (s.Step()) out.push_back({s.Int(0), s.Text(1), s.Text(2), s.Text(3), s.Int(4), s.Text(5)});
   return out;

@@ -224,7 +224,8 @@ class Catalogue {
 
   // Audit log: who saw, changed or exported which subject's data.
   void Audit(const Account& actor, const std::string& action, int64_t subject_id, const std::string& details);
-  std::vector<AuditEntry> ListAudit(int limit = 200);
+  // Newest first; subject_id > 0: only the entries about that subject.
+  std::vector<AuditEntry> ListAudit(int limit = 200, int64_t subject_id = 0);
 
   // Writes <out_dir>/<opaque id>.<ext> (the template-topology mesh) for every
   // scan in the training set and <out_dir>/manifest.json listing opaque ids and

@@ -893,6 +893,36 @@ void Server::Routes() {
                      {"subject_id", a.subject_id}, {"details", a.details}});
     return out;
   }));
+  // The audit trail as CSV, oldest first: all of it, or what concerns one subject (a
+  // patient asking who saw their data). The export is itself audited.
+  http.Get("/api/audit.csv", wrap(kAdmin, false, [this](Request& r) {
+    int64_t subject = 0;
+    if (r.http.has_param("subject")) {
+      const std::string v = r.http.get_param_value("subject");
+      if (v.empty() || v.size() > 18 || v.find_first_not_of("0123456789") != std::string::npos)
+        throw ApiError(400, "subject: expected a subject id");
+      subject = std::stoll(v);
+      if (!catalogue_->FindSubject(subject)) throw ApiError(404, "no such subject");
+    }
+    std::vector<catalogue::AuditEntry> entries = catalogue_->ListAudit(1000000, subject);
+    std::reverse(entries.begin(), entries.end());
+    const auto field = [](const std::string& v) {  // RFC 4180; a leading =, +, - or @ cannot start a spreadsheet formula
+      std::string out = "\"";
+      if (!v.empty() && std::string("=+-@").find(v[0]) != std::string::npos) out += '\'';
+      for (char ch : v) out += ch == '"' ? std::string("\"\"") : std::string(1, ch);
+      return out + "\"";
+    };
+    std::string csv = "id,at_utc,actor,action,subject_id,details\r\n";
+    for (const auto& a : entries)
+      csv += Concat(a.id, ",", field(a.at_utc), ",", field(a.actor), ",", field(a.action), ",",
+                    a.subject_id ? std::to_string(a.subject_id) : "", ",", field(a.details), "\r\n");
+    catalogue_->Audit(r.who(), "audit.export", subject, Concat(entries.size(), " entries"));
+    r.res.status = 200;
+    r.res.set_header("Content-Disposition", Concat("attachment; filename=\"audit", subject ? Concat("_subject", subject) : "",
+                                                   "_", catalogue::UtcNow().substr(0, 10), ".csv\""));
+    r.res.set_content(csv, "text/csv; charset=utf-8");
+    return nullptr;
+  }));
   http.Get("/api/health", wrap(kPublic, false, [this](Request&) {
     return json{{"ok", true}, {"schema_version", catalogue_->SchemaVersion()}};
   }));

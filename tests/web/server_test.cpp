@@ -176,6 +176,41 @@ TEST(WebServer, PasswordChangeNeedsTheCurrentOneAndEndsTheOtherLogins) {
   EXPECT_EQ(c.Post("/api/login", R"({"username":"tech1","password":"a new passphrase"})", "application/json")->status, 200);
 }
 
+TEST(WebServer, TheAuditTrailExportsAsCsvWholeOrForOneSubject) {
+  Station s("web_audit_csv");
+  const Login admin = s.LogIn("admin"), tech = s.LogIn("tech1");
+  const json started = json::parse(s.Post(tech, "/api/sessions", {{"pseudonym", "AUD-1"}, {"consent", "given"}})->body);
+  const int64_t subject = started["session"]["subject_id"];
+  s.Post(tech, "/api/sessions", {{"pseudonym", "AUD-2"}, {"consent", "given"}});
+  // A detail that a spreadsheet would run as a formula, and one with quotes and a comma.
+  s.server->catalogue().Audit(s.server->catalogue().ListAccounts()[0], "test.note", subject, "=HYPERLINK(\"x\"), said \"hi\"");
+  const auto all = s.Get(admin, "/api/audit.csv");
+  ASSERT_EQ(all->status, 200) << all->body;
+  EXPECT_EQ(all->get_header_value("Content-Type"), "text/csv; charset=utf-8");
+  EXPECT_NE(all->get_header_value("Content-Disposition").find("attachment; filename=\"audit_"), std::string::npos);
+  EXPECT_EQ(all->body.rfind("id,at_utc,actor,action,subject_id,details\r\n", 0), 0u) << all->body.substr(0, 80);
+  EXPECT_NE(all->body.find("\"login\""), std::string::npos);
+  EXPECT_NE(all->body.find("\"'=HYPERLINK(\"\"x\"\"), said \"\"hi\"\"\""), std::string::npos) << all->body;
+  const auto one = s.Get(admin, "/api/audit.csv?subject=" + std::to_string(subject));
+  ASSERT_EQ(one->status, 200) << one->body;
+  EXPECT_NE(one->body.find("\"session.start\""), std::string::npos);
+  EXPECT_EQ(one->body.find("\"login\""), std::string::npos) << "entries about no subject in a subject's export";
+  for (std::size_t at = one->body.find("\r\n") + 2; at < one->body.size(); at = one->body.find("\r\n", at) + 2) {
+    const std::string line = one->body.substr(at, one->body.find("\r\n", at) - at);
+    int commas = 0;
+    std::size_t field = 0;
+    for (std::size_t i = 0; i < line.size() && commas < 4; ++i)  // the subject id is the fifth field
+      if (line[i] == ',') field = i + 1, ++commas;
+    EXPECT_EQ(line.substr(field, line.find(',', field) - field), std::to_string(subject)) << line;
+  }
+  ExpectJsonError(s.Get(admin, "/api/audit.csv?subject=x1"), 400, "subject: expected a subject id");
+  ExpectJsonError(s.Get(admin, "/api/audit.csv?subject=999"), 404, "no such subject");
+  ExpectJsonError(s.Get(tech, "/api/audit.csv"), 403, "");
+  const json audit = json::parse(s.Get(admin, "/api/audit")->body);
+  EXPECT_EQ(audit[0]["action"], "audit.export");  // the export of one subject's trail, audited under that subject
+  EXPECT_EQ(audit[0]["subject_id"], subject);
+}
+
 TEST(WebServer, AnAdminDisablesAnAccountAndItsLoginsEnd) {
   Station s("web_disable");
   const Login admin = s.LogIn("admin"), tech = s.LogIn("tech1"), cur = s.LogIn("cur");

@@ -309,6 +309,13 @@ async function logIn(browser, url, user, password) {
       const ada = await logIn(browser, url, 'ada', 'ada-password');
       await ada.waitForSelector('#accounts-table tr[data-username="tom"] button[data-action="disable"]', { timeout: 10000 });
       assert((await ada.$$('#accounts-table tr[data-username="ada"] button')).length === 0, 'an admin is offered to disable herself');
+      const [csv] = await Promise.all([ada.waitForEvent('download'), ada.click('#audit-csv')]);
+      const auditFile = path.join(work, 'audit.csv');
+      await csv.saveAs(auditFile);
+      const lines = fs.readFileSync(auditFile, 'utf8').split('\r\n');
+      assert(lines[0] === 'id,at_utc,actor,action,subject_id,details', `audit CSV header: ${lines[0]}`);
+      assert(lines.some((l) => l.includes('"scan.retire"')), 'the retire is not in the audit CSV');
+      fs.rmSync(auditFile);
       await ada.click('#accounts-table tr[data-username="tom"] button[data-action="disable"]');
       await ada.waitForSelector('#accounts-table tr[data-username="tom"] .badge[data-state="disabled"]', { timeout: 10000 });
       const page = await logIn(browser, url, 'tom', 'a new passphrase');
