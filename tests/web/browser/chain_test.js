@@ -1,41 +1,23 @@
 // The whole scan chain driven from the browser: `handstation serve --model` on the
 // simulated 50-camera rig (no COLMAP, supersampling 1: both have their own tests), a
 // technician in headless Chromium watches the preview of all 50 cameras, confirms the
-// posture, starts a session and follows the stages live until the report; then the
-// quality verdict, the report (HTML and PDF), the 3D result of the fitted model and its
-// measurements, all as the chain wrote them. Prints the time from the click to the
-// report as the technician sees it, and each stage's time from the session.
+// posture, starts a session and follows the stages live until the report (the station
+// is killed in the reconstruction and the job resumed); then the quality verdict, the
+// report (HTML and PDF), the 3D result of the fitted model with its measurements, and
+// the files, all as the chain wrote them. Prints the time from the click to the report
+// and each stage's time.
 //   chain_test.js <handstation> <work folder> <rig file>
 'use strict';
-const { chromium } = require('playwright-core');
-const { spawn, spawnSync } = require('child_process');
 const fs = require('fs');
 const os = require('os');
 const path = require('path');
+const h = require('./harness');
+const { check, assert } = h;
 
 const [exe, work, rig] = process.argv.slice(2);
 const data = fs.mkdtempSync(path.join(os.tmpdir(), 'hs_browser_chain_'));
 const CHAIN_ORDER = ['capture', 'quality', 'reconstruct', 'register', 'correct', 'fit', 'restore', 'measure', 'evaluate', 'export'];
-let passed = 0;
-let failed = 0;
-
-async function check(name, fn) {
-  try {
-    await fn();
-    passed++;
-    console.log(`ok - ${name}`);
-  } catch (e) {
-    failed++;
-    console.log(`FAILED - ${name}: ${e.message.split('\n')[0]}`);
-  }
-}
-function assert(cond, what) { if (!cond) throw new Error(what); }
-
-function handstation(args, input) {
-  const r = spawnSync(exe, args, { input, encoding: 'utf8' });
-  if (r.status !== 0) throw new Error(`handstation ${args.slice(0, 2).join(' ')}: ${r.stderr || r.stdout}`);
-  return r.stdout;
-}
+const handstation = (args, input) => h.handstation(exe, args, input);
 
 // A small posture-invariant model (12 simulated subjects) with its template and weights,
 // as tests/station/station_test_util.h builds it.
@@ -55,24 +37,10 @@ function buildModel(dir) {
   return model;
 }
 
-function startServer(model) {
-  const server = spawn(exe, ['serve', '--data', data, '--port', '0', '--rig', rig, '--model', model, '--no-colmap',
-    '--sim-supersampling', '1', '--workers', '1'], { stdio: ['ignore', 'pipe', 'pipe'] });
-  let log = '';
-  return new Promise((resolve, reject) => {
-    const timer = setTimeout(() => reject(new Error(`server did not start: ${log}`)), 60000);
-    const onData = (chunk) => {
-      log += chunk;
-      const m = /http:\/\/127\.0\.0\.1:(\d+)\//.exec(log);
-      if (m) { clearTimeout(timer); resolve({ server, url: `http://127.0.0.1:${m[1]}`, log: () => log }); }
-    };
-    server.stdout.on('data', onData);
-    server.stderr.on('data', onData);
-    server.on('exit', (code) => { clearTimeout(timer); reject(new Error(`server exited ${code}: ${log}`)); });
-  });
-}
+const startServer = (model) => h.startServer(exe, ['--data', data, '--port', '0', '--rig', rig, '--model', model,
+  '--no-colmap', '--sim-supersampling', '1', '--workers', '1'], 60000);
 
-(async () => {
+h.run(async () => {
   const modelDir = fs.mkdtempSync(path.join(os.tmpdir(), 'hs_browser_chain_model_'));
   const t_model = Date.now();
   const model = buildModel(modelDir);
@@ -80,17 +48,8 @@ function startServer(model) {
   handstation(['account', 'add', '--data', data, '--username', 'tina', '--role', 'technician'], 'tina-password\n');
   handstation(['account', 'add', '--data', data, '--username', 'cora', '--role', 'curator'], 'cora-password\n');
   let station = await startServer(model);
-  const browser = await chromium.launch({ executablePath: process.env.CHROMIUM, headless: true,
-    args: ['--no-sandbox', '--use-angle=swiftshader', '--enable-unsafe-swiftshader'] });
-  const logIn = async (user, password) => {
-    const page = await (await browser.newContext({ viewport: { width: 1280, height: 900 } })).newPage();
-    page.on('pageerror', (e) => console.log(`# page error (${user}): ${e.message}`));
-    await page.goto(station.url);
-    await page.fill('#login-user', user);
-    await page.fill('#login-pass', password);
-    await page.click('#login-submit');
-    return page;
-  };
+  const browser = await h.launchBrowser();
+  const logIn = (user, password) => h.logIn(browser, station.url, user, password);
   const row = 'tr[data-pseudonym="CHAIN-01"]';
   let sessionId = null;
   let chainDone = false;  // the checks after the chain need its result
@@ -240,18 +199,7 @@ function startServer(model) {
       assert((await tina.getAttribute('#viewer-status', 'data-state')) === 'ready', `viewer: ${status}`);
       const vertices = Number((/([\d,]+) vertices/.exec(status) || ['', '0'])[1].replace(/,/g, ''));
       assert(vertices > 10000, `viewer: ${status}`);
-      const drawn = await tina.evaluate(() => {
-        const src = document.querySelector('#viewer-canvas canvas');
-        const c = document.createElement('canvas');
-        c.width = src.width; c.height = src.height;
-        const g = c.getContext('2d');
-        g.drawImage(src, 0, 0);
-        const d = g.getImageData(0, 0, c.width, c.height).data;
-        const bg = [d[0], d[1], d[2]];
-        let hand = 0;
-        for (let i = 0; i < d.length; i += 4) if (Math.abs(d[i] - bg[0]) + Math.abs(d[i + 1] - bg[1]) + Math.abs(d[i + 2] - bg[2]) > 30) hand++;
-        return hand / (c.width * c.height);
-      });
+      const { drawn } = await h.viewerPixels(tina);
       assert(drawn > 0.05, `the hand covers ${(100 * drawn).toFixed(1)} % of the view`);
       console.log(`# viewer: ${status}; the hand covers ${(100 * drawn).toFixed(0)} % of the view`);
     });
@@ -288,16 +236,9 @@ function startServer(model) {
     });
   } finally {
     await browser.close();
-    station.server.kill('SIGTERM');
-    await new Promise((r) => station.server.on('exit', r));
-    if (failed) console.log(station.log());
+    await h.stopServer(station);
+    if (h.tally.failed) console.log(station.log());
     fs.rmSync(data, { recursive: true, force: true });
     fs.rmSync(modelDir, { recursive: true, force: true });
   }
-  console.log(`${passed} passed, ${failed} failed`);
-  process.exit(failed ? 1 : 0);
-})().catch((e) => {
-  console.log(`FAILED - ${e.message}`);
-  console.log(`${passed} passed, ${failed + 1} failed`);
-  process.exit(1);
 });

@@ -5,32 +5,17 @@
 // the 3D result; a curator adds the scans to the training set, rebuilds the
 // model, retires a scan and compares two model versions.
 'use strict';
-const { chromium } = require('playwright-core');
-const { spawn, spawnSync } = require('child_process');
 const fs = require('fs');
 const os = require('os');
 const path = require('path');
+const h = require('./harness');
+const { check, assert } = h;
 
 const [exe, work] = process.argv.slice(2);
 const data = fs.mkdtempSync(path.join(os.tmpdir(), 'hs_browser_'));
-let passed = 0;
-let failed = 0;
-
-async function check(name, fn) {
-  try {
-    await fn();
-    passed++;
-    console.log(`ok - ${name}`);
-  } catch (e) {
-    failed++;
-    console.log(`FAILED - ${name}: ${e.message.split('\n')[0]}`);
-  }
-}
-function assert(cond, what) { if (!cond) throw new Error(what); }
 
 function addAccount(user, role, password) {
-  const r = spawnSync(exe, ['account', 'add', '--data', data, '--username', user, '--role', role], { input: password + '\n' });
-  if (r.status !== 0) throw new Error(`account add ${user}: ${r.stderr}`);
+  h.handstation(exe, ['account', 'add', '--data', data, '--username', user, '--role', role], password + '\n');
 }
 
 function startServer() {
@@ -43,19 +28,7 @@ function startServer() {
     ...[0, 1, 2].map((i) => `  - {id: cam0${i}, address: cam0${i}}`),
     '  - {id: cam03, address: cam03, exposure_us: 40000}',
     ''].join('\n'));
-  const server = spawn(exe, ['serve', '--data', data, '--port', '0', '--rig', rig, '--workers', '2'], { stdio: ['ignore', 'pipe', 'pipe'] });
-  let log = '';
-  return new Promise((resolve, reject) => {
-    const timer = setTimeout(() => reject(new Error(`server did not start: ${log}`)), 20000);
-    const onData = (chunk) => {
-      log += chunk;
-      const m = /http:\/\/127\.0\.0\.1:(\d+)\//.exec(log);
-      if (m) { clearTimeout(timer); resolve({ server, url: `http://127.0.0.1:${m[1]}`, log: () => log }); }
-    };
-    server.stdout.on('data', onData);
-    server.stderr.on('data', onData);
-    server.on('exit', (code) => { clearTimeout(timer); reject(new Error(`server exited ${code}: ${log}`)); });
-  });
+  return h.startServer(exe, ['--data', data, '--port', '0', '--rig', rig, '--workers', '2']);
 }
 
 // What the scan chain's export writes for the viewer (export/deviation.ply): here a
@@ -87,27 +60,16 @@ async function httpStatus(url) {
   });
 }
 
-async function logIn(browser, url, user, password) {
-  const context = await browser.newContext({ viewport: { width: 1280, height: 900 } });
-  const page = await context.newPage();
-  page.on('pageerror', (e) => console.log(`# page error (${user}): ${e.message}`));
-  await page.goto(url);
-  await page.fill('#login-user', user);
-  await page.fill('#login-pass', password);
-  await page.click('#login-submit');
-  return page;
-}
+const logIn = h.logIn;
 
-(async () => {
+h.run(async () => {
   addAccount('tina', 'technician', 'tina-password');
   addAccount('tom', 'technician', 'tom-password');
   addAccount('cora', 'curator', 'cora-password');
   addAccount('ada', 'admin', 'ada-password');
   let station = await startServer();
   const { url } = station;
-  // SwiftShader gives headless Chromium WebGL for the 3D viewer without a GPU.
-  const browser = await chromium.launch({ executablePath: process.env.CHROMIUM, headless: true,
-    args: ['--no-sandbox', '--use-angle=swiftshader', '--enable-unsafe-swiftshader'] });
+  const browser = await h.launchBrowser();
   try {
     await check('a wrong password is refused with a clear message', async () => {
       const page = await logIn(browser, url, 'tina', 'not-her-password');
@@ -217,20 +179,7 @@ async function logIn(browser, url, user, password) {
       assert(status.includes('6 vertices, 8 triangles'), status);
       assert((await tina.textContent('.legend')).includes('1 mm'), 'legend');
       // Red and blue pixels on the canvas: the mesh is drawn with its vertex colours.
-      const px = await tina.evaluate(() => {
-        const src = document.querySelector('#viewer-canvas canvas');
-        const c = document.createElement('canvas');
-        c.width = src.width; c.height = src.height;
-        const g = c.getContext('2d');
-        g.drawImage(src, 0, 0);
-        const d = g.getImageData(0, 0, c.width, c.height).data;
-        let red = 0, blue = 0;
-        for (let i = 0; i < d.length; i += 4) {
-          if (d[i] > d[i + 1] + 60 && d[i] > d[i + 2] + 60) red++;
-          if (d[i + 2] > d[i] + 60 && d[i + 2] > d[i + 1] + 60) blue++;
-        }
-        return { red, blue };
-      });
+      const px = await h.viewerPixels(tina);
       assert(px.red > 50 && px.blue > 50, `canvas pixels red ${px.red}, blue ${px.blue}`);
       const before = await tina.evaluate(() => document.querySelector('#viewer-canvas canvas').toDataURL());
       const box = await tina.$('#viewer-canvas canvas').then((e) => e.boundingBox());
@@ -364,17 +313,8 @@ async function logIn(browser, url, user, password) {
 
   } finally {
     await browser.close();
-    if (station.server.exitCode === null) {
-      station.server.kill('SIGTERM');
-      await new Promise((r) => station.server.on('exit', r));
-    }
-    if (failed) console.log(station.log());
+    await h.stopServer(station);
+    if (h.tally.failed) console.log(station.log());
     fs.rmSync(data, { recursive: true, force: true });
   }
-  console.log(`${passed} passed, ${failed} failed`);
-  process.exit(failed ? 1 : 0);
-})().catch((e) => {
-  console.log(`FAILED - ${e.message}`);
-  console.log(`${passed} passed, ${failed + 1} failed`);
-  process.exit(1);
 });
