@@ -888,16 +888,18 @@ void Catalogue::UpdateJob(int64_t job_id, const std::string& state, double progr
       .Bind(5, UtcNow()).Bind(6, job_id).Run();
 }
 
-Job Catalogue::RequeueJob(int64_t job_id) {
+Job Catalogue::RequeueJob(int64_t job_id, const json& params_patch) {
   std::lock_guard lock(mutex_);
   Transaction t(*this);
   const std::optional<Job> job = FindJob(job_id);
   if (!job) throw InputError(Concat("job ", job_id, ": not found"));
   if (job->state != "interrupted" && job->state != "failed")
     throw InputError(Concat("job ", job_id, ": is ", job->state, "; only interrupted or failed jobs can be resumed"));
+  json params = job->params.is_object() ? job->params : json::object();
+  if (params_patch.is_object()) params.merge_patch(params_patch);
   Statement(db_, "UPDATE jobs SET state = 'queued', progress = 0, message = 'resumed', attempts = attempts + 1, "
-                 "updated_utc = ? WHERE id = ?")
-      .Bind(1, UtcNow()).Bind(2, job_id).Run();
+                 "params = ?, updated_utc = ? WHERE id = ?")
+      .Bind(1, params.dump()).Bind(2, UtcNow()).Bind(3, job_id).Run();
   t.Commit();
   return *FindJob(job_id);
 }

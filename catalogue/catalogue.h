@@ -218,7 +218,8 @@ class Catalogue {
   void UpdateJob(int64_t job_id, const std::string& state, double progress, const std::string& message,
                  const nlohmann::json& result = nullptr);
   // interrupted -> queued (attempts + 1); InputError if the job is not interrupted or failed.
-  Job RequeueJob(int64_t job_id);
+  // params_patch (an RFC 7386 merge patch: null removes a key) changes the job's parameters.
+  Job RequeueJob(int64_t job_id, const nlohmann::json& params_patch = nullptr);
   // After a crash: jobs queued or running -> interrupted, stage states queued/running -> interrupted.
   RecoveryReport MarkInterruptedWork();
 

@@ -60,7 +60,8 @@ web::CaptureStage RigCaptureStage(const fs::path& rig_file) {
 // The scan stage with a model: the whole chain as a scan session (station/scan_session.h)
 // at <data>/<out_rel>; a simulated rig images a simulated subject (`sim`, with seed
 // 1000 + session id). A resumed job continues the session where the interrupted attempt
-// stopped. `model_file` is checked by the caller (Serve loads it once at start).
+// stopped, or from the stage its `rerun_from` names (a retake: "capture"). `model_file`
+// is checked by the caller (Serve loads it once at start).
 web::CaptureStage ScanChainStage(const fs::path& rig_file, const fs::path& model_file, bool run_colmap,
                                  SimCaptureSpec sim) {
   const bool simulated = IsSimulatedRig(capture::LoadRigConfig(rig_file));
@@ -84,13 +85,16 @@ web::CaptureStage ScanChainStage(const fs::path& rig_file, const fs::path& model
       }
       session.emplace(ScanSession::Create(folder, c));
     }
+    std::optional<SessionStage> from;
+    if (ctx.params.contains("rerun_from") && ctx.params["rerun_from"].is_string())
+      from = ParseStage(ctx.params["rerun_from"].get<std::string>());  // InputError naming the stages
     session->Run([&ctx](const StageProgress& p) {
       if (ctx.cameras_done && (p.stage != SessionStage::kCapture || p.event != StageProgress::Event::kStart))
         ctx.cameras_done();
       const double done = (p.event == StageProgress::Event::kStart ? p.index - 1 : p.index) / double(p.count);
       ctx.progress(done, p.event == StageProgress::Event::kStart ? Concat(StageName(p.stage), " ...")
                                                                   : Concat(StageName(p.stage), ": ", p.message));
-    });
+    }, from);
     const fs::path evaluation = session->StageFolder(SessionStage::kEvaluate) / "evaluation.json";
     return web::CaptureOutput{out_rel, out_rel + "/register/registered.ply",
                               {{"stage", "scan"},

@@ -769,10 +769,22 @@ void Server::Routes() {
     const auto j = catalogue_->FindJob(id);
     if (!j || (r.who().role == Role::kTechnician && j->owner_id != r.who().id)) throw ApiError(404, "no such job");
     if (j->kind == "rebuild" && !IsRole(r.who(), {Role::kCurator})) throw ApiError(403, "only a curator resumes a rebuild");
-    catalogue_->RequeueJob(id);
+    // A scan job may start again from an earlier stage (a retake: "capture"); the stage checks the name.
+    json patch = {{"rerun_from", nullptr}};
+    if (r.body.contains("rerun_from")) {
+      static const std::regex kStage("[a-z_]{1,32}");
+      if (j->kind != "capture") throw ApiError(400, "rerun_from: only a scan job has stages to re-run");
+      if (!r.body["rerun_from"].is_string() || !std::regex_match(r.body["rerun_from"].get<std::string>(), kStage))
+        throw ApiError(400, "rerun_from: expected a stage name such as \"capture\"");
+      patch["rerun_from"] = r.body["rerun_from"];
+    }
+    catalogue_->RequeueJob(id, patch);
     if (j->session_id > 0) catalogue_->SetStageState(j->session_id, "capture", "queued");
     SubmitJob(id);
-    catalogue_->Audit(r.who(), "job.resume", 0, Concat("job ", id, " (", j->kind, ")"));
+    catalogue_->Audit(r.who(), "job.resume", 0,
+                      Concat("job ", id, " (", j->kind, ")", patch["rerun_from"].is_string()
+                                                                 ? Concat(" from ", patch["rerun_from"].get<std::string>())
+                                                                 : ""));
     return ToJson(*catalogue_->FindJob(id));
   }));
 

@@ -506,6 +506,48 @@ TEST(WebServer, TwoTechniciansAndACuratorRebuildRunConcurrently) {
             << worst_ms << " ms\n";
 }
 
+// A retake: the scan job stopped by the quality gate is queued again with the stage to
+// start from, which the stage gets in its parameters; a later plain resume drops it.
+TEST(WebServer, AFailedScanJobIsRetakenFromTheStageAsked) {
+  Stages stages = TestStages(1ms, 1);
+  auto seen = std::make_shared<std::vector<json>>();
+  auto mutex = std::make_shared<std::mutex>();
+  stages.capture = [seen, mutex, inner = stages.capture](const StageContext& ctx, const std::string& out) {
+    {
+      std::lock_guard lock(*mutex);
+      seen->push_back(ctx.params);
+      if (seen->size() <= 2) throw InputError("stage quality failed: quality gate says retake: sync skew 6.2 ms exceeds 5 ms");
+    }
+    return inner(ctx, out);
+  };
+  Station s("web_retake", {}, stages);
+  const Login tech = s.LogIn("tech1"), other = s.LogIn("tech2");
+  const json started = json::parse(s.Post(tech, "/api/sessions", {{"pseudonym", "RT-1"}})->body);
+  const int64_t job = started["job"]["id"];
+  EXPECT_EQ(s.WaitJob(tech, job)["state"], "failed");
+  const std::string resume = "/api/jobs/" + std::to_string(job) + "/resume";
+  ExpectJsonError(s.Post(tech, resume, {{"rerun_from", 3}}), 400, "rerun_from: expected a stage name");
+  ExpectJsonError(s.Post(tech, resume, {{"rerun_from", "../capture"}}), 400, "rerun_from: expected a stage name");
+  ExpectJsonError(s.Post(other, resume, {{"rerun_from", "capture"}}), 404, "no such job");
+  EXPECT_EQ(s.WaitJob(tech, job)["state"], "failed");  // none of those changed anything
+  ASSERT_EQ(s.Post(tech, resume, {{"rerun_from", "capture"}})->status, 200);
+  EXPECT_EQ(s.WaitJob(tech, job)["state"], "failed");  // the retake failed too
+  ASSERT_EQ(s.Post(tech, resume, json::object())->status, 200);
+  EXPECT_EQ(s.WaitJob(tech, job)["state"], "done");
+  {
+    std::lock_guard lock(*mutex);
+    ASSERT_EQ(seen->size(), 3u);
+    EXPECT_FALSE((*seen)[0].contains("rerun_from"));
+    EXPECT_EQ((*seen)[1]["rerun_from"], "capture");
+    EXPECT_EQ((*seen)[1]["pseudonym"], "RT-1");  // the job's own parameters are kept
+    EXPECT_FALSE((*seen)[2].contains("rerun_from")) << "a plain resume re-ran from the retake's stage";
+  }
+  const json audit = json::parse(s.Get(s.LogIn("admin"), "/api/audit")->body);
+  bool logged = false;
+  for (const auto& a : audit) logged |= a["action"] == "job.resume" && a["details"].get<std::string>().find("from capture") != std::string::npos;
+  EXPECT_TRUE(logged);
+}
+
 // A Stop() right after Start() once hung (httplib ignores stop() until its listener thread
 // runs), seen first as a hang of the resume test below in a loaded CI run.
 TEST(WebServer, StopRightAfterStartReturns) {

@@ -102,6 +102,19 @@ function resumeButton(job) {
     try { await api('POST', `/api/jobs/${job.id}/resume`); notify(`Job ${job.id} resumed.`, 'ok'); refresh(); } catch (e) { notify(e.message); }
   } }, 'Resume');
 }
+// The quality gate stopped the scan chain: capture again (same session) once the cause is fixed.
+function retakeButton(session, job) {
+  if (!job || job.kind !== 'capture' || job.state !== 'failed' || session.quality !== 'retake') return '';
+  return el('button', { class: 'small', 'data-action': 'retake', onclick: async () => {
+    if (!$('posture-ok').checked) { notify('Check the scanning posture with the patient first, then tick the box.'); return; }
+    try {
+      await api('POST', `/api/jobs/${job.id}/resume`, { rerun_from: 'capture' });
+      $('posture-ok').checked = false;
+      notify(`Session #${session.id}: capture again.`, 'ok');
+      refresh();
+    } catch (e) { notify(e.message); }
+  } }, 'Retake capture');
+}
 
 // ---- live preview: one mosaic of every camera, refreshed about 4 times a second
 // (on a slow network: the half-size picture once a second, remembered per browser).
@@ -279,7 +292,7 @@ async function refreshTechnician() {
       el('td', {}, s.quality ? badge(s.quality, s.quality === 'accept' ? 'done' : 'failed') : '',
         s.quality ? el('button', { class: 'small ghost', 'data-action': 'quality', onclick: () => openQuality(s) }, 'Details') : ''),
       progressCell(job),
-      el('td', {}, resumeButton(job), s.report
+      el('td', {}, retakeButton(s, job), resumeButton(job), s.report
         ? el('a', { class: 'small', href: `/api/sessions/${s.id}/files/report.html`, target: '_blank', 'data-action': 'report' }, 'Report')
         : '', s.deviation
         ? el('button', { class: 'small ghost', 'data-action': 'viewer', onclick: () => openResultViewer(s) }, '3D result')
