@@ -135,7 +135,7 @@ web::PreviewSource RigPreviewSource(const fs::path& rig_file, const model::HandT
     SimCaptureSpec still = sim;
     still.rig = rig_file.string();
     still.seed = 1000;
-    still.grid = 1.0;  // tiles of 128 x 96 px: a coarser isosurface makes the hand in a second or two
+    still.grid = 1.0;  // for tiles of 128 x 96 px a 1 mm isosurface is plenty, and quicker to make
     auto hand = std::make_shared<SimulatedHandPreview>(config, options, still, *hand_template);
     preview->registry.Register("sim", [hand] {
       return std::make_unique<capture::SimBackend>(capture::SimBackendOptions{}, hand);
