@@ -7,6 +7,7 @@
 //   cam->Configure(settings);          // InputError naming the camera if refused
 //   cam->Start();
 //   TriggerStamp t = cam->Trigger();   // software trigger (or "take the next frame")
+//   // (hardware mode: Trigger() arms; backend.HardwareTriggerLine()->Fire() exposes)
 //   GrabResult r = cam->Grab(std::chrono::milliseconds(500));
 //   if (r.ok()) use(r.frame.image);    // else r.status / r.reason say why
 //   cam->Stop(); cam->Close();
@@ -45,7 +46,8 @@ int BytesPerPixel(PixelFormat format);
 enum class TriggerMode {
   kFreeRun,   // the camera streams; Grab returns the next frame.
   kSoftware,  // each Trigger() exposes one frame (GenICam TriggerSoftware, or emulated).
-  kHardware,  // an external line triggers; Trigger() only records the host time.
+  kHardware,  // a trigger line's edge exposes the frame; Trigger() only arms the camera
+              // and records the host time (see TriggerLine).
 };
 std::string ToString(TriggerMode mode);
 TriggerMode TriggerModeFromString(const std::string& name, const std::string& what);
@@ -85,7 +87,8 @@ struct Frame {
   cv::Mat image;  // see PixelFormat for the type; owns its pixels
   PixelFormat pixel_format = PixelFormat::kMono8;
   uint64_t sequence = 0;            // frame counter of the camera
-  int64_t trigger_time_ns = -1;     // host clock when the trigger was sent; -1 if free running
+  int64_t trigger_time_ns = -1;     // host clock when the trigger was sent (hardware mode on a host-driven
+                                    // line: the line's edge); -1 if free running
   int64_t exposure_start_ns = -1;   // host clock, start of exposure (as well as the backend knows it)
   int64_t device_timestamp_ns = 0;  // the camera's own clock, as reported
   double exposure_us = 0.0;         // exposure actually used
@@ -117,6 +120,21 @@ struct GrabResult {
 
 struct TriggerStamp {
   int64_t host_time_ns = -1;
+};
+
+// A hardware trigger line the host drives: one output wired to the trigger
+// inputs of every camera in TriggerMode::kHardware on it, so that one edge
+// exposes all of them (what a clinical rig's trigger box does). The sim
+// backend models one (SimTriggerLine); a backend whose line is driven by an
+// outside device has none (CameraBackend::HardwareTriggerLine() is null).
+// Thread-safe: cameras wait on it while the rig fires it.
+class TriggerLine {
+ public:
+  virtual ~TriggerLine() = default;
+  // Raises one edge now; returns its host time (HostClockNs()). A camera's
+  // frame is exposed by the first edge after its Trigger() armed it, and its
+  // Frame::trigger_time_ns is that edge.
+  virtual int64_t Fire() = 0;
 };
 
 // A camera opened by a backend. Not thread-safe: one thread drives one camera
@@ -158,6 +176,10 @@ class CameraBackend {
   virtual std::vector<CameraInfo> Enumerate() = 0;
   // Opens by address (see CameraInfo::address). InputError naming the address if impossible.
   virtual std::unique_ptr<Camera> Open(const std::string& address) = 0;
+  // The line its cameras in TriggerMode::kHardware expose from, when the host
+  // fires it (the rig does, once per capture); null (the default) when their
+  // hardware trigger comes from outside the host.
+  virtual std::shared_ptr<TriggerLine> HardwareTriggerLine() { return nullptr; }
 };
 
 // Backends by name. Backends() holds "sim" always; the SDK backends register

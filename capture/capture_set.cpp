@@ -78,6 +78,7 @@ CaptureSetWriteResult WriteCaptureSet(const RigCaptureResult& capture, const fs:
                {"created_utc", UtcTimestamp()},
                {"sync_skew_ns", capture.sync_skew_ns},
                {"trigger_spread_ns", capture.trigger_spread_ns},
+               {"trigger_line_edges_ns", capture.line_edges_ns},
                {"capture_seconds", capture.seconds},
                {"cameras", json::array()},
                {"missing", json::array()}};
@@ -135,6 +136,8 @@ CaptureSetWriteResult WriteCaptureSet(const RigCaptureResult& capture, const fs:
                                    {"height", f.image.rows},
                                    {"pixel_format", ToString(f.pixel_format)},
                                    {"sequence", f.sequence},
+                                   {"trigger_mode", ToString(c.trigger_mode)},
+                                   {"trigger_line_fired_by_rig", c.line_fired_by_rig},
                                    {"trigger_time_ns", f.trigger_time_ns},
                                    {"exposure_start_ns", f.exposure_start_ns},
                                    {"device_timestamp_ns", f.device_timestamp_ns},
@@ -216,6 +219,7 @@ CaptureSet ReadCaptureSet(const fs::path& dir) {
     set.created_utc = meta.value("created_utc", "");
     set.sync_skew_ns = meta.at("sync_skew_ns").get<int64_t>();
     set.trigger_spread_ns = meta.value("trigger_spread_ns", int64_t{0});
+    set.trigger_line_edges_ns = meta.value("trigger_line_edges_ns", std::vector<int64_t>{});
     for (const auto& m : meta.at("missing"))
       set.missing.push_back({m.at("id").get<std::string>(), m.at("status").get<std::string>(),
                              m.value("reason", ""), m.value("attempts", 0)});
@@ -237,6 +241,8 @@ CaptureSet ReadCaptureSet(const fs::path& dir) {
       c.height = j.at("height").get<int>();
       c.pixel_format = PixelFormatFromString(j.at("pixel_format").get<std::string>(), who + ": field 'pixel_format'");
       c.sequence = j.value("sequence", uint64_t{0});
+      c.trigger_mode = j.value("trigger_mode", "");
+      c.trigger_line_fired_by_rig = j.value("trigger_line_fired_by_rig", false);
       c.trigger_time_ns = j.at("trigger_time_ns").get<int64_t>();
       c.exposure_start_ns = j.at("exposure_start_ns").get<int64_t>();
       c.device_timestamp_ns = j.value("device_timestamp_ns", int64_t{0});

@@ -6,9 +6,11 @@
 //     cam00.png ... metadata.json
 //
 // metadata.json ("format": "handstation.capture_set/1"): name, rig_id,
-// calibration_id, created_utc, sync_skew_ns, trigger_spread_ns, cameras[]
-// (id, serial, file, width, height, pixel_format, sequence, trigger_time_ns,
-// exposure_start_ns, device_timestamp_ns, trigger_to_exposure_ns,
+// calibration_id, created_utc, sync_skew_ns, trigger_spread_ns,
+// trigger_line_edges_ns (the edges of the hardware trigger lines the rig fired),
+// cameras[] (id, serial, file, width, height, pixel_format, sequence,
+// trigger_mode, trigger_line_fired_by_rig, trigger_time_ns (hardware mode on a
+// line the rig fired: the line's edge), exposure_start_ns, device_timestamp_ns, trigger_to_exposure_ns,
 // exposure_us, gain_db, attempts, bytes, fnv1a64) and missing[] (id, status,
 // reason, attempts) for cameras that gave no frame.
 #include <filesystem>
@@ -66,6 +68,8 @@ struct CaptureSetCamera {
   int width = 0, height = 0;
   PixelFormat pixel_format = PixelFormat::kMono8;
   uint64_t sequence = 0;
+  std::string trigger_mode;                // "software", "hardware", "free_run" ("" in sets written before it)
+  bool trigger_line_fired_by_rig = false;  // trigger_time_ns is the edge of a trigger line the rig fired
   int64_t trigger_time_ns = -1, exposure_start_ns = -1, device_timestamp_ns = 0, trigger_to_exposure_ns = -1;
   double exposure_us = 0, gain_db = 0;
   int attempts = 0;
@@ -84,6 +88,7 @@ struct CaptureSet {
   std::filesystem::path path;
   std::string name, rig_id, calibration_id, created_utc;
   int64_t sync_skew_ns = 0, trigger_spread_ns = 0;
+  std::vector<int64_t> trigger_line_edges_ns;  // RigCaptureResult::line_edges_ns
   std::vector<CaptureSetCamera> cameras;
   std::vector<CaptureSetMissing> missing;
 

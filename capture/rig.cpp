@@ -6,6 +6,8 @@
 #include <algorithm>
 #include <barrier>
 #include <cmath>
+#include <map>
+#include <mutex>
 #include <set>
 #include <thread>
 
@@ -291,13 +293,15 @@ Rig::Rig(RigConfig config, BackendRegistry& registry) : config_(std::move(config
   for (size_t i = 0; i < slots_.size(); ++i) {
     const RigCameraConfig& c = config_.cameras[i];
     try {
-      auto cam = registry.Get(c.backend).Open(c.address);
+      CameraBackend& backend = registry.Get(c.backend);
+      auto cam = backend.Open(c.address);
       cam->SetLabel(c.id);
       if (!c.serial.empty() && !cam->Info().serial.empty() && cam->Info().serial != c.serial)
         throw InputError(Concat("camera ", c.id, ": serial is ", cam->Info().serial, ", the rig file expects ", c.serial,
                                 " (wrong camera at ", c.address, "?)"));
       cam->Configure(c.settings);
       cam->Start();
+      if (cam->Settings().trigger_mode == TriggerMode::kHardware) slots_[i].line = backend.HardwareTriggerLine();
       slots_[i].camera = std::move(cam);
     } catch (const InputError& e) {
       slots_[i].open_error = Concat("camera ", c.id, " (", c.backend, " ", c.address, "): ", e.what());
@@ -331,10 +335,15 @@ RigCaptureResult Rig::Capture(const RigCaptureOptions& options) {
   result.cameras.resize(slots_.size());
 
   std::vector<size_t> live;
+  std::vector<TriggerLine*> lines;  // each host-driven line once
   for (size_t i = 0; i < slots_.size(); ++i) {
     result.cameras[i].camera_id = config_.cameras[i].id;
+    result.cameras[i].trigger_mode = config_.cameras[i].settings.trigger_mode;
+    result.cameras[i].line_fired_by_rig = slots_[i].camera && slots_[i].line;
     if (slots_[i].camera) {
       live.push_back(i);
+      TriggerLine* line = slots_[i].line.get();
+      if (line && std::find(lines.begin(), lines.end(), line) == lines.end()) lines.push_back(line);
     } else {
       result.cameras[i].status = GrabStatus::kError;
       result.cameras[i].reason = slots_[i].open_error;
@@ -343,9 +352,35 @@ RigCaptureResult Rig::Capture(const RigCaptureOptions& options) {
 
   // All threads meet at a barrier and send their triggers together; a second
   // barrier keeps any grab work (decoding, a simulator's rendering) from
-  // delaying another camera's trigger. Retries re-trigger one camera alone.
-  // The trigger spread is then the threads' wake-up jitter, measured below.
-  std::barrier sync(static_cast<std::ptrdiff_t>(live.size()));
+  // delaying another camera's trigger. Software triggers: the trigger spread
+  // is then the threads' wake-up jitter, measured below. Hardware triggers on
+  // a host-driven line: the cameras are armed when the second barrier
+  // completes, and its completion step fires every such line once, so their
+  // exposures follow one edge whatever the threads' scheduling. Retries
+  // re-trigger one camera alone (re-arm it and fire its line again).
+  std::mutex edges_mutex;
+  std::map<const TriggerLine*, std::string> line_errors;
+  auto fire = [&](TriggerLine& line) {
+    std::string error;
+    try {
+      const int64_t edge = line.Fire();
+      std::lock_guard lock(edges_mutex);
+      result.line_edges_ns.push_back(edge);
+      line_errors.erase(&line);
+      return;
+    } catch (const std::exception& e) {
+      error = e.what();
+    } catch (...) {
+      error = "unknown error";
+    }
+    std::lock_guard lock(edges_mutex);
+    line_errors[&line] = Concat("the rig could not fire the hardware trigger line: ", error);
+  };
+  auto fire_lines = [&]() noexcept {
+    for (TriggerLine* line : lines) fire(*line);
+  };
+  std::barrier start(static_cast<std::ptrdiff_t>(live.size()));
+  std::barrier armed(static_cast<std::ptrdiff_t>(live.size()), fire_lines);
   auto run = [&](size_t i) {
     Camera& cam = *slots_[i].camera;
     CameraCaptureResult& r = result.cameras[i];
@@ -354,15 +389,21 @@ RigCaptureResult Rig::Capture(const RigCaptureOptions& options) {
       GrabResult g;
       TriggerStamp t;
       std::string trigger_error;
-      if (attempt == 1) sync.arrive_and_wait();
+      if (attempt == 1) start.arrive_and_wait();
       try {
         t = cam.Trigger();
       } catch (const std::exception& e) {
         trigger_error = e.what();
       }
-      if (attempt == 1) sync.arrive_and_wait();
+      if (attempt == 1) armed.arrive_and_wait();
+      else if (trigger_error.empty() && slots_[i].line) fire(*slots_[i].line);
       try {
         if (!trigger_error.empty()) throw InputError(trigger_error);
+        if (slots_[i].line) {
+          std::lock_guard lock(edges_mutex);
+          const auto failed = line_errors.find(slots_[i].line.get());
+          if (failed != line_errors.end()) throw InputError(failed->second);
+        }
         g = cam.Grab(options.grab_timeout);
         if (g.ok() && g.frame.trigger_time_ns < 0) g.frame.trigger_time_ns = t.host_time_ns;
       } catch (const std::exception& e) {

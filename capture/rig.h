@@ -11,7 +11,10 @@
 //   calibration_id: nominal        # calibration the images are to be used with
 //   description: ...               # optional
 //   defaults: {backend: sim, width: 1640, height: 1232, pixel_format: Mono8,
-//              exposure_us: 8000, gain_db: 0, trigger: software,
+//              exposure_us: 8000, gain_db: 0,
+//              trigger: hardware,     # one trigger line exposes every camera (Capture fires it
+//                                     # when the backend drives one); software: each camera's own
+//                                     # trigger; free_run
 //              intrinsics: {fx:, fy:, cx:, cy:, dist: [k1, k2, p1, p2, k3]}}
 //   cameras:
 //     - id: cam00                  # unique
@@ -90,6 +93,8 @@ struct CameraCaptureResult {
   int attempts = 0;
   Frame frame;                               // valid when ok()
   int64_t trigger_to_exposure_ns = -1;
+  TriggerMode trigger_mode = TriggerMode::kSoftware;  // as configured
+  bool line_fired_by_rig = false;  // hardware mode on the backend's host-driven line: frame.trigger_time_ns is its edge
 
   bool ok() const { return status == GrabStatus::kOk; }
 };
@@ -100,6 +105,7 @@ struct RigCaptureResult {
   std::vector<CameraCaptureResult> cameras;  // in rig order
   int64_t trigger_spread_ns = 0;  // max - min host trigger time over answering cameras
   int64_t sync_skew_ns = 0;       // max - min exposure start over answering cameras
+  std::vector<int64_t> line_edges_ns;  // host times of the trigger-line edges the rig fired (the shot's, then retries')
   double seconds = 0.0;           // wall time of the capture
 
   int NumOk() const;
@@ -124,13 +130,18 @@ class Rig {
   std::vector<std::pair<std::string, std::string>> OpenFailures() const;
 
   // One synchronised frame per camera: one thread per camera waits at a
-  // barrier, then all send their software trigger together and grab.
+  // barrier, then all send their trigger together (software mode: the trigger
+  // itself; hardware mode: arming), the rig fires each host-driven trigger
+  // line of the hardware-mode cameras once (CameraBackend::HardwareTriggerLine:
+  // one edge that all of them expose from), and all grab. A retry re-triggers
+  // that camera alone (hardware mode: re-arms it and fires its line again).
   RigCaptureResult Capture(const RigCaptureOptions& options = {});
 
  private:
   struct Slot {
     std::unique_ptr<Camera> camera;
     std::string open_error;
+    std::shared_ptr<TriggerLine> line;  // hardware mode on a host-driven line; else null
   };
   RigConfig config_;
   std::vector<Slot> slots_;

@@ -1,5 +1,6 @@
 #include "capture/sim_camera.h"
 
+#include <chrono>
 #include <cmath>
 #include <opencv2/core.hpp>
 #include <opencv2/imgproc.hpp>
@@ -24,8 +25,9 @@ void SleepUntilNs(int64_t t_ns) {
 
 class SimCamera : public Camera {
  public:
-  SimCamera(CameraInfo info, SimFaults faults, const SimBackendOptions& options, std::shared_ptr<FrameSource> source)
-      : info_(std::move(info)), faults_(faults), options_(options), source_(std::move(source)) {
+  SimCamera(CameraInfo info, SimFaults faults, const SimBackendOptions& options, std::shared_ptr<FrameSource> source,
+            std::shared_ptr<SimTriggerLine> line)
+      : info_(std::move(info)), faults_(faults), options_(options), source_(std::move(source)), line_(std::move(line)) {
     settings_.width = options_.default_width;
     settings_.height = options_.default_height;
   }
@@ -58,9 +60,12 @@ class SimCamera : public Camera {
     pending_ = false;
   }
 
+  // Software mode: the trigger itself. Hardware mode: arms the camera for the
+  // line's next edge (the host time is only recorded).
   TriggerStamp Trigger() override {
     TriggerStamp t{HostClockNs()};
     last_trigger_ns_ = t.host_time_ns;
+    armed_edge_ = line_->EdgeCount() + 1;
     pending_ = true;
     return t;
   }
@@ -76,19 +81,31 @@ class SimCamera : public Camera {
       return GrabResult::Fail(GrabStatus::kTimeout,
                               Concat(who, ": no frame within ", timeout.count(), " ms (", why, ")"));
     };
-    if (!pending_ && !free_run) return timed_out("no trigger was sent");
+    if (!pending_ && !free_run)
+      return timed_out(settings_.trigger_mode == TriggerMode::kHardware
+                           ? "the camera was not armed for the trigger line: no Trigger() before the grab"
+                           : "no trigger was sent");
     pending_ = false;
     ++grabs_;
     if (faults_.never_answer) return timed_out("camera does not answer");
     if (grabs_ <= faults_.fail_first) return timed_out("camera does not answer");
 
-    const int64_t trigger = free_run ? start : last_trigger_ns_;
-    double latency_ms = faults_.latency_ms;
-    if (faults_.jitter_ms > 0) {
-      const uint64_t h = Fnv1a(info_.id + "#" + std::to_string(sequence_));
-      latency_ms += faults_.jitter_ms * static_cast<double>(h % 1000003) / 1000003.0;
+    int64_t trigger = free_run ? start : last_trigger_ns_;
+    const double latency_ms = faults_.latency_ms + faults_.jitter_ms * Uniform("#");
+    int64_t input_delay_ns = 0;  // hardware mode: the trigger input's delay after the edge
+    if (settings_.trigger_mode == TriggerMode::kHardware) {
+      // The frame comes from the first edge of the line after the camera was armed.
+      if (faults_.miss_edge)
+        return timed_out(Concat("no edge of the hardware trigger line reached the camera's trigger input; edge ",
+                                armed_edge_, " was awaited"));
+      const std::optional<int64_t> edge = line_->WaitForEdge(armed_edge_, deadline);
+      if (!edge)
+        return timed_out(Concat("hardware trigger: no edge of the trigger line came after the camera was armed "
+                                "(awaited edge ", armed_edge_, ")"));
+      trigger = *edge;
+      input_delay_ns = std::llround((faults_.line_delay_us + faults_.line_jitter_us * Uniform("#line#")) * 1e3);
     }
-    const int64_t exposure_start = trigger + static_cast<int64_t>(latency_ms * 1e6);
+    const int64_t exposure_start = trigger + static_cast<int64_t>(latency_ms * 1e6) + input_delay_ns;
     const int64_t exposure_end = exposure_start + static_cast<int64_t>(settings_.exposure_us * 1e3);
     if (exposure_end > deadline) return timed_out(Concat("frame would arrive ", (exposure_end - start) / 1e6, " ms after the grab started"));
 
@@ -129,15 +146,24 @@ class SimCamera : public Camera {
   }
 
  private:
+  // A pseudo-random value in [0, 1) of this camera's current frame: a hash of
+  // (name, salt, sequence), so timing never depends on threads or the clock.
+  double Uniform(const char* salt) const {
+    const uint64_t h = Fnv1a(info_.id + salt + std::to_string(sequence_));
+    return static_cast<double>(h % 1000003) / 1000003.0;
+  }
+
   CameraInfo info_;
   SimFaults faults_;
   SimBackendOptions options_;
   std::shared_ptr<FrameSource> source_;
+  std::shared_ptr<SimTriggerLine> line_;
   CameraSettings settings_;
   bool open_ = true;
   bool started_ = false;
   bool pending_ = false;
   int64_t last_trigger_ns_ = -1;
+  uint64_t armed_edge_ = 0;  // hardware mode: the line's edge the armed camera waits for
   uint64_t sequence_ = 0;
   int grabs_ = 0;
 };
@@ -199,6 +225,14 @@ SimFaults SimFaults::Parse(const std::string& query, const std::string& address)
     } else if (key == "jitter_ms") {
       f.jitter_ms = number();
       if (f.jitter_ms < 0) throw InputError(Concat("sim camera address '", address, "': jitter_ms must be >= 0"));
+    } else if (key == "line_delay_us") {
+      f.line_delay_us = number();
+      if (f.line_delay_us < 0) throw InputError(Concat("sim camera address '", address, "': line_delay_us must be >= 0"));
+    } else if (key == "line_jitter_us") {
+      f.line_jitter_us = number();
+      if (f.line_jitter_us < 0) throw InputError(Concat("sim camera address '", address, "': line_jitter_us must be >= 0"));
+    } else if (key == "miss_edge") {
+      f.miss_edge = number() != 0;
     } else if (key == "never_answer") {
       f.never_answer = number() != 0;
     } else if (key == "fail_first") {
@@ -209,7 +243,8 @@ SimFaults SimFaults::Parse(const std::string& query, const std::string& address)
       f.fail_open = number() != 0;
     } else {
       throw InputError(Concat("sim camera address '", address, "': unknown option '", key,
-                              "' (known: latency_ms, jitter_ms, never_answer, fail_first, corrupt_first, fail_open)"));
+                              "' (known: latency_ms, jitter_ms, line_delay_us, line_jitter_us, never_answer, fail_first, "
+                              "corrupt_first, miss_edge, fail_open)"));
     }
   }
   return f;
@@ -249,7 +284,35 @@ std::unique_ptr<Camera> SimBackend::Open(const std::string& address) {
     source = source_;
   }
   CameraInfo info{"sim", name, address, "HandStation", "SimCamera", "SIM-" + name};
-  return std::make_unique<SimCamera>(std::move(info), faults, options_, std::move(source));
+  return std::make_unique<SimCamera>(std::move(info), faults, options_, std::move(source), line_);
+}
+
+int64_t SimTriggerLine::Fire() {
+  int64_t edge = 0;
+  {
+    std::lock_guard lock(mutex_);
+    edge = HostClockNs();
+    edges_ns_.push_back(edge);
+    if (edges_ns_.size() > kKeptEdges) edges_ns_.pop_front();
+    ++count_;
+  }
+  fired_.notify_all();
+  return edge;
+}
+
+uint64_t SimTriggerLine::EdgeCount() const {
+  std::lock_guard lock(mutex_);
+  return count_;
+}
+
+std::optional<int64_t> SimTriggerLine::WaitForEdge(uint64_t number, int64_t deadline_ns) const {
+  HS_CHECK(number >= 1, "edge numbers start at 1");
+  std::unique_lock lock(mutex_);
+  // CLOCK_MONOTONIC is steady_clock's clock on Linux: wait on the same time line.
+  const auto deadline = std::chrono::steady_clock::time_point(std::chrono::nanoseconds(deadline_ns));
+  if (!fired_.wait_until(lock, deadline, [&] { return count_ >= number; })) return std::nullopt;
+  const uint64_t first_kept = count_ - edges_ns_.size() + 1;
+  return edges_ns_[number < first_kept ? 0 : number - first_kept];
 }
 
 void SimBackend::SetFrameSource(std::shared_ptr<FrameSource> source) {

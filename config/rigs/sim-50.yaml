@@ -16,7 +16,11 @@ defaults:
   pixel_format: Mono8
   exposure_us: 8000
   gain_db: 0
-  trigger: software
+  # One hardware trigger line fires all 50 cameras, as on a clinical rig (the sim
+  # backend models the line: docs/CAPTURE.md). `trigger: software` makes each camera
+  # thread send its own software trigger instead (the exposure skew is then the
+  # threads' scheduling).
+  trigger: hardware
   white_balance: [1.0, 1.0]
   intrinsics: {model: OPENCV, fx: 1980.0, fy: 1980.0, cx: 819.5, cy: 615.5, dist: [-0.05, 0.02, 0.0, 0.0, 0.0]}
   look_at_mm: [0, 0, 0]

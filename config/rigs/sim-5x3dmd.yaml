@@ -14,7 +14,8 @@ defaults:
   pixel_format: Mono8
   exposure_us: 4000
   gain_db: 0
-  trigger: software
+  # The units are synchronised by one hardware trigger line (docs/CAPTURE.md).
+  trigger: hardware
   intrinsics: {model: OPENCV, fx: 3600.0, fy: 3600.0, cx: 1223.5, cy: 1023.5, dist: [-0.02, 0.01, 0.0, 0.0, 0.0]}
   look_at_mm: [0, 0, 0]
 cameras:

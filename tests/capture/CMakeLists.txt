@@ -1,6 +1,7 @@
 # capture_test: the camera interface, sim backend, rig, capture sets, quality gate.
 hs_add_test(capture_test
   SOURCES camera_test.cpp camera_model_test.cpp rig_test.cpp capture_set_test.cpp quality_gate_test.cpp rig_preview_test.cpp
+          trigger_line_test.cpp
   DEPS hs_capture hs_capture_backends opencv_calib3d)
 target_compile_definitions(capture_test PRIVATE HS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 

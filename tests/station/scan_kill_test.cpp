@@ -27,10 +27,7 @@ pid_t StartScan(const fs::path& session, const fs::path& log, const fs::path& mo
   const std::string configuration =
       model.empty() ? std::string()
                     : Concat(" --model ", model.string(), " --rig ", HS_SOURCE_DIR, "/config/rigs/sim-50.yaml",
-                             " --patient P-0077 --no-colmap --no-pdf --components 8"
-                             // The sim rig's software trigger skews past the gate's 5 ms when the
-                             // machine is loaded (8 ms measured at load 6): not what this test is about.
-                             " --continue-after-retake");
+                             " --patient P-0077 --no-colmap --no-pdf --components 8");
   const std::string command =
       Concat("exec ", HS_HANDSTATION_EXE, " scan --session ", session.string(), configuration, " > ", log.string(), " 2>&1");
   const pid_t pid = fork();
