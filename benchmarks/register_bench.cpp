@@ -8,8 +8,12 @@
 // true place of template vertex i), registered-to-scan distance over matched vertices,
 // joint error, all in mm and averaged over subjects; worst_* are the largest per-subject
 // values. prior:1 registers with the population shape prior: a PCA of 60 simulated hands
-// (Generate(7000, i), disjoint from the benchmark's subjects).
+// (Generate(7000, i), disjoint from the benchmark's subjects). Per subject the stages' wall
+// seconds and the process CPU seconds of the registration are printed too (cpu_seconds:
+// their mean), so that a run on a loaded machine still says what a scan costs.
 #include <benchmark/benchmark.h>
+
+#include <time.h>
 
 #include <algorithm>
 #include <cstdio>
@@ -24,6 +28,12 @@
 #include "sim/template_builder.h"
 
 namespace {
+
+double ProcessCpuSeconds() {
+  timespec ts{};
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
+}
 
 const hs::model::HandTemplate& Template() {
   static const hs::model::HandTemplate t = hs::sim::BuildTemplate();
@@ -61,17 +71,25 @@ void BM_Register(benchmark::State& state) {
   const hs::reg::RegistrationOptions ro = Options(state.range(0) != 0, state.range(2) != 0);
   Weights();
   double corr = 0, p95 = 0, surf = 0, surf_all = 0, joints = 0, worst_corr = 0, worst_p95 = 0, worst_joints = 0;
+  double cpu = 0, wall = 0;
   int n = 0, chirality_ok = 0;
   for (auto _ : state) {
     state.PauseTiming();
     const hs::sim::Subject s = generator.Generate(1000 + n, 0);
     state.ResumeTiming();
+    const double cpu0 = ProcessCpuSeconds();
     const hs::reg::RegistrationResult r = hs::reg::RegisterScan(Template(), Weights(), s.scan, ro);
+    const double cpu_scan = ProcessCpuSeconds() - cpu0;
     state.PauseTiming();
     const hs::DistanceStats c = hs::Summarize(hs::VertexErrors(r.registered.V, s.posed.V));
     const double j = (r.joints - s.joints).rowwise().norm().mean();
-    std::fprintf(stderr, "  subject %d: corr mean %.3f p95 %.3f joints %.3f surface %.3f | %.2f s\n", 1000 + n, c.mean,
-                 c.p95, j, r.residual_matched.mean, r.seconds.total);
+    std::fprintf(stderr,
+                 "  subject %d: corr mean %.3f p95 %.3f joints %.3f surface %.3f | %.2f s (align %.2f pose %.2f nicp %.2f "
+                 "report %.2f), cpu %.2f s\n",
+                 1000 + n, c.mean, c.p95, j, r.residual_matched.mean, r.seconds.total, r.seconds.align, r.seconds.pose,
+                 r.seconds.nicp, r.seconds.report, cpu_scan);
+    cpu += cpu_scan;
+    wall += r.seconds.total;
     corr += c.mean;
     p95 += c.p95;
     surf += r.residual_matched.mean;
@@ -93,6 +111,8 @@ void BM_Register(benchmark::State& state) {
   state.counters["worst_corr_p95"] = worst_p95;
   state.counters["worst_joints"] = worst_joints;
   state.counters["chirality_ok"] = static_cast<double>(chirality_ok) / n;
+  state.counters["seconds_per_scan"] = wall / n;
+  state.counters["cpu_seconds"] = cpu / n;
 }
 BENCHMARK(BM_Register)
     ->ArgNames({"wide", "left", "prior"})

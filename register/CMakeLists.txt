@@ -18,6 +18,7 @@ hs_add_library(hs_register
     registration.cpp
     spherical_parameterization.cpp
     spherical_correspondence.cpp
+    triangle_tree.cpp
   PUBLIC_DEPS hs_model hs_core
   PRIVATE_DEPS ${CHOLMOD_LIBRARY} ${SUITESPARSE_CONFIG_LIBRARY} OpenMP::OpenMP_CXX)
 target_include_directories(hs_register SYSTEM PRIVATE ${CHOLMOD_INCLUDE_DIR} ${SPECTRA_INCLUDE_DIR})

@@ -4,6 +4,7 @@
 #include <chrono>
 #include <algorithm>
 #include <cmath>
+#include <optional>
 
 #include "core/error.h"
 #include "core/mesh_measures.h"
@@ -59,7 +60,7 @@ nlohmann::json ArticulatedPose::ToJson() const {
 }
 
 ArticulatedPose FitArticulatedPose(const model::HandTemplate& t, const model::SkinningWeights& weights,
-                                   const SurfaceQuery& query, const Vertices& face_normals,
+                                   const TriangleTree& query, const Vertices& face_normals,
                                    const Vertices& scan_vertices, const Vertices& scan_vertex_normals,
                                    const std::vector<bool>& wrist_cap, const ArticulatedPoseOptions& o,
                                    const std::vector<Eigen::Affine3d>* initial) {
@@ -126,7 +127,12 @@ ArticulatedPose FitArticulatedPose(const model::HandTemplate& t, const model::Sk
   const double cos_max = std::cos(o.max_normal_angle_deg * M_PI / 180.0);
   double last_sq = 0;
   int last_inliers = 0, last_total = 0;
-  const SurfaceQuery* scan = &query;
+  const TriangleTree* scan = &query;
+  // Per template vertex, the scan face of its last closest point (the search's hint).
+  std::vector<int> scan_hint(nv, -1);
+  // The posed template's tree, refitted every sweep, and per scan sample its last face.
+  std::optional<TriangleTree> template_tree;
+  std::vector<int> template_hint;
   auto Posed = [&](int i) { return T[bone_of_vertex[i]] * Eigen::Vector3d(t.mesh.V.row(i).transpose()); };
   // Scan vertices for the reverse matches, and the wrist plane rest positions.
   const Vertices& SV = scan_vertices;
@@ -152,7 +158,12 @@ ArticulatedPose FitArticulatedPose(const model::HandTemplate& t, const model::Sk
       current.V.resize(nv, 3);
       for (int i = 0; i < nv; ++i) current.V.row(i) = Posed(i).transpose();
       current.F = t.mesh.F;
-      const SurfaceQuery tq(current);
+      if (template_tree) {
+        template_tree->Refit(current.V);
+      } else {
+        template_tree.emplace(current.V, current.F);
+      }
+      const TriangleTree& tq = *template_tree;
       const Vertices cn = VertexNormals(current);
       Eigen::Vector3d wrist = Eigen::Vector3d::Zero(), palm = Eigen::Vector3d::Zero();
       for (int v : t.joint_vertices[model::kWrist]) wrist += current.V.row(v).transpose();
@@ -162,12 +173,16 @@ ArticulatedPose FitArticulatedPose(const model::HandTemplate& t, const model::Sk
       const Eigen::Vector3d axis = (palm - wrist).normalized();
       const int count = static_cast<int>(SV.rows()) / stride;
       std::vector<int> pulled(count, -1);
+      template_hint.resize(count, -1);
 #pragma omp parallel for schedule(static)
       for (int k = 0; k < count; ++k) {
         const Eigen::Vector3d p = SV.row(k * stride).transpose();
         if ((p - wrist).dot(axis) < o.root_proximal_band_mm) continue;
-        const SurfaceQuery::Hit h = tq.Closest(p);
-        if (h.distance > std::min(threshold, o.max_reverse_distance_mm)) continue;
+        const double reach = std::min(threshold, o.max_reverse_distance_mm);
+        const TriangleTree::Hit h = tq.Closest(p, template_hint[k], reach);
+        if (h.face < 0) continue;
+        template_hint[k] = h.face;
+        if (h.distance > reach) continue;
         int corner;
         h.barycentric.maxCoeff(&corner);
         const int v = t.mesh.F(h.face, corner);
@@ -199,10 +214,13 @@ ArticulatedPose FitArticulatedPose(const model::HandTemplate& t, const model::Sk
           const int i = S[k];
           const Motion& Tb = T[bone_of_vertex[i]];
           const Eigen::Vector3d x = Posed(i);
-          const SurfaceQuery::Hit h = scan->Closest(x);
-          const Eigen::Vector3d nx = (Tb.A * Eigen::Vector3d(normals.row(i).transpose())).normalized();
+          const TriangleTree::Hit h = scan->Closest(x, scan_hint[i], threshold);  // farther: no weight anyway
           X.row(k) = x.transpose();
           C.row(k) = h.point.transpose();
+          w(k) = 0.0;
+          if (h.face < 0) continue;
+          scan_hint[i] = h.face;
+          const Eigen::Vector3d nx = (Tb.A * Eigen::Vector3d(normals.row(i).transpose())).normalized();
           w(k) = h.distance < threshold && nx.dot(face_normals.row(h.face).transpose()) >= cos_max ? 1.0 : 0.0;
         }
         for (int k = 0; k < nr; ++k) {

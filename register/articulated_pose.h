@@ -20,6 +20,7 @@
 #include "core/transform.h"
 #include "model/hand_template.h"
 #include "model/skinning.h"
+#include "register/triangle_tree.h"
 
 namespace hs::reg {
 
@@ -73,13 +74,14 @@ struct ArticulatedPose {
   nlohmann::json ToJson() const;
 };
 
-// scan_query, scan_face_normals: the scan in the hand frame (outward faces), #F x 3 normals;
+// scan_query, scan_face_normals: the scan in the hand frame (outward faces), #F x 3 normals
+// (its closest-point tree, built once per scan);
 // scan_vertices, scan_vertex_normals: its vertices and their normals (#V(scan) x 3).
 // wrist_cap: WristCapVertices(template). Weights: the template's skinning weights.
 // initial: kNumBones bone transforms to start from (rigid when root_scale or bone_scale
 // is on: the scales restart from 1); null: the identity (the template as it lies).
 ArticulatedPose FitArticulatedPose(const model::HandTemplate& hand_template, const model::SkinningWeights& weights,
-                                   const SurfaceQuery& scan_query, const Vertices& scan_face_normals,
+                                   const TriangleTree& scan_query, const Vertices& scan_face_normals,
                                    const Vertices& scan_vertices, const Vertices& scan_vertex_normals,
                                    const std::vector<bool>& wrist_cap, const ArticulatedPoseOptions& options = {},
                                    const std::vector<Eigen::Affine3d>* initial = nullptr);

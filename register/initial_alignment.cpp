@@ -9,6 +9,7 @@
 #include "core/error.h"
 #include "core/mesh_measures.h"
 #include "core/surface_distance.h"
+#include "register/triangle_tree.h"
 
 namespace hs::reg {
 
@@ -74,7 +75,7 @@ struct Candidate {
 // Scan -> model matches: scan samples (P, N, scan frame) to the model's surface (hand
 // frame, mirrored for a left candidate), the wrist cap's faces left out.
 struct ReverseTerm {
-  const SurfaceQuery* model_query = nullptr;
+  const TriangleTree* model_query = nullptr;
   Vertices model_face_normals;
   std::vector<bool> cap_face;
   Vertices P, N;
@@ -82,7 +83,7 @@ struct ReverseTerm {
 
 // Trimmed ICP of the samples (P, N) onto the scan, from scan_from_model; with `reverse`,
 // the scan samples distal of the model's wrist plane pull the model too.
-Candidate RunIcp(const SurfaceQuery& query, const Vertices& face_normals, const Vertices& P, const Vertices& N,
+Candidate RunIcp(const TriangleTree& query, const Vertices& face_normals, const Vertices& P, const Vertices& N,
                  Sim3d scan_from_model, int iterations, bool estimate_scale, const InitialAlignmentOptions& o,
                  const ReverseTerm* reverse = nullptr) {
   const double cos_max = std::cos(o.max_normal_angle_deg * M_PI / 180.0);
@@ -90,6 +91,8 @@ Candidate RunIcp(const SurfaceQuery& query, const Vertices& face_normals, const 
   const int n = static_cast<int>(P.rows());
   Vertices hits(n, 3);
   Eigen::VectorXd dist(n), weight(n);
+  // Per sample, the face of its last closest point: the next iteration's search hint.
+  std::vector<int> hint(n, -1), reverse_hint(reverse ? reverse->P.rows() : 0, -1);
   Candidate c;
   for (int it = 0; it <= iterations; ++it) {
     const double threshold = std::max(o.inlier_distance_mm, 40.0 * std::pow(0.75, it));
@@ -98,9 +101,12 @@ Candidate RunIcp(const SurfaceQuery& query, const Vertices& face_normals, const 
     const Eigen::Matrix3d R = scan_from_model.rotation.toRotationMatrix();
     for (int k = 0; k < n; ++k) {
       const Eigen::Vector3d p = scan_from_model * Eigen::Vector3d(P.row(k).transpose());
-      const SurfaceQuery::Hit h = query.Closest(p);
+      // Farther than both the score's cap and the match threshold: the same as no match.
+      const TriangleTree::Hit h = query.Closest(p, hint[k], std::max(threshold, cap));
       hits.row(k) = h.point.transpose();
-      const bool compatible = (R * N.row(k).transpose()).dot(face_normals.row(h.face).transpose()) >= cos_max;
+      if (h.face >= 0) hint[k] = h.face;
+      const bool compatible =
+          h.face >= 0 && (R * N.row(k).transpose()).dot(face_normals.row(h.face).transpose()) >= cos_max;
       dist(k) = compatible ? h.distance : std::numeric_limits<double>::infinity();
       weight(k) = compatible && h.distance < threshold ? 1.0 : 0.0;
     }
@@ -129,7 +135,9 @@ Candidate RunIcp(const SurfaceQuery& query, const Vertices& face_normals, const 
       for (int k = 0; k < nr; ++k) {
         const Eigen::Vector3d p = model_from_scan * Eigen::Vector3d(reverse->P.row(k).transpose());
         if (p.y() < 0) continue;
-        const SurfaceQuery::Hit h = reverse->model_query->Closest(p);
+        const TriangleTree::Hit h = reverse->model_query->Closest(p, reverse_hint[k], threshold);
+        if (h.face < 0) continue;
+        reverse_hint[k] = h.face;
         if (h.distance >= threshold || reverse->cap_face[h.face]) continue;
         if ((R.transpose() * reverse->N.row(k).transpose()).dot(reverse->model_face_normals.row(h.face).transpose()) <
             cos_max)
@@ -254,7 +262,7 @@ InitialAlignment AlignTemplateToScan(const model::HandTemplate& hand_template, c
   TriangleMesh oriented = scan;
   // Normal tests assume outward faces; a scan with holes still has a clear volume sign.
   if (SignedVolume(oriented) < 0) oriented.F = FlipFaces(oriented.F);
-  const SurfaceQuery query(oriented);
+  const TriangleTree query(oriented);
   const Vertices face_normals = FaceNormals(oriented);
   const Axes scan_axes = PrincipalAxes(oriented.V);
 
@@ -304,7 +312,7 @@ InitialAlignment AlignTemplateToScan(const model::HandTemplate& hand_template, c
   for (size_t j = 0; j < order.size(); ++j) order[j] = static_cast<int>(j);
   std::sort(order.begin(), order.end(), [&](int x, int y) { return results[x].score < results[y].score; });
   const int num_refined = std::min<int>(options.num_refined, static_cast<int>(order.size()));
-  std::array<std::unique_ptr<SurfaceQuery>, 2> model_queries;
+  std::array<std::unique_ptr<TriangleTree>, 2> model_queries;
   std::array<ReverseTerm, 2> reverse;
   if (options.reverse_samples > 0) {
     const std::vector<bool> cap = WristCapVertices(hand_template);
@@ -315,7 +323,7 @@ InitialAlignment AlignTemplateToScan(const model::HandTemplate& hand_template, c
       TriangleMesh model;
       model.V = ch == 1 ? MirrorX(hand_template.mesh.V) : hand_template.mesh.V;
       model.F = ch == 1 ? FlipFaces(hand_template.mesh.F) : hand_template.mesh.F;
-      model_queries[ch] = std::make_unique<SurfaceQuery>(model);
+      model_queries[ch] = std::make_unique<TriangleTree>(model);
       ReverseTerm& r = reverse[ch];
       r.model_query = model_queries[ch].get();
       r.model_face_normals = FaceNormals(model);

@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstdint>
 #include <limits>
+#include <optional>
 #include <queue>
 #include <unordered_map>
 
@@ -214,7 +215,7 @@ Vertices FaceNormalsOfMesh(const Vertices& V, const Faces& F) {
 
 }  // namespace
 
-NicpResult NonRigidIcp(const Vertices& V0_mm, const Faces& F, const TriangleMesh& scan, const SurfaceQuery& query,
+NicpResult NonRigidIcp(const Vertices& V0_mm, const Faces& F, const TriangleMesh& scan, const TriangleTree& query,
                        const NicpOptions& o, const NicpTemplateRegions& regions,
                        const std::vector<NicpLandmark>& landmarks) {
   o.Check();
@@ -245,6 +246,10 @@ NicpResult NonRigidIcp(const Vertices& V0_mm, const Faces& F, const TriangleMesh
   Eigen::VectorXd weight(n);
   Vertices target(n, 3);
   std::vector<bool> forward_match(n, false);
+  // Kept between iterations: per vertex its last scan face and per scan vertex its last
+  // template face (the searches' hints), and the template's tree (refitted).
+  std::vector<int> scan_hint(n, -1), template_hint(scan.NumVertices(), -1);
+  std::optional<TriangleTree> template_tree;
   auto Correspond = [&](const Vertices& V) {
     TriangleMesh current;
     current.V = V;
@@ -256,7 +261,9 @@ NicpResult NonRigidIcp(const Vertices& V0_mm, const Faces& F, const TriangleMesh
       forward_match[i] = false;
       target.row(i).setZero();
       if (!excluded.empty() && excluded[i]) continue;
-      const SurfaceQuery::Hit h = query.Closest(V.row(i).transpose());
+      const TriangleTree::Hit h = query.Closest(V.row(i).transpose(), scan_hint[i], o.max_distance_mm);
+      if (h.face < 0) continue;
+      scan_hint[i] = h.face;
       if (h.distance > o.max_distance_mm) continue;
       if (normals.row(i).dot(scan_face_normals.row(h.face)) < cos_max) continue;
       if (o.reject_boundary && boundary.OnBoundary(h.face, h.barycentric)) continue;
@@ -265,7 +272,12 @@ NicpResult NonRigidIcp(const Vertices& V0_mm, const Faces& F, const TriangleMesh
       forward_match[i] = true;
     }
     if (o.reverse_weight <= 0) return;
-    const SurfaceQuery template_query(current);
+    if (template_tree) {
+      template_tree->Refit(V);
+    } else {
+      template_tree.emplace(V, F);
+    }
+    const TriangleTree& template_query = *template_tree;
     const Vertices template_face_normals = FaceNormalsOfMesh(V, F);
     bool has_plane = !regions.wrist_ring.empty() && !regions.palm_centre.empty();
     Eigen::Vector3d wrist = Eigen::Vector3d::Zero(), axis = Eigen::Vector3d::UnitY();
@@ -284,7 +296,9 @@ NicpResult NonRigidIcp(const Vertices& V0_mm, const Faces& F, const TriangleMesh
     for (int s = 0; s < ns; s += stride) {
       const Eigen::Vector3d p = scan.V.row(s).transpose();
       if (has_plane && (p - wrist).dot(axis) < 0) continue;
-      const SurfaceQuery::Hit h = template_query.Closest(p);
+      const TriangleTree::Hit h = template_query.Closest(p, template_hint[s], o.max_distance_mm);
+      if (h.face < 0) continue;
+      template_hint[s] = h.face;
       if (h.distance > o.max_distance_mm || excluded_face[h.face]) continue;
       if (scan_vertex_normals.row(s).dot(template_face_normals.row(h.face)) < cos_max) continue;
       int corner;
@@ -423,7 +437,9 @@ NicpResult NonRigidIcp(const Vertices& V0_mm, const Faces& F, const TriangleMesh
   Correspond(V);
   result.V = V;
   result.matched = forward_match;
-  result.residual = query.Distances(result.V);
+  result.residual.resize(n);
+#pragma omp parallel for schedule(static)
+  for (int i = 0; i < n; ++i) result.residual(i) = query.Closest(result.V.row(i).transpose(), scan_hint[i]).distance;
   double sq = 0;
   int matched = 0;
   for (int i = 0; i < n; ++i)

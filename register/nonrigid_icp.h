@@ -21,6 +21,7 @@
 
 #include "core/mesh.h"
 #include "core/surface_distance.h"
+#include "register/triangle_tree.h"
 
 namespace hs::reg {
 
@@ -81,8 +82,8 @@ struct NicpResult {
 };
 
 // Deforms the template mesh (V0 #V x 3, F #F x 3) onto the scan. scan: outward faces
-// (the scan's SurfaceQuery `scan_query` is built on it).
-NicpResult NonRigidIcp(const Vertices& V0, const Faces& F, const TriangleMesh& scan, const SurfaceQuery& scan_query,
+// (`scan_query`, its closest-point tree, is built on it).
+NicpResult NonRigidIcp(const Vertices& V0, const Faces& F, const TriangleMesh& scan, const TriangleTree& scan_query,
                        const NicpOptions& options = {}, const NicpTemplateRegions& regions = {},
                        const std::vector<NicpLandmark>& landmarks = {});
 

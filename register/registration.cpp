@@ -141,7 +141,7 @@ RegistrationResult RegisterScan(const model::HandTemplate& t, const model::Skinn
                             "; inlier rmse ", r.alignment.inlier_rmse, " mm)"));
   TriangleMesh scan_hand = ToHandFrame(r.alignment, prep.mesh);
   if (SignedVolume(scan_hand) < 0) scan_hand.F = FlipFaces(scan_hand.F);
-  const SurfaceQuery query(scan_hand);
+  const TriangleTree query(scan_hand);
   const Vertices scan_normals = FaceNormalsOf(scan_hand);
   r.seconds.align = Since(t0);
 
@@ -183,9 +183,10 @@ RegistrationResult RegisterScan(const model::HandTemplate& t, const model::Skinn
   regions.palm_centre = t.joint_vertices[model::kPalmCentre];
   if (r.shape_fit.bridge_faces > 0) {
     // NICP sees the scan without the tissue bridging fused fingers, as the prior fit did.
-    const SurfaceQuery cut_query(r.shape_fit.scan);
+    const TriangleTree cut_query(r.shape_fit.scan);
     r.nicp = NonRigidIcp(V_init, t.mesh.F, r.shape_fit.scan, cut_query, options.nicp, regions);
-    r.nicp.residual = query.Distances(r.nicp.V);
+#pragma omp parallel for schedule(static)
+    for (int i = 0; i < nv; ++i) r.nicp.residual(i) = query.Closest(r.nicp.V.row(i).transpose()).distance;
   } else {
     r.nicp = NonRigidIcp(V_init, t.mesh.F, scan_hand, query, options.nicp, regions);
   }
@@ -232,8 +233,8 @@ RegistrationResult RegisterScan(const model::HandTemplate& t, const model::Skinn
     TriangleMesh reg;
     reg.V = r.nicp.V;
     reg.F = t.mesh.F;
-    const SurfaceQuery reg_query(reg);
-    std::array<std::optional<SurfaceQuery>, model::kNumDigits> digit_query;
+    const TriangleTree reg_query(reg);
+    std::array<std::optional<TriangleTree>, model::kNumDigits> digit_query;
     for (int d = 0; d < model::kNumDigits; ++d) {
       std::vector<int> faces;
       for (int f = 0; f < reg.NumFaces(); ++f) {
@@ -254,11 +255,10 @@ RegistrationResult RegisterScan(const model::HandTemplate& t, const model::Skinn
     for (int s = 0; s < ns; ++s) {
       const Eigen::Vector3d p = scan_hand.V.row(s).transpose();
       if (p.y() < 0) continue;
-      if (reg_query.Closest(p).distance < options.unexplained_mm) continue;
+      if (reg_query.Within(p, options.unexplained_mm)) continue;
       for (int d = 0; d + 1 < model::kNumDigits; ++d) {
         if (!digit_query[d] || !digit_query[d + 1]) continue;
-        if (digit_query[d]->Closest(p).distance < options.bridge_mm &&
-            digit_query[d + 1]->Closest(p).distance < options.bridge_mm) {
+        if (digit_query[d]->Within(p, options.bridge_mm) && digit_query[d + 1]->Within(p, options.bridge_mm)) {
 #pragma omp atomic
           ++bridge[d];
         }

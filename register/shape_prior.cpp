@@ -6,6 +6,7 @@
 #include <cmath>
 #include <memory>
 #include <numeric>
+#include <optional>
 
 #include "core/error.h"
 #include "core/mesh_measures.h"
@@ -44,12 +45,24 @@ struct Match {
   Eigen::Vector3d target;
 };
 
+// What the matching keeps from one iteration to the next: the posed template's tree
+// (refitted, not rebuilt) and, per sample, the face of its last closest point (the next
+// search's hint). Reset when the scan changes (bridges cut: other faces, other samples).
+struct MatchState {
+  std::optional<TriangleTree> template_tree;
+  std::vector<int> scan_hint, template_hint;
+  void Reset() {
+    scan_hint.clear();
+    template_hint.clear();
+  }
+};
+
 // Matches of the posed hand V (hand frame) with the scan.
-std::vector<Match> FindMatches(const model::HandTemplate& t, const Vertices& V, const SurfaceQuery& scan_query,
+std::vector<Match> FindMatches(const model::HandTemplate& t, const Vertices& V, const TriangleTree& scan_query,
                                const Vertices& scan_face_normals, const TriangleMesh& scan,
                                const Vertices& scan_vertex_normals, const BoundaryTest& boundary,
                                const std::vector<bool>& wrist_cap, double max_distance_mm,
-                               const ShapePriorOptions& o) {
+                               const ShapePriorOptions& o, MatchState& state) {
   const int nv = static_cast<int>(V.rows());
   const double cos_max = std::cos(o.max_normal_angle_deg * M_PI / 180.0);
   TriangleMesh current;
@@ -59,11 +72,14 @@ std::vector<Match> FindMatches(const model::HandTemplate& t, const Vertices& V, 
   const int nf = (nv + o.vertex_stride - 1) / o.vertex_stride;
   std::vector<Match> forward(nf);
   std::vector<char> ok(nf, 0);
+  state.scan_hint.resize(nf, -1);
 #pragma omp parallel for schedule(static)
   for (int k = 0; k < nf; ++k) {
     const int i = k * o.vertex_stride;
     if (wrist_cap[i] || t.mesh.V(i, 1) < o.proximal_band_mm) continue;
-    const SurfaceQuery::Hit h = scan_query.Closest(V.row(i).transpose());
+    const TriangleTree::Hit h = scan_query.Closest(V.row(i).transpose(), state.scan_hint[k], max_distance_mm);
+    if (h.face < 0) continue;
+    state.scan_hint[k] = h.face;
     if (h.distance > max_distance_mm) continue;
     if (normals.row(i).dot(scan_face_normals.row(h.face)) < cos_max) continue;
     if (boundary.OnBoundary(h.face, h.barycentric)) continue;
@@ -84,20 +100,29 @@ std::vector<Match> FindMatches(const model::HandTemplate& t, const Vertices& V, 
   wrist /= std::max<size_t>(1, t.joint_vertices[model::kWrist].size());
   palm /= std::max<size_t>(1, t.joint_vertices[model::kPalmCentre].size());
   const Eigen::Vector3d axis = (palm - wrist).normalized();
-  const SurfaceQuery template_query(current);
+  if (state.template_tree) {
+    state.template_tree->Refit(V);
+  } else {
+    state.template_tree.emplace(V, t.mesh.F);
+  }
+  const TriangleTree& template_query = *state.template_tree;
   const Vertices template_face_normals = FaceNormalsOf(V, t.mesh.F);
   const int ns = scan.NumVertices();
   const int stride = std::max(1, ns / o.reverse_samples);
   const int nr = (ns + stride - 1) / stride;
   std::vector<Match> reverse(nr);
   ok.assign(nr, 0);
+  state.template_hint.resize(nr, -1);
 #pragma omp parallel for schedule(static)
   for (int k = 0; k < nr; ++k) {
     const int s = k * stride;
     const Eigen::Vector3d p = scan.V.row(s).transpose();
     if ((p - wrist).dot(axis) < o.proximal_band_mm) continue;
-    const SurfaceQuery::Hit h = template_query.Closest(p);
-    if (h.distance > std::min(max_distance_mm, o.max_reverse_distance_mm)) continue;
+    const double reach = std::min(max_distance_mm, o.max_reverse_distance_mm);
+    const TriangleTree::Hit h = template_query.Closest(p, state.template_hint[k], reach);
+    if (h.face < 0) continue;
+    state.template_hint[k] = h.face;
+    if (h.distance > reach) continue;
     if (scan_vertex_normals.row(s).dot(template_face_normals.row(h.face)) < cos_max) continue;
     bool on_cap = false;
     for (int c = 0; c < 3; ++c) on_cap = on_cap || wrist_cap[t.mesh.F(h.face, c)];
@@ -137,36 +162,32 @@ Eigen::VectorXd SolveShape(const ShapePrior& prior, const SkinnedMaps& skin, con
                            double noise_mm, Eigen::Vector3d* translation) {
   const int K = prior.NumComponents();
   const int n = K + 3;
-  Eigen::MatrixXd A = Eigen::MatrixXd::Zero(n, n);
-  Eigen::VectorXd rhs = Eigen::VectorXd::Zero(n);
-  const double inv_noise2 = 1.0 / (noise_mm * noise_mm);
-#pragma omp parallel
-  {
-    Eigen::MatrixXd A_local = Eigen::MatrixXd::Zero(n, n);
-    Eigen::VectorXd rhs_local = Eigen::VectorXd::Zero(n);
-    Eigen::MatrixXd J(3, n);
-#pragma omp for schedule(static) nowait
-    for (int k = 0; k < static_cast<int>(matches.size()); ++k) {
-      const Match& m = matches[k];
-      J.setZero();
-      Eigen::Vector3d y = m.target;
-      for (int c = 0; c < 3; ++c) {
-        const double w = m.weight(c);
-        if (w == 0) continue;
-        const int v = m.vertex[c];
-        J.leftCols(K) += w * skin.M[v] * prior.components.middleRows(3 * v, 3);
-        y -= w * (skin.M[v] * prior.mean.segment<3>(3 * v) + skin.c[v]);
-      }
-      J.rightCols(3) = Eigen::Matrix3d::Identity();
-      A_local.selfadjointView<Eigen::Lower>().rankUpdate(J.transpose());  // lower triangle: LDLT reads only it
-      rhs_local.noalias() += J.transpose() * y;
+  const int nm = static_cast<int>(matches.size());
+  // All matches' Jacobians (transposed: 3 columns per match, contiguous) and residuals,
+  // then one blocked rank update A = J^T J (a 3-column update per match spends its time in
+  // tiny blocks).
+  Eigen::MatrixXd Jt(n, 3 * nm);
+  Eigen::VectorXd y(3 * nm);
+#pragma omp parallel for schedule(static)
+  for (int k = 0; k < nm; ++k) {
+    const Match& m = matches[k];
+    auto Jk = Jt.middleCols(3 * k, 3);
+    Jk.setZero();
+    Eigen::Vector3d r = m.target;
+    for (int c = 0; c < 3; ++c) {
+      const double w = m.weight(c);
+      if (w == 0) continue;
+      const int v = m.vertex[c];
+      Jk.topRows(K).noalias() += w * prior.components.middleRows(3 * v, 3).transpose() * skin.M[v].transpose();
+      r -= w * (skin.M[v] * prior.mean.segment<3>(3 * v) + skin.c[v]);
     }
-#pragma omp critical
-    {
-      A += A_local;
-      rhs += rhs_local;
-    }
+    Jk.bottomRows(3).setIdentity();
+    y.segment<3>(3 * k) = r;
   }
+  const double inv_noise2 = 1.0 / (noise_mm * noise_mm);
+  Eigen::MatrixXd A = Eigen::MatrixXd::Zero(n, n);
+  A.selfadjointView<Eigen::Lower>().rankUpdate(Jt);  // lower triangle: LDLT reads only it
+  Eigen::VectorXd rhs = Jt * y;
   A *= inv_noise2;
   rhs *= inv_noise2;
   for (int k = 0; k < K; ++k) A(k, k) += 1.0 / (prior.sd(k) * prior.sd(k));
@@ -195,8 +216,8 @@ std::vector<bool> BridgeFaces(const model::HandTemplate& t, const Vertices& V, c
   TriangleMesh hand;
   hand.V = V;
   hand.F = t.mesh.F;
-  const SurfaceQuery hand_query(hand);
-  std::array<std::unique_ptr<SurfaceQuery>, model::kNumDigits> digit;
+  const TriangleTree hand_query(hand);
+  std::array<std::unique_ptr<TriangleTree>, model::kNumDigits> digit;
   for (int d = 1; d < model::kNumDigits; ++d) {  // fingers only: the thumb is never bridged
     std::vector<int> faces;
     for (int f = 0; f < hand.NumFaces(); ++f) {
@@ -208,17 +229,16 @@ std::vector<bool> BridgeFaces(const model::HandTemplate& t, const Vertices& V, c
     m.V = V;
     m.F.resize(static_cast<int>(faces.size()), 3);
     for (size_t k = 0; k < faces.size(); ++k) m.F.row(static_cast<int>(k)) = hand.F.row(faces[k]);
-    if (!faces.empty()) digit[d] = std::make_unique<SurfaceQuery>(m);
+    if (!faces.empty()) digit[d] = std::make_unique<TriangleTree>(m);
   }
   const int ns = scan.NumVertices();
   std::vector<char> bridge(ns, 0);
 #pragma omp parallel for schedule(static)
   for (int s = 0; s < ns; ++s) {
     const Eigen::Vector3d p = scan.V.row(s).transpose();
-    if (p.y() < 0 || hand_query.Closest(p).distance < o.bridge_unexplained_mm) continue;
+    if (p.y() < 0 || hand_query.Within(p, o.bridge_unexplained_mm)) continue;
     for (int d = 1; d + 1 < model::kNumDigits; ++d)
-      if (digit[d] && digit[d + 1] && digit[d]->Closest(p).distance < o.bridge_mm &&
-          digit[d + 1]->Closest(p).distance < o.bridge_mm)
+      if (digit[d] && digit[d + 1] && digit[d]->Within(p, o.bridge_mm) && digit[d + 1]->Within(p, o.bridge_mm))
         bridge[s] = 1;
   }
   std::vector<bool> faces(scan.NumFaces(), false);
@@ -335,7 +355,7 @@ model::HandTemplate WithRestShape(const model::HandTemplate& t, const Vertices& 
 }
 
 ShapePriorFit FitShapePrior(const model::HandTemplate& t, const model::SkinningWeights& weights,
-                            const ShapePrior& prior, const SurfaceQuery& scan_query, const Vertices& scan_face_normals,
+                            const ShapePrior& prior, const TriangleTree& scan_query, const Vertices& scan_face_normals,
                             const TriangleMesh& scan, const Vertices& scan_vertex_normals,
                             const std::vector<bool>& wrist_cap, const ShapePriorOptions& o) {
   o.Check();
@@ -346,12 +366,13 @@ ShapePriorFit FitShapePrior(const model::HandTemplate& t, const model::SkinningW
   // The scan as the rounds see it; replaced when bridges are cut out.
   struct ScanView {
     const TriangleMesh* mesh;
-    const SurfaceQuery* query;
+    const TriangleTree* query;
     const Vertices* face_normals;
     const Vertices* vertex_normals;
   };
   ScanView view{&scan, &scan_query, &scan_face_normals, &scan_vertex_normals};
-  std::unique_ptr<SurfaceQuery> cut_query;
+  std::unique_ptr<TriangleTree> cut_query;
+  MatchState match_state;
   Vertices cut_face_normals, cut_vertex_normals;
   ShapePriorFit fit;
   fit.scan = scan;
@@ -369,7 +390,8 @@ ShapePriorFit FitShapePrior(const model::HandTemplate& t, const model::SkinningW
   // Returns the posed vertices' mean displacement (mm), -1 when too few matches.
   auto ShapeStep = [&](std::vector<Eigen::Affine3d>& T, Vertices& posed) {
     const std::vector<Match> matches = FindMatches(t, posed, *view.query, *view.face_normals, *view.mesh,
-                                                   *view.vertex_normals, *boundary, wrist_cap, o.max_distance_mm, o);
+                                                   *view.vertex_normals, *boundary, wrist_cap, o.max_distance_mm, o,
+                                                   match_state);
     if (matches.size() < 100) return -1.0;
     const SkinnedMaps skin = Skin(weights, T);
     Eigen::Vector3d shift;
@@ -407,7 +429,8 @@ ShapePriorFit FitShapePrior(const model::HandTemplate& t, const model::SkinningW
     SkinnedMaps moved_skin = skin;
     for (int it = 0; it < o.shape_iterations; ++it) {
       const std::vector<Match> matches = FindMatches(t, posed, *view.query, *view.face_normals, *view.mesh,
-                                                     *view.vertex_normals, *boundary, wrist_cap, o.max_distance_mm, o);
+                                                     *view.vertex_normals, *boundary, wrist_cap, o.max_distance_mm, o,
+                                                   match_state);
       if (matches.size() < 100) break;
       const Eigen::Vector3d tau = x.tail<3>();
       for (int i = 0; i < nv; ++i) moved_skin.c[i] = skin.c[i] + tau;
@@ -460,11 +483,12 @@ ShapePriorFit FitShapePrior(const model::HandTemplate& t, const model::SkinningW
       fit.bridge_faces = static_cast<int>(std::count(cut.begin(), cut.end(), true));
       if (fit.bridge_faces > 0) {
         fit.scan = WithoutFaces(scan, cut);
-        cut_query = std::make_unique<SurfaceQuery>(fit.scan);
+        cut_query = std::make_unique<TriangleTree>(fit.scan);
         cut_face_normals = FaceNormalsOf(fit.scan.V, fit.scan.F);
         cut_vertex_normals = VertexNormals(fit.scan);
         boundary = std::make_unique<BoundaryTest>(fit.scan);
         view = {&fit.scan, cut_query.get(), &cut_face_normals, &cut_vertex_normals};
+        match_state.Reset();
       }
     }
     std::vector<Eigen::Affine3d> T = fit.pose.bone_transforms;

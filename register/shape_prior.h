@@ -109,7 +109,7 @@ model::HandTemplate WithRestShape(const model::HandTemplate& hand_template, cons
 
 // Arguments as for FitArticulatedPose (the scan in the hand frame); prior: ShapePriorFromModel.
 ShapePriorFit FitShapePrior(const model::HandTemplate& hand_template, const model::SkinningWeights& weights,
-                            const ShapePrior& prior, const SurfaceQuery& scan_query, const Vertices& scan_face_normals,
+                            const ShapePrior& prior, const TriangleTree& scan_query, const Vertices& scan_face_normals,
                             const TriangleMesh& scan, const Vertices& scan_vertex_normals,
                             const std::vector<bool>& wrist_cap, const ShapePriorOptions& options = {});
 

@@ -344,7 +344,7 @@ TEST(RegistrationDev, DISABLED_PoseOfTheTrueShape) {
   }
   scan.V = Transform(hand_from_world, scan.V);
   const Vertices truth = Transform(hand_from_world, s.posed.V);
-  const SurfaceQuery q(scan);
+  const TriangleTree q(scan);
   Vertices fn(scan.NumFaces(), 3);
   for (int f = 0; f < scan.NumFaces(); ++f) {
     const Eigen::Vector3d a = scan.V.row(scan.F(f, 0)), b = scan.V.row(scan.F(f, 1)), c = scan.V.row(scan.F(f, 2));
