@@ -26,8 +26,9 @@ using sim::testing::SharedTemplate;
 // acceptance (correspondence mean 1.0 / p95 2.5 mm, joints 2 mm). Template digit joints
 // at the centres of rotation.
 // With the population shape prior (5 rounds of 10 Anderson-accelerated shape iterations),
-// standard seeds 11, 12, 13: 0.50 / 1.13 / 0.27, 0.42 / 1.00 / 0.22 and 1.04 / 3.18 / 0.51 mm
-// (mean / p95 / joints; seed 13 has its index and middle fingers fused).
+// standard seeds 11, 12, 13: 0.48 / 1.07 / 0.23, 0.44 / 1.04 / 0.23 and 1.04 / 3.16 / 0.50 mm
+// (mean / p95 / joints, with the closest-point tree of reg-speed; seed 13 has its index and
+// middle fingers fused).
 constexpr double kPriorCorrMean = 1.1;     // mm
 constexpr double kPriorCorrP95 = 3.3;      // mm
 constexpr double kPriorJoints = 0.6;       // mm
