@@ -19,8 +19,10 @@ endfunction()
 # binary registered with CTest, one CTest test per test case. A suite listed in
 # SHARED_FIXTURE_SUITES runs as a single CTest test instead, so that its expensive
 # SetUpTestSuite runs once rather than once per test case.
+# COST (seconds, optional): a scheduling weight for every test of the binary, so that CTest
+# starts binaries of long tests first on a clean build (no timing history yet).
 function(hs_add_test name)
-  cmake_parse_arguments(ARG "" "TIMEOUT" "SOURCES;DEPS;SHARED_FIXTURE_SUITES" ${ARGN})
+  cmake_parse_arguments(ARG "" "TIMEOUT;COST" "SOURCES;DEPS;SHARED_FIXTURE_SUITES" ${ARGN})
   add_executable(${name} ${ARG_SOURCES})
   target_link_libraries(${name} PRIVATE ${ARG_DEPS} GTest::gtest GTest::gtest_main hs_warnings)
   if(NOT ARG_TIMEOUT)
@@ -36,5 +38,8 @@ function(hs_add_test name)
       set_tests_properties(${suite}.all PROPERTIES TIMEOUT ${ARG_TIMEOUT})
     endforeach()
   endif()
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 TEST_FILTER ${filter} PROPERTIES TIMEOUT ${ARG_TIMEOUT})
+  if(NOT ARG_COST)
+    set(ARG_COST 0)
+  endif()
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 TEST_FILTER ${filter} PROPERTIES TIMEOUT ${ARG_TIMEOUT} COST ${ARG_COST})
 endfunction()

@@ -13,5 +13,6 @@ target_compile_definitions(reconstruct_test PRIVATE HS_SOURCE_DIR="${PROJECT_SOU
 hs_add_test(reconstruct_sim_test
   SOURCES reconstruction_test.cpp
   DEPS hs_reconstruct hs_sim
-  TIMEOUT 1200)
+  TIMEOUT 1200
+  COST 90)  # three end-to-end reconstructions on the simulated rig, 28 to 92 s each
 target_compile_definitions(reconstruct_sim_test PRIVATE HS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

@@ -4,7 +4,8 @@ hs_add_test(register_test
     registration_dev_test.cpp
     triangle_tree_test.cpp
   DEPS hs_register hs_sim hs_model hs_core
-  TIMEOUT 900)
+  TIMEOUT 900
+  COST 40)  # 15 to 80 s a test
 
 hs_add_test(register_spherical_test
   SOURCES

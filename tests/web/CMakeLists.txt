@@ -10,9 +10,11 @@ hs_add_test(web_test
 set(browser_dir ${CMAKE_CURRENT_SOURCE_DIR}/browser)
 add_test(NAME web_browser_test
   COMMAND ${browser_dir}/run.sh ui_test.js $<TARGET_FILE:handstation> ${CMAKE_CURRENT_BINARY_DIR}/browser)
-set_tests_properties(web_browser_test PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 240)
+# COST: CTest starts the longest tests first (a clean build has no timing history), so that
+# no long test is left running alone on one core at the end (seconds measured on a clean clone).
+set_tests_properties(web_browser_test PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 240 COST 130)
 # The whole scan chain from the browser, on the simulated 50-camera rig.
 add_test(NAME web_browser_chain_test
   COMMAND ${browser_dir}/run.sh chain_test.js $<TARGET_FILE:handstation> ${CMAKE_CURRENT_BINARY_DIR}/browser
           ${PROJECT_SOURCE_DIR}/config/rigs/sim-50.yaml)
-set_tests_properties(web_browser_chain_test PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 1200)
+set_tests_properties(web_browser_chain_test PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 1200 COST 220)
