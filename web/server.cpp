@@ -522,14 +522,27 @@ void Server::Routes() {
     };
   };
 
-  // ---- accounts and login
-  http.Post("/api/login", wrap(kPublic, true, [this](Request& r) {
-    const std::string user = RequireString(r.body, "username", 64);
-    const std::string pass = RequireString(r.body, "password", 1024);
+  // The scan session of the path's first id, when the caller may read it (technicians
+  // their own, curators and admins all); 404 otherwise.
+  auto readable_session = [this](Request& r) {
+    const auto s = catalogue_->FindScanSession(PathId(r.http));
+    if (!s || (r.who().role == Role::kTechnician && s->technician != r.who().username))
+      throw ApiError(404, "no such session");
+    return s;
+  };
+  // 429 with Retry-After while failed logins for `user` from this address must wait.
+  auto refuse_throttled_login = [this](Request& r, const std::string& user) {
     if (const auto wait = login_throttle_->Refused(user, r.http.remote_addr)) {
       r.res.set_header("Retry-After", std::to_string(wait->count()));
       throw ApiError(429, Concat("too many failed logins: try again in ", wait->count(), " s"));
     }
+  };
+
+  // ---- accounts and login
+  http.Post("/api/login", wrap(kPublic, true, [this, refuse_throttled_login](Request& r) {
+    const std::string user = RequireString(r.body, "username", 64);
+    const std::string pass = RequireString(r.body, "password", 1024);
+    refuse_throttled_login(r, user);
     const std::optional<Account> a = catalogue_->Authenticate(user, pass);
     if (!a) {
       login_throttle_->Failed(user, r.http.remote_addr);
@@ -552,14 +565,11 @@ void Server::Routes() {
     return json{{"username", r.who().username}, {"role", catalogue::RoleName(r.who().role)},
                 {"csrf_token", r.session.csrf_token}, {"expires_unix", r.session.expires_unix}};
   }));
-  http.Post("/api/me/password", wrap(kAnyone, true, [this](Request& r) {
+  http.Post("/api/me/password", wrap(kAnyone, true, [this, refuse_throttled_login](Request& r) {
     const std::string current = RequireString(r.body, "current_password", 1024);
     const std::string next = RequireString(r.body, "new_password", 1024);
     const std::string& user = r.who().username;
-    if (const auto wait = login_throttle_->Refused(user, r.http.remote_addr)) {
-      r.res.set_header("Retry-After", std::to_string(wait->count()));
-      throw ApiError(429, Concat("too many failed logins: try again in ", wait->count(), " s"));
-    }
+    refuse_throttled_login(r, user);
     if (!catalogue_->Authenticate(user, current)) {
       login_throttle_->Failed(user, r.http.remote_addr);
       throw ApiError(403, "the current password is wrong");
@@ -617,20 +627,16 @@ void Server::Routes() {
     catalogue_->Audit(r.who(), "view.sessions", 0, Concat(out.size(), " sessions"));
     return out;
   }));
-  http.Get(R"(/api/sessions/(\d+))", wrap(kSessionReader, false, [this](Request& r) {
-    const auto s = catalogue_->FindScanSession(PathId(r.http));
-    if (!s || (r.who().role == Role::kTechnician && s->technician != r.who().username))
-      throw ApiError(404, "no such session");
+  http.Get(R"(/api/sessions/(\d+))", wrap(kSessionReader, false, [this, readable_session](Request& r) {
+    const auto s = readable_session(r);
     catalogue_->Audit(r.who(), "view.session", s->subject_id, Concat("session ", s->id));
     return WithFiles(*s);
   }));
 
   // A session's exports (report, pictures, meshes): one file name, no folders.
   // What the session's export holds (the clinic's and the splint designer's files).
-  http.Get(R"(/api/sessions/(\d+)/files)", wrap(kSessionReader, false, [this](Request& r) {
-    const auto s = catalogue_->FindScanSession(PathId(r.http));
-    if (!s || (r.who().role == Role::kTechnician && s->technician != r.who().username))
-      throw ApiError(404, "no such session");
+  http.Get(R"(/api/sessions/(\d+)/files)", wrap(kSessionReader, false, [this, readable_session](Request& r) {
+    const auto s = readable_session(r);
     const fs::path folder = options_.data_dir / SessionFolder(s->id) / "export";
     static const std::regex kServedName("[A-Za-z0-9_][A-Za-z0-9_.-]{0,127}");
     json files = json::array();
@@ -647,10 +653,8 @@ void Server::Routes() {
     catalogue_->Audit(r.who(), "view.session_files", s->subject_id, Concat("session ", s->id, ": ", files.size(), " files"));
     return json{{"session_id", s->id}, {"files", files}};
   }));
-  http.Get(R"(/api/sessions/(\d+)/files/([A-Za-z0-9_][A-Za-z0-9_.-]{0,127}))", wrap(kSessionReader, false, [this](Request& r) {
-    const auto s = catalogue_->FindScanSession(PathId(r.http));
-    if (!s || (r.who().role == Role::kTechnician && s->technician != r.who().username))
-      throw ApiError(404, "no such session");
+  http.Get(R"(/api/sessions/(\d+)/files/([A-Za-z0-9_][A-Za-z0-9_.-]{0,127}))", wrap(kSessionReader, false, [this, readable_session](Request& r) {
+    const auto s = readable_session(r);
     const std::string name = r.http.matches[2];
     const fs::path file = options_.data_dir / SessionFolder(s->id) / "export" / name;
     if (name.find("..") != std::string::npos || !fs::is_regular_file(file)) throw ApiError(404, "no such file");
@@ -664,10 +668,8 @@ void Server::Routes() {
   }));
 
   // The quality gate's verdict of a session, with the cameras that failed it.
-  http.Get(R"(/api/sessions/(\d+)/quality)", wrap(kSessionReader, false, [this](Request& r) {
-    const auto s = catalogue_->FindScanSession(PathId(r.http));
-    if (!s || (r.who().role == Role::kTechnician && s->technician != r.who().username))
-      throw ApiError(404, "no such session");
+  http.Get(R"(/api/sessions/(\d+)/quality)", wrap(kSessionReader, false, [this, readable_session](Request& r) {
+    const auto s = readable_session(r);
     const fs::path folder = options_.data_dir / SessionFolder(s->id);
     const std::optional<QualityFiles> q = FindQuality(folder);
     if (!q) return json{{"available", false}, {"message", "no quality verdict yet"}};
@@ -695,10 +697,8 @@ void Server::Routes() {
   }));
   // One camera's image of a session's capture set (a thumbnail), found through the
   // set's metadata.json and confined to the session folder.
-  http.Get(R"(/api/sessions/(\d+)/images/([A-Za-z0-9_-]{1,64})\.jpg)", wrap(kSessionReader, false, [this](Request& r) {
-    const auto s = catalogue_->FindScanSession(PathId(r.http));
-    if (!s || (r.who().role == Role::kTechnician && s->technician != r.who().username))
-      throw ApiError(404, "no such session");
+  http.Get(R"(/api/sessions/(\d+)/images/([A-Za-z0-9_-]{1,64})\.jpg)", wrap(kSessionReader, false, [this, readable_session](Request& r) {
+    const auto s = readable_session(r);
     const std::string camera = r.http.matches[2];
     const fs::path folder = options_.data_dir / SessionFolder(s->id);
     const std::optional<fs::path> set = SessionSetDir(folder);
