@@ -21,8 +21,10 @@ endfunction()
 # SetUpTestSuite runs once rather than once per test case.
 # COST (seconds, optional): a scheduling weight for every test of the binary, so that CTest
 # starts binaries of long tests first on a clean build (no timing history yet).
+# TEMPLATE: the tests read the template hand that the CTest fixture test_data.template builds
+# once per CTest run (tests/CMakeLists.txt), instead of building it in each test process.
 function(hs_add_test name)
-  cmake_parse_arguments(ARG "" "TIMEOUT;COST" "SOURCES;DEPS;SHARED_FIXTURE_SUITES" ${ARGN})
+  cmake_parse_arguments(ARG "TEMPLATE" "TIMEOUT;COST" "SOURCES;DEPS;SHARED_FIXTURE_SUITES" ${ARGN})
   add_executable(${name} ${ARG_SOURCES})
   target_link_libraries(${name} PRIVATE ${ARG_DEPS} GTest::gtest GTest::gtest_main hs_warnings)
   if(NOT ARG_TIMEOUT)
@@ -36,10 +38,18 @@ function(hs_add_test name)
     foreach(suite IN LISTS ARG_SHARED_FIXTURE_SUITES)
       add_test(NAME ${suite}.all COMMAND ${name} --gtest_filter=${suite}.*)
       set_tests_properties(${suite}.all PROPERTIES TIMEOUT ${ARG_TIMEOUT})
+      if(ARG_TEMPLATE)
+        set_tests_properties(${suite}.all PROPERTIES FIXTURES_REQUIRED hs_template ENVIRONMENT HS_TEST_TEMPLATE=${HS_TEST_TEMPLATE_DIR})
+      endif()
     endforeach()
   endif()
   if(NOT ARG_COST)
     set(ARG_COST 0)
   endif()
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 TEST_FILTER ${filter} PROPERTIES TIMEOUT ${ARG_TIMEOUT} COST ${ARG_COST})
+  set(template_properties)
+  if(ARG_TEMPLATE)
+    set(template_properties FIXTURES_REQUIRED hs_template ENVIRONMENT HS_TEST_TEMPLATE=${HS_TEST_TEMPLATE_DIR})
+  endif()
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 TEST_FILTER ${filter}
+                       PROPERTIES TIMEOUT ${ARG_TIMEOUT} COST ${ARG_COST} ${template_properties})
 endfunction()

@@ -14,7 +14,6 @@
 namespace hs {
 
 namespace PMP = CGAL::Polygon_mesh_processing;
-using cgal::Kernel;
 using cgal::SurfaceMesh;
 
 void RemeshOptions::Check() const {
@@ -25,7 +24,7 @@ void RemeshOptions::Check() const {
 
 TriangleMesh RemeshIsotropic(const TriangleMesh& input, const RemeshOptions& options) {
   options.Check();
-  std::vector<Kernel::Point_3> points;
+  std::vector<cgal::Kernel::Point_3> points;
   std::vector<std::vector<std::size_t>> polygons;
   cgal::ToPolygonSoup(input, points, polygons);
   if (!PMP::is_polygon_soup_a_polygon_mesh(polygons))

@@ -117,6 +117,13 @@ Eigen::VectorXd SurfaceQuery::Distances(const Vertices& P) const {
   return d;
 }
 
+double Quantile(std::vector<double> values, double q) {
+  if (values.empty()) return 0;
+  const size_t k = std::min(values.size() - 1, static_cast<size_t>(q * static_cast<double>(values.size() - 1) + 0.5));
+  std::nth_element(values.begin(), values.begin() + static_cast<long>(k), values.end());
+  return values[k];
+}
+
 DistanceStats Summarize(const Eigen::VectorXd& distances) {
   DistanceStats s;
   s.count = static_cast<int>(distances.size());

@@ -2,6 +2,7 @@
 // Point-to-surface distances between meshes: the measures every stage reports.
 #include <memory>
 #include <nlohmann/json.hpp>
+#include <vector>
 
 #include "core/mesh.h"
 
@@ -41,6 +42,8 @@ struct DistanceStats {
 };
 // p95 is interpolated linearly between order statistics (numpy's default percentile).
 DistanceStats Summarize(const Eigen::VectorXd& distances);
+// The order statistic nearest the q-quantile of `values` (0 <= q <= 1); 0 when there are none.
+double Quantile(std::vector<double> values, double q);
 
 struct SurfaceDistanceReport {
   DistanceStats a_to_b;  // vertices of a to the surface of b

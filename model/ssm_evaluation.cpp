@@ -7,15 +7,12 @@
 
 #include "core/error.h"
 #include "core/file_util.h"
+#include "core/timing.h"
 #include "model/model_file.h"
 #include "model/plot.h"
 
 namespace hs::model {
 namespace {
-
-double Seconds(std::chrono::steady_clock::time_point since) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - since).count();
-}
 
 void MeanSd(const Eigen::VectorXd& v, double* mean, double* sd) {
   *mean = v.mean();
@@ -89,7 +86,7 @@ EvaluationReport EvaluateModels(const TrainingSpan& span, const std::vector<Meth
     ev.options = spec.options;
     auto start = std::chrono::steady_clock::now();
     const SubspaceModel full = FitSubspaceModel(Y, spec.options);
-    ev.build_seconds = Seconds(start);
+    ev.build_seconds = SecondsSince(start);
     ev.kernel = full.kernel;
     ev.eigenvalues = full.eigenvalues;
     ev.compactness = Compactness(full.eigenvalues);
@@ -120,7 +117,7 @@ EvaluationReport EvaluateModels(const TrainingSpan& span, const std::vector<Meth
       ev.generalization_mean.resize(q_count);
       ev.generalization_sd.resize(q_count);
       for (int q = 0; q < q_count; ++q) MeanSd(errors.col(q), &ev.generalization_mean(q), &ev.generalization_sd(q));
-      ev.generalization_seconds = Seconds(start);
+      ev.generalization_seconds = SecondsSince(start);
     }
 
     if (options.specificity) {
@@ -145,7 +142,7 @@ EvaluationReport EvaluateModels(const TrainingSpan& span, const std::vector<Meth
         }
         MeanSd(rmse, &ev.specificity_mean(q - 1), &ev.specificity_sd(q - 1));
       }
-      ev.specificity_seconds = Seconds(start);
+      ev.specificity_seconds = SecondsSince(start);
     }
     report.methods.push_back(std::move(ev));
   }

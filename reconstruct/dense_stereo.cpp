@@ -11,13 +11,12 @@
 #include <unordered_map>
 
 #include "core/error.h"
+#include "core/timing.h"
 
 namespace hs::reconstruct {
 namespace {
 
 using Clock = std::chrono::steady_clock;
-double Since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
-
 // The camera as seen in an image resized by `scale` (pixel centres stay centres).
 CalibratedCamera Scaled(const CalibratedCamera& c, const cv::Size& size) {
   CalibratedCamera s = c;
@@ -239,7 +238,7 @@ DenseResult ComputeDenseCloud(const std::vector<StereoView>& views, const Workin
     maps[i].points = cv::Mat::zeros(cam.height, cam.width, CV_32FC3);
     for (int j : partners[i]) MatchPair(scaled[i], scaled[j], volume, options, maps[i]);
   }
-  result.seconds_matching = Since(start);
+  result.seconds_matching = SecondsSince(start);
 
   // Fusion: keep a point where enough other cameras measured the same depth,
   // average it with theirs, and pool everything in voxels of about one pixel.
@@ -334,7 +333,7 @@ DenseResult ComputeDenseCloud(const std::vector<StereoView>& views, const Workin
     result.points_per_camera.emplace_back(views[i].camera.id, kept[i]);
     result.depth_maps.push_back({views[i].camera.id, maps[i].depth, options.scale});
   }
-  result.seconds_fusion = Since(fusion_start);
+  result.seconds_fusion = SecondsSince(fusion_start);
   return result;
 }
 

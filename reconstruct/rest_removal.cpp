@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "core/error.h"
+#include "core/surface_distance.h"
 
 namespace hs::reconstruct {
 namespace {
@@ -24,13 +25,6 @@ std::vector<double> NumbersOf(const nlohmann::json& j, const std::string& key, c
     out.push_back(x.get<double>());
   }
   return out;
-}
-
-double Quantile(std::vector<double> v, double q) {
-  HS_CHECK(!v.empty(), "quantile of nothing");
-  const size_t k = std::min(v.size() - 1, static_cast<size_t>(q * static_cast<double>(v.size() - 1) + 0.5));
-  std::nth_element(v.begin(), v.begin() + static_cast<long>(k), v.end());
-  return v[k];
 }
 
 }  // namespace

@@ -7,6 +7,7 @@
 #include <optional>
 
 #include "core/error.h"
+#include "core/surface_distance.h"
 
 namespace hs::reconstruct {
 
@@ -35,13 +36,6 @@ std::optional<Eigen::Vector3d> NearestPoint(const std::vector<Ray>& rays, double
   for (const Ray& r : rays)
     if ((x - r.origin).dot(r.direction) <= 0) return std::nullopt;
   return x;
-}
-
-double Quantile(std::vector<double> v, double q) {
-  if (v.empty()) return 0;
-  const size_t k = std::min(v.size() - 1, static_cast<size_t>(q * (v.size() - 1) + 0.5));
-  std::nth_element(v.begin(), v.begin() + k, v.end());
-  return v[k];
 }
 
 }  // namespace

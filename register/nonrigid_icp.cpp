@@ -13,14 +13,13 @@
 
 #include "core/error.h"
 #include "core/mesh_measures.h"
+#include "core/timing.h"
 
 namespace hs::reg {
 
 namespace {
 
 using Clock = std::chrono::steady_clock;
-double Since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
-
 std::vector<std::pair<int, int>> UniqueEdges(const Faces& F) {
   std::vector<std::pair<int, int>> e;
   e.reserve(3 * F.rows());
@@ -381,7 +380,7 @@ NicpResult NonRigidIcp(const Vertices& V0_mm, const Faces& F, const TriangleMesh
       coarse_solver.factorize(A);
       HS_CHECK(coarse_solver.info() == Eigen::Success, "NICP normal equations not positive definite (alpha ", alpha, ")");
       const Eigen::MatrixXd X = coarse_solver.solve(B);
-      result.solve_seconds += Since(solve_start);
+      result.solve_seconds += SecondsSince(solve_start);
       ++result.iterations;
       const Vertices V_new = (Vertices(C * X) * unit).rowwise() + centre;
       const double moved = (V_new - V).rowwise().norm().maxCoeff();
@@ -428,7 +427,7 @@ NicpResult NonRigidIcp(const Vertices& V0_mm, const Faces& F, const TriangleMesh
       fine_solver.factorize(A);
       HS_CHECK(fine_solver.info() == Eigen::Success, "NICP fine stage not positive definite");
       const Eigen::MatrixXd D = fine_solver.solve(Eigen::MatrixXd(R));
-      result.solve_seconds += Since(solve_start);
+      result.solve_seconds += SecondsSince(solve_start);
       ++result.iterations;
       V += Vertices(D);
     }
@@ -449,7 +448,7 @@ NicpResult NonRigidIcp(const Vertices& V0_mm, const Faces& F, const TriangleMesh
     }
   result.fitness = static_cast<double>(matched) / n;
   result.inlier_rmse = matched > 0 ? std::sqrt(sq / matched) : 0.0;
-  result.seconds = Since(start);
+  result.seconds = SecondsSince(start);
   return result;
 }
 

@@ -7,6 +7,7 @@
 
 #include "core/error.h"
 #include "core/mesh_measures.h"
+#include "core/timing.h"
 #include "model/hand_topology.h"
 
 namespace hs::reg {
@@ -14,8 +15,6 @@ namespace hs::reg {
 namespace {
 
 using Clock = std::chrono::steady_clock;
-double Since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
-
 Vertices FaceNormalsOf(const TriangleMesh& m) {
   Vertices N(m.NumFaces(), 3);
   for (int f = 0; f < m.NumFaces(); ++f) {
@@ -123,7 +122,7 @@ RegistrationResult RegisterScan(const model::HandTemplate& t, const model::Skinn
   const PreparedScan prep = PrepareScan(scan, options.preparation);
   r.scan_components = prep.num_components;
   r.warnings = prep.warnings;
-  r.seconds.prepare = Since(t0);
+  r.seconds.prepare = SecondsSince(t0);
 
   t0 = Clock::now();
   const std::vector<bool> cap = WristCapVertices(t);
@@ -143,7 +142,7 @@ RegistrationResult RegisterScan(const model::HandTemplate& t, const model::Skinn
   if (SignedVolume(scan_hand) < 0) scan_hand.F = FlipFaces(scan_hand.F);
   const TriangleTree query(scan_hand);
   const Vertices scan_normals = FaceNormalsOf(scan_hand);
-  r.seconds.align = Since(t0);
+  r.seconds.align = SecondsSince(t0);
 
   t0 = Clock::now();
   double fitness = r.alignment.fitness;
@@ -166,7 +165,7 @@ RegistrationResult RegisterScan(const model::HandTemplate& t, const model::Skinn
   } else {
     V_init = t.mesh.V;
   }
-  r.seconds.pose = Since(t0);
+  r.seconds.pose = SecondsSince(t0);
   if (fitness < options.min_fitness) {
     const std::string what = Concat("scan does not look like a hand: only ", fitness,
                                     " of the template matched it (minimum ", options.min_fitness,
@@ -190,7 +189,7 @@ RegistrationResult RegisterScan(const model::HandTemplate& t, const model::Skinn
   } else {
     r.nicp = NonRigidIcp(V_init, t.mesh.F, scan_hand, query, options.nicp, regions);
   }
-  r.seconds.nicp = Since(t0);
+  r.seconds.nicp = SecondsSince(t0);
 
   t0 = Clock::now();
   const double scale = r.alignment.hand_from_scan.scale;
@@ -271,8 +270,8 @@ RegistrationResult RegisterScan(const model::HandTemplate& t, const model::Skinn
                                     " scan vertices bridge them)"));
       }
   }
-  r.seconds.report = Since(t0);
-  r.seconds.total = Since(start);
+  r.seconds.report = SecondsSince(t0);
+  r.seconds.total = SecondsSince(start);
   return r;
 }
 

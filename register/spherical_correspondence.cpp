@@ -8,16 +8,13 @@
 
 #include "core/error.h"
 #include "core/surface_distance.h"
+#include "core/timing.h"
 
 namespace hs::registration {
 
 namespace {
 
 constexpr double kPi = std::numbers::pi;
-
-double Seconds(std::chrono::steady_clock::time_point since) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - since).count();
-}
 
 Eigen::Matrix3Xd FibonacciSphere(int n) {
   Eigen::Matrix3Xd P(3, n);
@@ -197,7 +194,7 @@ SphericalCorrespondenceResult ComputeSphericalCorrespondence(const TriangleMesh&
   CheckSphericalInput(scan, "scan");
   const SphericalParameterization t =
       ComputeSphericalParameterization(template_mesh, options.parameterization, "template");
-  const double template_seconds = Seconds(start);
+  const double template_seconds = SecondsSince(start);
   SphericalCorrespondenceResult r = ComputeSphericalCorrespondence(template_mesh, t, scan, options);
   r.template_seconds = template_seconds;
   r.total_seconds += template_seconds;
@@ -225,7 +222,7 @@ SphericalCorrespondenceResult ComputeSphericalCorrespondence(const TriangleMesh&
   r.scan_parameterization = ComputeSphericalParameterization(scan, options.parameterization, "scan");
   const SphericalParameterization& ssp = r.scan_parameterization;
   r.warnings.insert(r.warnings.end(), ssp.warnings.begin(), ssp.warnings.end());
-  r.scan_seconds = Seconds(stage);
+  r.scan_seconds = SecondsSince(stage);
 
   stage = std::chrono::steady_clock::now();
   const SphereSampler template_sampler(tsp.sphere, template_mesh.F, tsp.signals);
@@ -266,7 +263,7 @@ SphericalCorrespondenceResult ComputeSphericalCorrespondence(const TriangleMesh&
   if (r.runner_up_correlation > r.correlation - 0.05)
     r.warnings.push_back(Concat("scan: ambiguous rotation, correlation ", r.correlation, " vs ",
                                 r.runner_up_correlation, " for a rotation at least 30 degrees away"));
-  r.rotation_seconds = Seconds(stage);
+  r.rotation_seconds = SecondsSince(stage);
 
   // Confidence: agreement of the signals at the matched points (standardised units), times
   // the scan map's linear shrink factor where it is above 1 (a small error on the sphere is a
@@ -307,8 +304,8 @@ SphericalCorrespondenceResult ComputeSphericalCorrespondence(const TriangleMesh&
     const bool flipped = sphere_normal.dot(s[0] + s[1] + s[2]) <= 0;
     r.confidence(i) = flipped ? 0.0 : std::exp(-disagreement) * std::min(1.0, 1.0 / stretch);
   }
-  r.mapping_seconds = Seconds(stage);
-  r.total_seconds = Seconds(start);
+  r.mapping_seconds = SecondsSince(stage);
+  r.total_seconds = SecondsSince(start);
   return r;
 }
 

@@ -11,6 +11,7 @@
 
 #include "core/error.h"
 #include "core/mesh_measures.h"
+#include "core/timing.h"
 #include "model/laplacian.h"
 
 namespace hs::registration {
@@ -20,10 +21,6 @@ namespace {
 using SparseMatrix = Eigen::SparseMatrix<double>;
 using Solver = Eigen::CholmodSupernodalLLT<SparseMatrix>;
 constexpr double kFourPi = 4.0 * std::numbers::pi;
-
-double Seconds(std::chrono::steady_clock::time_point since) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - since).count();
-}
 
 Eigen::VectorXd TriangleAreas(const Vertices& V, const Faces& F) {
   Eigen::VectorXd a(F.rows());
@@ -385,7 +382,7 @@ SphericalParameterization ComputeSphericalParameterization(const TriangleMesh& m
     r.warnings.push_back(Concat(name, ": the curvature flow stopped after ", r.flow_steps,
                                 " steps with radial deviation ", r.flow_radial_deviation));
   NormaliseRows(X);
-  r.flow_seconds = Seconds(start);
+  r.flow_seconds = SecondsSince(start);
 
   start = std::chrono::steady_clock::now();
   Eigen::VectorXd share = model::LumpedMass(X0, F, model::MassType::kBarycentric);
@@ -393,7 +390,7 @@ SphericalParameterization ComputeSphericalParameterization(const TriangleMesh& m
   r.conformal_centroid_norm = MoebiusCentre(X, share, o);
   r.conformal_flipped_faces = CountFlippedFaces(X, F);
   r.conformal_distortion = MeasureAreaDistortion(X0, X, F);
-  r.centring_seconds = Seconds(start);
+  r.centring_seconds = SecondsSince(start);
 
   start = std::chrono::steady_clock::now();
   if (o.authalic_iterations > 0) {
@@ -404,12 +401,12 @@ SphericalParameterization ComputeSphericalParameterization(const TriangleMesh& m
   r.distortion = MeasureAreaDistortion(X0, X, F);
   if (r.flipped_faces > 0)
     r.warnings.push_back(Concat(name, ": ", r.flipped_faces, " of ", F.rows(), " faces are inverted on the sphere"));
-  r.authalic_seconds = Seconds(start);
+  r.authalic_seconds = SecondsSince(start);
   r.sphere = std::move(X);
 
   start = std::chrono::steady_clock::now();
   if (!o.hks_times.empty()) r.signals = HeatKernelSignatures(X0, F, o, name, r.warnings);
-  r.hks_seconds = Seconds(start);
+  r.hks_seconds = SecondsSince(start);
   return r;
 }
 

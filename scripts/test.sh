@@ -6,6 +6,11 @@ cd "$(dirname "$0")/.."
 build="${1:-build-test}"
 scripts/install_deps.sh
 rm -rf "$build"
-cmake -S . -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=Release -DHS_SANITIZE="${HS_SANITIZE:-OFF}"
+# A unity build (8 sources a translation unit): the shared headers (Eigen, nlohmann/json, PCL,
+# CGAL, OpenCV) are parsed and instantiated once per batch instead of once per file, a third
+# less compile time from scratch (docs/BENCHMARKS.md, "Build"). Developers' incremental builds
+# can leave it off.
+cmake -S . -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=Release -DHS_SANITIZE="${HS_SANITIZE:-OFF}" \
+  -DCMAKE_UNITY_BUILD=ON -DCMAKE_UNITY_BUILD_BATCH_SIZE=8
 cmake --build "$build" --parallel "$(nproc)"
 ctest --test-dir "$build" --output-on-failure --parallel "$(nproc)" --timeout 1200

@@ -10,11 +10,6 @@ namespace hs::sim {
 
 namespace {
 
-double SmoothStep(double t) {
-  t = std::clamp(t, 0.0, 1.0);
-  return t * t * (3 - 2 * t);
-}
-
 // Palm width and thickness at normalised distal position t (0 wrist, 1 MCP line).
 Eigen::Vector3d PalmScale(const HandShape& s, double t) {
   const double w = SmoothStep(t / 0.75);

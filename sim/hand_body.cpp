@@ -18,11 +18,6 @@ double SmoothMin(double a, double b, double k) {
   return std::min(a, b) - h * h * k * 0.25;
 }
 
-double SmoothStep(double t) {
-  t = std::clamp(t, 0.0, 1.0);
-  return t * t * (3 - 2 * t);
-}
-
 double Lerp(double a, double b, double t) { return a + (b - a) * t; }
 
 Eigen::Matrix3d AxisRotation(const Eigen::Vector3d& axis, double degrees) {

@@ -9,6 +9,7 @@
 // Frames: the hand frame has its origin at the wrist joint, x radial (towards the
 // thumb), y distal, z palmar. World = world_from_hand * hand frame.
 #include <Eigen/Core>
+#include <algorithm>
 #include <array>
 #include <vector>
 
@@ -18,6 +19,12 @@
 #include "sim/hand_shape.h"
 
 namespace hs::sim {
+
+// 0 below t = 0, 1 above t = 1, C1-smooth in between: the blend of the body's tapers.
+inline double SmoothStep(double t) {
+  t = std::clamp(t, 0.0, 1.0);
+  return t * t * (3 - 2 * t);
+}
 
 // The rigid bodies of the simulator's skeleton.
 enum Segment : int {

@@ -14,6 +14,7 @@
 #include "core/error.h"
 #include "core/file_util.h"
 #include "core/mesh_io.h"
+#include "core/timing.h"
 #include "model/hand_template.h"
 #include "model/mean_shape.h"
 #include "model/model_file.h"
@@ -29,10 +30,6 @@ namespace {
 namespace fs = std::filesystem;
 using json = nlohmann::json;
 using namespace hs::model;
-
-double Seconds(std::chrono::steady_clock::time_point since) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - since).count();
-}
 
 // The reference the models are built on: a template folder (template.ply + template.json)
 // or a single mesh file.
@@ -192,7 +189,7 @@ void RunBuild(const CommonArgs& a, SsmOptions o, const std::string& method, cons
   const auto t_fit = std::chrono::steady_clock::now();
   ModelFile file;
   file.model = FitShapeModel(pop.X, o);
-  const double fit_seconds = Seconds(t_fit);
+  const double fit_seconds = SecondsSince(t_fit);
   file.faces = ref.mesh.F;
   file.template_id = ref.id;
   file.provenance = MakeProvenance(pop.ids, {{"ssm", SsmOptionsToJson(o)},
@@ -234,7 +231,7 @@ void RunBuild(const CommonArgs& a, SsmOptions o, const std::string& method, cons
                  {"components_for_80_percent", ComponentsFor(c, 0.8)},
                  {"components_for_90_percent", ComponentsFor(c, 0.9)},
                  {"mean_shape", MeanReport(pop.mean)},
-                 {"seconds", {{"model", fit_seconds}, {"total", Seconds(start)}}}};
+                 {"seconds", {{"model", fit_seconds}, {"total", SecondsSince(start)}}}};
   if (file.model.sub.kernel.type != Kernel::Type::kNone) report["kernel_gamma_per_mm2"] = file.model.sub.kernel.gamma;
   if (o.method == SsmMethod::kIca) report["ica_converged"] = file.model.sub.ica_converged;
   if (report_path.empty()) report_path = out + ".json";
@@ -305,7 +302,7 @@ void RunEvaluate(const CommonArgs& a, const std::string& out, EvaluationOptions 
     summary["posture_comparison"] = cmp;
     WriteJson(dir / "posture_comparison.json", both.ToJson());
   }
-  summary["seconds"] = Seconds(start);
+  summary["seconds"] = SecondsSince(start);
   WriteJson(dir / "summary.json", summary);
   std::cout << summary.dump(2) << "\n";
 }
@@ -321,7 +318,7 @@ void RunFit(const std::string& model_path, const std::string& in, FitOptions fo,
                             ": not in the model's template topology"));
   const auto start = std::chrono::steady_clock::now();
   const FitResult r = FitShapeModelToMesh(file.model, mesh.V, fo);
-  const double seconds = Seconds(start);
+  const double seconds = SecondsSince(start);
   if (!out.empty()) {
     TriangleMesh fitted;
     fitted.V = model_frame ? r.fitted : r.fitted_in_input;

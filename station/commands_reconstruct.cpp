@@ -22,7 +22,7 @@ namespace hs::station {
 namespace fs = std::filesystem;
 namespace {
 
-struct ScanArgs {
+struct ReconstructScanArgs {
   std::string set, rig, calibration, out, truth, workspace;
   bool no_colmap = false, no_wrist_cut = false;
   double cell = reconstruct::SurfaceMeshingOptions{}.poisson_cell_mm, edge = 1.0, scale = 0.5;
@@ -42,7 +42,7 @@ void PrintAccuracy(const reconstruct::ScanAccuracy& a) {
             << 100 * a.completeness << " %\n";
 }
 
-void Scan(const ScanArgs& a) {
+void Scan(const ReconstructScanArgs& a) {
   const capture::CaptureSet set = capture::ReadCaptureSet(a.set);
   std::vector<CalibratedCamera> cameras;
   std::string rig_id, calibration_id = "nominal";
@@ -94,7 +94,7 @@ void RegisterReconstructCommands(CLI::App& app) {
   CLI::App* group = app.add_subcommand("reconstruct", "capture set -> watertight hand scan (COLMAP, dense stereo, PCL)");
   group->require_subcommand(1);
 
-  auto a = std::make_shared<ScanArgs>();
+  auto a = std::make_shared<ReconstructScanArgs>();
   CLI::App* scan = group->add_subcommand("scan", "reconstruct the scan mesh of one capture set");
   scan->add_option("--set", a->set, "capture set folder")->required();
   CLI::Option* rig = scan->add_option("--rig", a->rig, "rig file whose cameras (nominal calibration) the set was taken with");

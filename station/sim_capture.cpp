@@ -9,6 +9,7 @@
 #include "capture/sim_camera.h"
 #include "core/error.h"
 #include "core/file_util.h"
+#include "core/timing.h"
 #include "capture/hand_coverage.h"
 #include "sim/rig_renderer.h"
 #include "sim/rig_truth.h"
@@ -19,9 +20,6 @@ namespace fs = std::filesystem;
 using nlohmann::json;
 
 namespace {
-double Seconds(std::chrono::steady_clock::time_point since) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - since).count();
-}
 }  // namespace
 
 bool IsSimulatedRig(const capture::RigConfig& rig) {
@@ -89,7 +87,7 @@ SimCaptureOutcome CaptureSimulatedHand(const SimCaptureSpec& spec, const model::
   subject_options.left_hand_fraction = spec.left ? 1.0 : 0.0;
   const sim::SubjectGenerator generator(hand_template, subject_options);
   const sim::Subject subject = generator.Generate(spec.seed, spec.index);
-  const double subject_s = Seconds(t0);
+  const double subject_s = SecondsSince(t0);
 
   t0 = std::chrono::steady_clock::now();
   sim::RigSceneOptions scene_options;
@@ -97,7 +95,7 @@ SimCaptureOutcome CaptureSimulatedHand(const SimCaptureSpec& spec, const model::
   scene_options.tremor.amplitude_mm = spec.tremor_mm;
   scene_options.tremor.seed = spec.seed * 1000003ull + static_cast<std::uint64_t>(spec.index);
   sim::RigScene scene = sim::MakeRigScene(subject, scene_options);
-  const double scene_s = Seconds(t0);
+  const double scene_s = SecondsSince(t0);
   const int faces = scene.mesh.NumFaces();
 
   t0 = std::chrono::steady_clock::now();
@@ -106,7 +104,7 @@ SimCaptureOutcome CaptureSimulatedHand(const SimCaptureSpec& spec, const model::
   render_options.noise = spec.noise;
   render_options.noise_seed = spec.seed;
   auto renderer = std::make_shared<sim::RigRenderer>(cameras, std::move(scene), render_options);
-  const double renderer_s = Seconds(t0);
+  const double renderer_s = SecondsSince(t0);
 
   capture::BackendRegistry registry;
   registry.Register("sim", [renderer] { return std::make_unique<capture::SimBackend>(capture::SimBackendOptions{}, renderer); });
@@ -118,14 +116,14 @@ SimCaptureOutcome CaptureSimulatedHand(const SimCaptureSpec& spec, const model::
   SimCaptureOutcome outcome;
   outcome.shot = rig.Capture(capture_options);
   const capture::RigCaptureResult& shot = outcome.shot;
-  const double capture_s = Seconds(t0);
+  const double capture_s = SecondsSince(t0);
 
   t0 = std::chrono::steady_clock::now();
   capture::CaptureSetWriteOptions write_options;
   write_options.png_compression = spec.png_compression;
   write_options.Check();
   const capture::CaptureSetWriteResult written = capture::WriteCaptureSet(shot, out, name, nullptr, write_options);
-  const double write_s = Seconds(t0);
+  const double write_s = SecondsSince(t0);
 
   t0 = std::chrono::steady_clock::now();
   std::vector<std::pair<std::string, double>> exposures;
@@ -138,7 +136,7 @@ SimCaptureOutcome CaptureSimulatedHand(const SimCaptureSpec& spec, const model::
   truth.preset = spec.preset;
   outcome.truth = out / (name + ".truth");
   sim::WriteRigTruth(outcome.truth, truth);
-  const double truth_s = Seconds(t0);
+  const double truth_s = SecondsSince(t0);
 
   // The quality gate's hand-coverage measure on what was captured.
   double coverage_min = 1, coverage_sum = 0;
@@ -169,7 +167,7 @@ SimCaptureOutcome CaptureSimulatedHand(const SimCaptureSpec& spec, const model::
                                  {"capture", capture_s},
                                  {"write_capture_set", write_s},
                                  {"write_truth", truth_s},
-                                 {"total", Seconds(t_start)},
+                                 {"total", SecondsSince(t_start)},
                                  {"render_per_camera_mean", per_camera.empty() ? 0 : sum / per_camera.size()},
                                  {"render_per_camera_max", worst},
                                  {"render_wall_sum", sum}}},

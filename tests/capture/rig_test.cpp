@@ -4,11 +4,12 @@
 
 #include "capture/rig.h"
 #include "core/error.h"
+#include "tests/capture/test_util.h"
 
 namespace hs::capture {
 namespace {
 
-const std::filesystem::path kRigs = std::filesystem::path(HS_SOURCE_DIR) / "config" / "rigs";
+using testing::kRigs;
 
 // A small sim rig; `extra` is appended to each camera's address.
 RigConfig SmallRig(const std::vector<std::string>& addresses, int width = 80, int height = 60) {

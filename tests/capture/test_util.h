@@ -6,6 +6,11 @@
 
 namespace hs::capture::testing {
 
+// The rig files of config/rigs (HS_SOURCE_DIR: the test binary's compile definition).
+#ifdef HS_SOURCE_DIR
+inline const std::filesystem::path kRigs = std::filesystem::path(HS_SOURCE_DIR) / "config" / "rigs";
+#endif
+
 // A fresh folder under the system temp dir, removed when the object dies.
 class TempDir {
  public:

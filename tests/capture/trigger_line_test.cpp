@@ -19,7 +19,7 @@ namespace hs::capture {
 namespace {
 
 using std::chrono::milliseconds;
-const std::filesystem::path kRigs = std::filesystem::path(HS_SOURCE_DIR) / "config" / "rigs";
+using testing::kRigs;
 
 // A sim rig of `addresses` (camera ids c0, c1, ...) with the given trigger mode.
 RigConfig LineRig(const std::vector<std::string>& addresses, const std::string& trigger) {

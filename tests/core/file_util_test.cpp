@@ -9,7 +9,7 @@ namespace {
 
 namespace fs = std::filesystem;
 
-fs::path TempDir(const std::string& name) {
+fs::path FreshTempFolder(const std::string& name) {
   const fs::path dir = fs::temp_directory_path() / ("hs_file_util_" + name + "_" + std::to_string(::getpid()));
   fs::remove_all(dir);
   fs::create_directories(dir);
@@ -17,7 +17,7 @@ fs::path TempDir(const std::string& name) {
 }
 
 TEST(FileUtilTest, JsonRoundTrip) {
-  const fs::path dir = TempDir("json");
+  const fs::path dir = FreshTempFolder("json");
   WriteJson(dir / "a.json", {{"x", 1.5}, {"name", "hand"}});
   const auto j = ReadJson(dir / "a.json");
   EXPECT_EQ(j["name"], "hand");
@@ -25,7 +25,7 @@ TEST(FileUtilTest, JsonRoundTrip) {
 }
 
 TEST(FileUtilTest, FailedWriteKeepsOldContentsAndLeavesNoTemporary) {
-  const fs::path dir = TempDir("atomic");
+  const fs::path dir = FreshTempFolder("atomic");
   WriteTextAtomically(dir / "report.json", "old");
   EXPECT_THROW(WriteFileAtomically(dir / "report.json",
                                    [](std::ostream& out) {
@@ -40,7 +40,7 @@ TEST(FileUtilTest, FailedWriteKeepsOldContentsAndLeavesNoTemporary) {
 }
 
 TEST(FileUtilTest, MalformedJsonNamesTheFile) {
-  const fs::path dir = TempDir("bad");
+  const fs::path dir = FreshTempFolder("bad");
   WriteTextAtomically(dir / "broken.json", "{\"a\": ");
   try {
     ReadJson(dir / "broken.json");

@@ -15,7 +15,7 @@ set(HS_MODEL_TEST_SOURCES
   model_file_test.cpp
   ssm_evaluation_test.cpp
 )
-hs_add_test(model_test SOURCES ${HS_MODEL_TEST_SOURCES} DEPS hs_model hs_sim opencv_core opencv_imgcodecs)
+hs_add_test(model_test TEMPLATE SOURCES ${HS_MODEL_TEST_SOURCES} DEPS hs_model hs_sim opencv_core opencv_imgcodecs)
 target_include_directories(model_test SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
 
 # Independent cross-check of PCA / KPCA / FastICA compactness against scikit-learn.

@@ -14,19 +14,16 @@
 namespace hs::model {
 namespace {
 
-const HandTemplate& Hand() {
-  static const HandTemplate hand = testing::MakeSyntheticHand();
-  return hand;
-}
+using testing::SharedSyntheticHand;
 
 struct CachedWeights {
   SkinningWeights weights;
   BbwReport report;
 };
-const CachedWeights& Weights() {
+const CachedWeights& SharedBbw() {
   static const CachedWeights w = [] {
     CachedWeights c;
-    c.weights = ComputeSkinningWeights(Hand(), BbwOptions{}, &c.report);
+    c.weights = ComputeSkinningWeights(SharedSyntheticHand(), BbwOptions{}, &c.report);
     return c;
   }();
   return w;
@@ -57,7 +54,7 @@ TEST(Laplacian, ConstantsInKernelLinearFunctionsHarmonicOnAFlatGrid) {
 }
 
 TEST(Bbw, WeightsAreBoundedAndPartitionUnity) {
-  const auto& [w, report] = Weights();
+  const auto& [w, report] = SharedBbw();
   EXPECT_TRUE(report.converged);
   EXPECT_EQ(report.num_orphan_vertices, 0);
   EXPECT_GT(report.num_components, 10);
@@ -71,22 +68,22 @@ TEST(Bbw, WeightsAreBoundedAndPartitionUnity) {
 }
 
 TEST(Bbw, HandlesAreRigidAndJointRingsBlendTheirTwoBones) {
-  const auto& w = Weights().weights;
-  const auto handles = SkinningHandles(Hand(), BbwOptions{});
-  for (int i = 0; i < Hand().mesh.NumVertices(); ++i)
+  const auto& w = SharedBbw().weights;
+  const auto handles = SkinningHandles(SharedSyntheticHand(), BbwOptions{});
+  for (int i = 0; i < SharedSyntheticHand().mesh.NumVertices(); ++i)
     if (handles[i] >= 0) {
       ASSERT_DOUBLE_EQ(w.W.coeff(i, handles[i]), 1.0) << i;
     }
   // Index PIP ring: shared between bones 5 and 6, about half each; nothing else there.
   const Eigen::MatrixXd dense(w.W);
-  for (int i : Hand().joint_vertices[kIndexPip]) {
+  for (int i : SharedSyntheticHand().joint_vertices[kIndexPip]) {
     EXPECT_NEAR(dense(i, 5) + dense(i, 6), 1.0, 1e-9);
     EXPECT_GT(dense(i, 5), 0.25);
     EXPECT_GT(dense(i, 6), 0.25);
   }
   // No weight of the index finger's bones on the little finger.
-  for (int i = 0; i < Hand().mesh.NumVertices(); ++i)
-    if (Hand().mesh.labels[i] >= kLittleProximal) {
+  for (int i = 0; i < SharedSyntheticHand().mesh.NumVertices(); ++i)
+    if (SharedSyntheticHand().mesh.labels[i] >= kLittleProximal) {
       EXPECT_EQ(dense(i, 5) + dense(i, 6) + dense(i, 7), 0.0);
     }
 }
@@ -94,8 +91,8 @@ TEST(Bbw, HandlesAreRigidAndJointRingsBlendTheirTwoBones) {
 TEST(Bbw, WeightsChangeMonotonicallyAcrossAJoint) {
   // Along the index finger's lateral midline (x = 0, z = 10 mm), the distal bone's weight
   // rises monotonically from 0 to 1 across the PIP joint (y = 120 mm) and is smooth.
-  const auto& w = Weights().weights;
-  const auto& V = Hand().mesh.V;
+  const auto& w = SharedBbw().weights;
+  const auto& V = SharedSyntheticHand().mesh.V;
   std::vector<std::pair<double, double>> line;  // (y, w6)
   for (int i = 0; i < V.rows(); ++i)
     if (std::abs(V(i, 0)) < 1e-9 && std::abs(V(i, 2) - 10.0) < 1e-9 && V(i, 1) > 100.0 && V(i, 1) < 140.0)
@@ -115,7 +112,7 @@ TEST(Bbw, WeightsChangeMonotonicallyAcrossAJoint) {
 TEST(Bbw, RawWeightsSatisfyTheBoxQpOptimalityConditions) {
   // KKT of min w^T Q w, 0 <= w <= 1 on free vertices: gradient (Q w)_i = 0 where the
   // weight is strictly inside, >= 0 at the lower bound, <= 0 at the upper bound.
-  const auto& t = Hand();
+  const auto& t = SharedSyntheticHand();
   const BbwOptions options;
   const auto handles = SkinningHandles(t, options);
   BbwReport report;
@@ -152,7 +149,7 @@ TEST(Bbw, ArticulatedPalmSplitsThePalmBetweenFiveBones) {
   BbwOptions options;
   options.rigid_palm = false;
   BbwReport report;
-  const SkinningWeights w = ComputeSkinningWeights(Hand(), options, &report);
+  const SkinningWeights w = ComputeSkinningWeights(SharedSyntheticHand(), options, &report);
   EXPECT_TRUE(report.converged);
   EXPECT_FALSE(w.rigid_palm);
   for (int b : {0, 4, 8, 12, 16}) EXPECT_GT(Eigen::VectorXd(w.W.col(b)).sum(), 10.0) << b;
@@ -160,7 +157,7 @@ TEST(Bbw, ArticulatedPalmSplitsThePalmBetweenFiveBones) {
 }
 
 TEST(SkinningWeightsFile, RoundTripAndCorruptFiles) {
-  const auto& w = Weights().weights;
+  const auto& w = SharedBbw().weights;
   const auto dir = std::filesystem::temp_directory_path() / "hs_model_bbw_test";
   std::filesystem::create_directories(dir);
   const auto path = dir / "weights.bbw";

@@ -11,16 +11,13 @@
 namespace hs::model {
 namespace {
 
-const HandTemplate& Hand() {
-  static const HandTemplate hand = testing::MakeSyntheticHand();
-  return hand;
-}
+using testing::SharedSyntheticHand;
 const SkinningWeights& Weights(bool rigid_palm = true) {
-  static const SkinningWeights rigid = ComputeSkinningWeights(Hand(), BbwOptions{});
+  static const SkinningWeights rigid = ComputeSkinningWeights(SharedSyntheticHand(), BbwOptions{});
   static const SkinningWeights articulated = [] {
     BbwOptions o;
     o.rigid_palm = false;
-    return ComputeSkinningWeights(Hand(), o);
+    return ComputeSkinningWeights(SharedSyntheticHand(), o);
   }();
   return rigid_palm ? rigid : articulated;
 }
@@ -29,7 +26,7 @@ const SkinningWeights& Weights(bool rigid_palm = true) {
 Vertices Subject() {
   // Larger, and digits and palm thinner about their axis plane z = 10.5 mm: joint ring
   // centroids and so the skeleton's directions stay those of the template.
-  Vertices V = 1.05 * Hand().mesh.V;
+  Vertices V = 1.05 * SharedSyntheticHand().mesh.V;
   V.col(2) = (V.col(2).array() - 10.5) * 0.92 + 10.5;
   return V;
 }
@@ -44,9 +41,9 @@ Errors VertexErrors(const Vertices& a, const Vertices& b) {
 
 TEST(PostureCorrection, PosedSubjectReturnsToItsStandardPosture) {
   const Vertices standard = Subject();
-  const Vertices posed = testing::PoseSyntheticHand(Hand(), standard, testing::ModeratePose());
+  const Vertices posed = testing::PoseSyntheticHand(SharedSyntheticHand(), standard, testing::ModeratePose());
   const Errors before = VertexErrors(posed, standard);
-  const PostureCorrectionResult r = CorrectPosture(Hand(), Weights(), posed);
+  const PostureCorrectionResult r = CorrectPosture(SharedSyntheticHand(), Weights(), posed);
   const Errors after = VertexErrors(r.V, standard);
   std::cout << "synthetic posture correction: mean " << after.mean << " mm, max " << after.max
             << " mm (posed: mean " << before.mean << " mm)\n";
@@ -55,7 +52,7 @@ TEST(PostureCorrection, PosedSubjectReturnsToItsStandardPosture) {
   EXPECT_LT(after.max, 2.5);
   EXPECT_LT(r.residual_max_deg, 3.0);
   // The corrected skeleton has the template's local rotations and the subject's lengths.
-  const Skeleton T = PostureCorrector(Hand(), Weights()).template_skeleton();
+  const Skeleton T = PostureCorrector(SharedSyntheticHand(), Weights()).template_skeleton();
   const Skeleton& C = r.corrected_skeleton;
   for (int b = 1; b < kNumBones; ++b) {
     if (kBones[b].part == kPalm) continue;
@@ -74,14 +71,14 @@ TEST(PostureCorrection, PosedSubjectReturnsToItsStandardPosture) {
 
 TEST(PostureCorrection, StandardPostureIsAFixedPoint) {
   const Vertices standard = Subject();
-  const PostureCorrectionResult r = CorrectPosture(Hand(), Weights(), standard);
+  const PostureCorrectionResult r = CorrectPosture(SharedSyntheticHand(), Weights(), standard);
   EXPECT_LT(VertexErrors(r.V, standard).max, 1e-9);
   EXPECT_LT(r.max_correction_deg, 1e-6);
 }
 
 TEST(PostureCorrection, RestoreInvertsCorrect) {
-  const Vertices posed = testing::PoseSyntheticHand(Hand(), Subject(), testing::ModeratePose());
-  const PostureCorrector corrector(Hand(), Weights());
+  const Vertices posed = testing::PoseSyntheticHand(SharedSyntheticHand(), Subject(), testing::ModeratePose());
+  const PostureCorrector corrector(SharedSyntheticHand(), Weights());
   const PostureCorrectionResult r = corrector.Correct(posed);
   EXPECT_LT(VertexErrors(corrector.Restore(r.V, r.corrected_from_posed), posed).max, 1e-9);
   // Restoring the true standard mesh lands near the posed one (same posture).
@@ -92,22 +89,22 @@ TEST(PostureCorrection, RigidMotionOfTheInputIsKept) {
   const Rigid3d T(Eigen::Quaterniond(Eigen::AngleAxisd(1.1, Eigen::Vector3d(0.3, -1, 0.5).normalized())),
                   Eigen::Vector3d(-40, 15, 300));
   const Vertices standard = Subject();
-  const Vertices posed = Transform(T, testing::PoseSyntheticHand(Hand(), standard, testing::ModeratePose()));
-  const PostureCorrectionResult r = CorrectPosture(Hand(), Weights(), posed);
+  const Vertices posed = Transform(T, testing::PoseSyntheticHand(SharedSyntheticHand(), standard, testing::ModeratePose()));
+  const PostureCorrectionResult r = CorrectPosture(SharedSyntheticHand(), Weights(), posed);
   EXPECT_LT(VertexErrors(r.V, Transform(T, standard)).mean, 0.3);
   // With align_root the root lands on the template's root frame instead.
   PostureCorrectionOptions options;
   options.align_root = true;
-  const PostureCorrectionResult a = CorrectPosture(Hand(), Weights(), posed, options);
-  const PostureCorrector corrector(Hand(), Weights());
+  const PostureCorrectionResult a = CorrectPosture(SharedSyntheticHand(), Weights(), posed, options);
+  const PostureCorrector corrector(SharedSyntheticHand(), Weights());
   EXPECT_LT((a.corrected_skeleton.points.row(kWrist) - corrector.template_skeleton().points.row(kWrist)).norm(), 1e-9);
   EXPECT_LT(VertexErrors(a.V, standard).mean, 3.0);  // the subject is larger than the template
 }
 
 TEST(PostureCorrection, ArticulatedPalmVariant) {
   const Vertices standard = Subject();
-  const Vertices posed = testing::PoseSyntheticHand(Hand(), standard, testing::ModeratePose());
-  const PostureCorrectionResult r = CorrectPosture(Hand(), Weights(false), posed);
+  const Vertices posed = testing::PoseSyntheticHand(SharedSyntheticHand(), standard, testing::ModeratePose());
+  const PostureCorrectionResult r = CorrectPosture(SharedSyntheticHand(), Weights(false), posed);
   const Errors after = VertexErrors(r.V, standard);
   std::cout << "synthetic posture correction, articulated palm: mean " << after.mean << " mm, max " << after.max
             << " mm\n";
@@ -117,9 +114,9 @@ TEST(PostureCorrection, ArticulatedPalmVariant) {
 TEST(PostureCorrection, MismatchedWeightsAreInputErrors) {
   SkinningWeights w = Weights();
   w.template_id = "another-template";
-  EXPECT_THROW(PostureCorrector(Hand(), w), InputError);
-  EXPECT_THROW(CorrectPosture(Hand(), Weights(), Hand().mesh.V.topRows(10)), InputError);
-  EXPECT_THROW(RestorePosture(Weights(), std::vector<Rigid3d>(3), Hand().mesh.V), InputError);
+  EXPECT_THROW(PostureCorrector(SharedSyntheticHand(), w), InputError);
+  EXPECT_THROW(CorrectPosture(SharedSyntheticHand(), Weights(), SharedSyntheticHand().mesh.V.topRows(10)), InputError);
+  EXPECT_THROW(RestorePosture(Weights(), std::vector<Rigid3d>(3), SharedSyntheticHand().mesh.V), InputError);
 }
 
 }  // namespace

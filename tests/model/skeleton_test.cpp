@@ -12,10 +12,7 @@ namespace {
 
 using testing::MakeSyntheticHand;
 
-const HandTemplate& Hand() {
-  static const HandTemplate hand = MakeSyntheticHand();
-  return hand;
-}
+using testing::SharedSyntheticHand;
 
 Eigen::Vector3d Centroid(const Vertices& V, const std::vector<int>& idx) {
   Eigen::Vector3d c = Eigen::Vector3d::Zero();
@@ -24,7 +21,7 @@ Eigen::Vector3d Centroid(const Vertices& V, const std::vector<int>& idx) {
 }
 
 TEST(Skeleton, JointsAtTheRingCentres) {
-  const Skeleton s = EstimateSkeleton(Hand(), Hand().mesh.V);
+  const Skeleton s = EstimateSkeleton(SharedSyntheticHand(), SharedSyntheticHand().mesh.V);
   // Voxel layout of synthetic_hand.cpp, 5 mm voxels: index finger axis at x = 7.5, z = 10.
   EXPECT_LT((s.points.row(kWrist) - Eigen::RowVector3d(37.5, 0.0, 10.0)).norm(), 1e-9);
   EXPECT_LT((s.points.row(kPalmCentre) - Eigen::RowVector3d(37.5, 40.0, 10.0)).norm(), 1e-9);
@@ -36,9 +33,9 @@ TEST(Skeleton, JointsAtTheRingCentres) {
 }
 
 TEST(Skeleton, FramesOrthonormalRightHandedAlongTheBone) {
-  const Vertices V = testing::PoseSyntheticHand(Hand(), Hand().mesh.V, testing::ModeratePose());
-  for (const Vertices* mesh : {&Hand().mesh.V, &V}) {
-    const Skeleton s = EstimateSkeleton(Hand(), *mesh);
+  const Vertices V = testing::PoseSyntheticHand(SharedSyntheticHand(), SharedSyntheticHand().mesh.V, testing::ModeratePose());
+  for (const Vertices* mesh : {&SharedSyntheticHand().mesh.V, &V}) {
+    const Skeleton s = EstimateSkeleton(SharedSyntheticHand(), *mesh);
     for (int b = 0; b < kNumBones; ++b) {
       const Eigen::Matrix3d& R = s.rotations[b];
       EXPECT_LT((R.transpose() * R - Eigen::Matrix3d::Identity()).norm(), 1e-12) << b;
@@ -49,7 +46,7 @@ TEST(Skeleton, FramesOrthonormalRightHandedAlongTheBone) {
 }
 
 TEST(Skeleton, StraightDigitsHaveIdentityLocalRotationsAlongTheDigit) {
-  const Skeleton s = EstimateSkeleton(Hand(), Hand().mesh.V);
+  const Skeleton s = EstimateSkeleton(SharedSyntheticHand(), SharedSyntheticHand().mesh.V);
   for (int b : {3, 6, 7, 10, 11, 14, 15, 18, 19})
     EXPECT_LT((s.LocalRotation(b) - Eigen::Matrix3d::Identity()).norm(), 1e-12) << b;
   // Root y: palm-plane normal (index x little MCP directions from the wrist) points to -z here.
@@ -57,8 +54,8 @@ TEST(Skeleton, StraightDigitsHaveIdentityLocalRotationsAlongTheDigit) {
 }
 
 TEST(Skeleton, ChainOfParentTransformsGivesWorldFromBone) {
-  const Vertices V = testing::PoseSyntheticHand(Hand(), Hand().mesh.V, testing::ModeratePose());
-  const Skeleton s = EstimateSkeleton(Hand(), V);
+  const Vertices V = testing::PoseSyntheticHand(SharedSyntheticHand(), SharedSyntheticHand().mesh.V, testing::ModeratePose());
+  const Skeleton s = EstimateSkeleton(SharedSyntheticHand(), V);
   for (int b = 0; b < kNumBones; ++b) {
     Rigid3d H = s.ParentFromBone(b);
     for (int p = kBones[b].parent_bone; p >= 0; p = kBones[p].parent_bone) H = s.ParentFromBone(p) * H;
@@ -69,21 +66,21 @@ TEST(Skeleton, ChainOfParentTransformsGivesWorldFromBone) {
 }
 
 TEST(Skeleton, RigidMotionMovesFramesAndKeepsLocalRotations) {
-  const Vertices V = testing::PoseSyntheticHand(Hand(), Hand().mesh.V, testing::ModeratePose());
+  const Vertices V = testing::PoseSyntheticHand(SharedSyntheticHand(), SharedSyntheticHand().mesh.V, testing::ModeratePose());
   const Rigid3d T(Eigen::Quaterniond(Eigen::AngleAxisd(0.7, Eigen::Vector3d(1, 2, 3).normalized())),
                   Eigen::Vector3d(10, -20, 5));
-  const Skeleton a = EstimateSkeleton(Hand(), V);
-  const Skeleton b = EstimateSkeleton(Hand(), Transform(T, V));
+  const Skeleton a = EstimateSkeleton(SharedSyntheticHand(), V);
+  const Skeleton b = EstimateSkeleton(SharedSyntheticHand(), Transform(T, V));
   const auto angles = RelativeRotationAnglesDeg(b, a);
   for (int k = 1; k < kNumBones; ++k) EXPECT_LT(angles[k], 1e-6) << k;
   EXPECT_LT((b.rotations[0] - T.rotation.toRotationMatrix() * a.rotations[0]).norm(), 1e-9);
   // The posed skeleton sees the flexion: PIP of the index bent by 40 deg relative to its parent.
-  const auto rel = RelativeRotationAnglesDeg(a, EstimateSkeleton(Hand(), Hand().mesh.V));
+  const auto rel = RelativeRotationAnglesDeg(a, EstimateSkeleton(SharedSyntheticHand(), SharedSyntheticHand().mesh.V));
   EXPECT_NEAR(rel[6], 40.0, 1.0);
 }
 
 TEST(Skeleton, RingsFromLabelsMatchTheTemplateJoints) {
-  const auto& t = Hand();
+  const auto& t = SharedSyntheticHand();
   const auto rings = JointRingsFromLabels(t.mesh.NumVertices(), t.mesh.F, t.mesh.labels);
   const double half_step = 0.5 * 5.0 / 2;  // both sides of the label boundary: half a lattice step off
   for (int j = 0; j < kNumJoints; ++j) {
@@ -98,8 +95,8 @@ TEST(Skeleton, RingsFromLabelsMatchTheTemplateJoints) {
 }
 
 TEST(Skeleton, WrongVertexCountIsAnInputError) {
-  Vertices V = Hand().mesh.V.topRows(100);
-  EXPECT_THROW(EstimateSkeleton(Hand(), V), InputError);
+  Vertices V = SharedSyntheticHand().mesh.V.topRows(100);
+  EXPECT_THROW(EstimateSkeleton(SharedSyntheticHand(), V), InputError);
 }
 
 }  // namespace

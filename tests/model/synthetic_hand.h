@@ -20,6 +20,12 @@ struct SyntheticHandOptions {
 // The template: straight fingers (standard posture), id "synthetic-<subdivisions>".
 HandTemplate MakeSyntheticHand(const SyntheticHandOptions& options = {});
 
+// The default synthetic hand, built once per test process.
+inline const HandTemplate& SharedSyntheticHand() {
+  static const HandTemplate hand = MakeSyntheticHand();
+  return hand;
+}
+
 // One joint of the pose: rotation by angle_deg about `axis` through the joint centre,
 // ramping over +-ramp_mm around the joint ring along the digit.
 struct SyntheticJointPose {

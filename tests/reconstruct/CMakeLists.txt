@@ -10,7 +10,7 @@ hs_add_test(reconstruct_test
 target_compile_definitions(reconstruct_test PRIVATE HS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 # End to end on the simulated 50-camera rig (renderer -> capture set -> scan).
-hs_add_test(reconstruct_sim_test
+hs_add_test(reconstruct_sim_test TEMPLATE
   SOURCES reconstruction_test.cpp
   DEPS hs_reconstruct hs_sim
   TIMEOUT 1200

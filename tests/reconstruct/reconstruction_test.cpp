@@ -19,15 +19,13 @@
 #include "sim/rig_renderer.h"
 #include "sim/subject_generator.h"
 #include "sim/template_builder.h"
+#include "tests/sim/sim_test_fixture.h"
 
 namespace hs::reconstruct {
 namespace {
 namespace fs = std::filesystem;
 
-const model::HandTemplate& Template() {
-  static const model::HandTemplate t = sim::BuildTemplate();
-  return t;
-}
+using sim::testing::SharedTemplate;
 
 // Blurs or over-exposes the named cameras' frames, as a bad lens or a flash would.
 class DegradingSource : public capture::FrameSource {
@@ -69,7 +67,7 @@ SimulatedScan Capture(const ScanSetup& setup) {
   for (auto& c : config.cameras) c.address += c.address.find('?') == std::string::npos ? "?jitter_ms=4" : "&jitter_ms=4";
   sim::SubjectOptions subject_options;
   subject_options.write_scan = false;
-  const sim::Subject subject = sim::SubjectGenerator(Template(), subject_options).Generate(11, 0);
+  const sim::Subject subject = sim::SubjectGenerator(SharedTemplate(), subject_options).Generate(11, 0);
   sim::RigSceneOptions scene_options;
   scene_options.tremor.amplitude_mm = setup.tremor_mm;
   scene_options.hand_rest.enabled = setup.hand_rest;

@@ -1,4 +1,4 @@
-hs_add_test(register_test
+hs_add_test(register_test TEMPLATE
   SOURCES
     registration_test.cpp
     registration_dev_test.cpp
@@ -7,7 +7,7 @@ hs_add_test(register_test
   TIMEOUT 900
   COST 40)  # 15 to 80 s a test
 
-hs_add_test(register_spherical_test
+hs_add_test(register_spherical_test TEMPLATE
   SOURCES
     spherical_parameterization_test.cpp
     spherical_correspondence_test.cpp

@@ -1,4 +1,4 @@
-hs_add_test(sim_test
+hs_add_test(sim_test TEMPLATE
   SOURCES
     population_test.cpp
     template_test.cpp

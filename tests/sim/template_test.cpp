@@ -77,6 +77,24 @@ TEST(TemplateTest, BuildIsDeterministic) {
   EXPECT_EQ(BuildTemplate(coarse).id, BuildTemplate(coarse).id);
 }
 
+// The other tests use the template CTest's fixture built with `handstation sim template`:
+// it must be exactly what BuildTemplate() gives in this process.
+TEST(TemplateTest, TheFixtureFileIsTheBuiltTemplate) {
+  if (!testing::FixtureTemplateFolder()) GTEST_SKIP() << "HS_TEST_TEMPLATE not set (run outside CTest)";
+  const model::HandTemplate built = BuildTemplate();
+  const model::HandTemplate& read = SharedTemplate();
+  EXPECT_EQ(read.id, built.id);
+  EXPECT_EQ(read.mesh.F, built.mesh.F);
+  EXPECT_EQ((read.mesh.V - built.mesh.V).cwiseAbs().maxCoeff(), 0.0);
+  EXPECT_EQ(read.mesh.labels, built.mesh.labels);
+  EXPECT_EQ(read.joint_vertices, built.joint_vertices);
+  EXPECT_EQ(read.joint_weights, built.joint_weights);
+  EXPECT_EQ(read.fingertip_vertices, built.fingertip_vertices);
+  ASSERT_EQ(read.thumb_cmc.has_value(), built.thumb_cmc.has_value());
+  if (built.thumb_cmc) EXPECT_EQ(*read.thumb_cmc, *built.thumb_cmc);
+  EXPECT_EQ(TemplateShape(read).palm_length, TemplateShape(built).palm_length);
+}
+
 TEST(TemplateTest, FilesRoundTripAndCorruptionIsReported) {
   namespace fs = std::filesystem;
   const fs::path dir = fs::temp_directory_path() / ("hs_template_test_" + std::to_string(::getpid()));

@@ -1,13 +1,20 @@
-// The scan session: the whole chain on the simulated rig in one session, checked
-// against the simulator's truth, then interrupted, re-run and broken on purpose.
+// The scan session: the whole chain on the simulated rig in one session, the real
+// `handstation scan` killed (SIGKILL) while it captures and again while it reconstructs;
+// each restart must find a readable session, redo only the interrupted stage onwards and
+// lose nothing finished. Then checked against the simulator's truth, interrupted, re-run
+// and broken on purpose.
 #include <gtest/gtest.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
 #include <chrono>
 #include <cstdlib>
 #include <fstream>
+#include <optional>
+#include <thread>
 #include <vector>
 
-#include "capture/backends.h"
 #include "core/error.h"
 #include "core/file_util.h"
 #include "core/mesh_io.h"
@@ -83,28 +90,105 @@ TEST(ScanSession, ConfigurationErrorsNameTheField) {
   EXPECT_FALSE(fs::exists(dir.path / "s" / "capture"));
 }
 
-TEST(ScanSession, SimulatedScanToFittedModelResumesAndRecovers) {
+// `handstation scan` as a separate process that can be killed (SIGKILL: no cleanup): a new
+// session with `model`, or (no model) the session resumed as its session.json fixes it. Cheaper
+// rendering and no COLMAP (both covered by their own tests): this test is about the chain.
+pid_t StartScan(const fs::path& session, const fs::path& log, const fs::path& model = {}) {
+  const std::string configuration =
+      model.empty() ? std::string()
+                    : Concat(" --model ", model.string(), " --rig ", HS_SOURCE_DIR, "/config/rigs/sim-50.yaml",
+                             " --patient P-0042 --sim-seed 1001 --sim-supersampling 1 --no-colmap",
+                             " --components 8");  // of the 11 a 12-subject model has
+  const std::string command =
+      Concat("exec ", HS_HANDSTATION_EXE, " scan --session ", session.string(), configuration, " > ", log.string(), " 2>&1");
+  const pid_t pid = fork();
+  if (pid == 0) {
+    execl("/bin/sh", "sh", "-c", command.c_str(), static_cast<char*>(nullptr));
+    _exit(127);
+  }
+  return pid;
+}
+
+// The state session.json gives the stage ("" before it is written). The file is
+// replaced atomically, so every read must parse.
+std::string StageState(const fs::path& session, const std::string& stage) {
+  if (!fs::exists(session / "session.json")) return "";
+  const json state = json::parse(ReadTextFile(session / "session.json"));
+  return state["stages"].contains(stage) ? state["stages"][stage].value("state", "") : "";
+}
+
+// Waits until `stage` has been running for `into` seconds, then kills the scan.
+// False when the process ended first (its log says why).
+bool KillDuring(pid_t pid, const fs::path& session, const std::string& stage, double into) {
+  using Clock = std::chrono::steady_clock;
+  const auto deadline = Clock::now() + std::chrono::minutes(10);
+  std::optional<Clock::time_point> running_since;
+  while (Clock::now() < deadline) {
+    int status = 0;
+    if (waitpid(pid, &status, WNOHANG) == pid) return false;
+    if (StageState(session, stage) == "running") {
+      if (!running_since) running_since = Clock::now();
+      if (std::chrono::duration<double>(Clock::now() - *running_since).count() >= into) {
+        kill(pid, SIGKILL);
+        waitpid(pid, &status, 0);
+        return WIFSIGNALED(status);
+      }
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  kill(pid, SIGKILL);
+  waitpid(pid, nullptr, 0);
+  return false;
+}
+
+// The whole chain in one session, killed on the way, checked against the simulator's truth,
+// then interrupted, re-run and broken on purpose. (One test: a chain is the expensive part.)
+TEST(ScanSession, KilledScanResumesToAFittedModelAndRecovers) {
   TempDir dir("scan_session_chain");
   const fs::path model = BuildModel(dir.path);
-  capture::RegisterAvailableBackends();
-  ScanSessionConfig c;
-  c.patient = "P-0042";
-  c.model = model.string();
-  c.sim = SimCaptureSpec{};
-  c.sim->rig = c.rig = HS_SOURCE_DIR "/config/rigs/sim-50.yaml";
-  c.sim->seed = 1001;
-  c.components = 8;      // of the 11 a 12-subject model has
-  // Cheaper rendering and no COLMAP (both covered by their own tests): this test is about the chain.
-  c.sim->supersampling = 1;
-  c.run_colmap = false;
   const fs::path folder = dir.path / "session";
-  ScanSession session = ScanSession::Create(folder, c);
+  const fs::path log = dir.path / "scan.log";
 
-  Recorder first;
-  const auto t0 = std::chrono::steady_clock::now();
-  session.Run(first.callback());
-  std::printf("chain: %.1f s\n", std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
-  EXPECT_EQ(first.With(Event::kDone), Stages(0, kNumSessionStages - 1));
+  // 1. Killed two seconds into the capture: the session file still reads, the capture is
+  //    marked running, and no finished-looking capture folder exists.
+  ASSERT_TRUE(KillDuring(StartScan(folder, log, model), folder, "capture", 2.0)) << ReadTextFile(log);
+  EXPECT_EQ(StageState(folder, "capture"), "running");
+  EXPECT_FALSE(fs::exists(folder / "capture"));
+
+  // 2. Restarted and killed three seconds into the reconstruction: capture and quality gate
+  //    are done and complete.
+  ASSERT_TRUE(KillDuring(StartScan(folder, log), folder, "reconstruct", 3.0)) << ReadTextFile(log);
+  EXPECT_EQ(StageState(folder, "capture"), "done");
+  EXPECT_EQ(StageState(folder, "quality"), "done");
+  EXPECT_EQ(StageState(folder, "reconstruct"), "running");
+  EXPECT_FALSE(fs::exists(folder / "reconstruct"));
+  const fs::path set = folder / "capture" / "set";
+  int frames = 0;
+  for (const auto& e : fs::directory_iterator(set)) frames += e.path().extension() == ".png";
+  EXPECT_EQ(frames, 50);
+  const auto captured = fs::last_write_time(set);
+  const std::string capture_report = ReadTextFile(folder / "capture" / "report.json");
+
+  // 3. Restarted to the end: the chain finishes from the reconstruction on, the capture is
+  //    the one taken before the kill, no partial folder is left.
+  {
+    const pid_t pid = StartScan(folder, log);
+    int status = 0;
+    ASSERT_EQ(waitpid(pid, &status, 0), pid);
+    ASSERT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << "status " << status << "\n" << ReadTextFile(log);
+  }
+  std::printf("%s", ReadTextFile(log).c_str());
+  const json state = ReadJson(folder / "session.json");
+  for (const auto& [stage, s] : state["stages"].items()) EXPECT_EQ(s["state"], "done") << stage;
+  EXPECT_EQ(state["stages"].size(), static_cast<size_t>(kNumSessionStages));
+  EXPECT_EQ(fs::last_write_time(set), captured);
+  EXPECT_EQ(ReadTextFile(folder / "capture" / "report.json"), capture_report);
+  for (const auto& e : fs::directory_iterator(folder)) {
+    const std::string name = e.path().filename().string();
+    EXPECT_EQ(name.find(".partial"), std::string::npos) << name;
+  }
+  ScanSession session = ScanSession::Open(folder);
+  EXPECT_GT(ReadMesh(session.StageFolder(SessionStage::kReconstruct) / "scan.ply").NumVertices(), 10000);
 
   // What the clinic gets.
   const fs::path out = session.StageFolder(SessionStage::kExport);
@@ -116,8 +200,8 @@ TEST(ScanSession, SimulatedScanToFittedModelResumesAndRecovers) {
   EXPECT_TRUE(ReadMesh(out / "deviation.ply").HasColors());
   EXPECT_EQ(json::parse(ReadTextFile(out / "coefficients.json"))["components"], 8);
 
-  // Against the simulator's truth. Registration with the model as shape prior: 0.545 mm per
-  // vertex, joints 0.370 mm, fit in the scan posture 0.763 mm measured in this setting (1.88 mm
+  // Against the simulator's truth. Registration with the model as shape prior: 0.53 mm per
+  // vertex, joints 0.36 mm, fit in the scan posture 0.73 mm measured in this setting (1.88 mm
   // registration without the prior).
   const json e = ReadJson(session.StageFolder(SessionStage::kEvaluate) / "evaluation.json");
   std::printf("%s\n", e["summary"]["line"].get<std::string>().c_str());
@@ -129,15 +213,14 @@ TEST(ScanSession, SimulatedScanToFittedModelResumesAndRecovers) {
   EXPECT_LT(e["summary"]["fit_scan_posture_mean_mm"].get<double>(), 1.5);
   for (const auto& [name, m] : e["measurements"].items())
     std::printf("  %-24s fitted %7.2f true %7.2f mm\n", name.c_str(), m["fitted_mm"].get<double>(), m["true_mm"].get<double>());
-  EXPECT_LT(e["summary"]["worst_measurement_error_mm"].get<double>(), 5.0);  // 3.9 mm measured (a 12-subject model)
+  EXPECT_LT(e["summary"]["worst_measurement_error_mm"].get<double>(), 5.0);  // 2.9 mm measured (a 12-subject model)
 
-  // Interrupted during `restore` (a kill leaves the stage running and a partial folder):
-  // the next run redoes restore and what follows, nothing before it.
-  const auto capture_time = fs::last_write_time(session.StageFolder(SessionStage::kCapture) / "set");
+  // 4. Interrupted during `restore` (a kill leaves the stage running and a partial folder):
+  //    the next run redoes restore and what follows, nothing before it.
   {
-    json state = ReadJson(folder / "session.json");
-    state["stages"]["restore"] = {{"state", "running"}};
-    WriteJson(folder / "session.json", state);
+    json s = ReadJson(folder / "session.json");
+    s["stages"]["restore"] = {{"state", "running"}};
+    WriteJson(folder / "session.json", s);
     fs::remove_all(session.StageFolder(SessionStage::kRestore));
     EnsureDirectory(folder / "restore.partial");
     WriteTextAtomically(folder / "restore.partial" / "half", "x");
@@ -148,10 +231,10 @@ TEST(ScanSession, SimulatedScanToFittedModelResumesAndRecovers) {
   EXPECT_EQ(second.With(Event::kSkip), Stages(0, static_cast<int>(SessionStage::kRestore) - 1));
   EXPECT_EQ(second.With(Event::kDone), Stages(static_cast<int>(SessionStage::kRestore), kNumSessionStages - 1));
   EXPECT_FALSE(fs::exists(folder / "restore.partial"));
-  EXPECT_EQ(fs::last_write_time(session.StageFolder(SessionStage::kCapture) / "set"), capture_time);
+  EXPECT_EQ(fs::last_write_time(set), captured);
 
-  // A stage whose input is broken fails with the file named; nothing before it is lost,
-  // and once the cause is gone the session goes on from there.
+  // 5. A stage whose input is broken fails with the file named; nothing before it is lost,
+  //    and once the cause is gone the session goes on from there.
   WriteTextAtomically(resumed.StageFolder(SessionStage::kCorrect) / "corrected.ply", "not a mesh");
   try {
     resumed.Run({}, SessionStage::kFit);

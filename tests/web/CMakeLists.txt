@@ -12,9 +12,10 @@ add_test(NAME web_browser_test
   COMMAND ${browser_dir}/run.sh ui_test.js $<TARGET_FILE:handstation> ${CMAKE_CURRENT_BINARY_DIR}/browser)
 # COST: CTest starts the longest tests first (a clean build has no timing history), so that
 # no long test is left running alone on one core at the end (seconds measured on a clean clone).
-set_tests_properties(web_browser_test PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 240 COST 130)
+set_tests_properties(web_browser_test PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 240 COST 130 FIXTURES_REQUIRED hs_template)
 # The whole scan chain from the browser, on the simulated 50-camera rig.
 add_test(NAME web_browser_chain_test
   COMMAND ${browser_dir}/run.sh chain_test.js $<TARGET_FILE:handstation> ${CMAKE_CURRENT_BINARY_DIR}/browser
           ${PROJECT_SOURCE_DIR}/config/rigs/sim-50.yaml)
-set_tests_properties(web_browser_chain_test PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 1200 COST 220)
+set_tests_properties(web_browser_chain_test PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 1200 COST 220
+                     FIXTURES_REQUIRED hs_template)  # the station builds its model from the built-in template
