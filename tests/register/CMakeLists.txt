@@ -12,7 +12,8 @@ hs_add_test(register_spherical_test TEMPLATE
     spherical_parameterization_test.cpp
     spherical_correspondence_test.cpp
   DEPS hs_register hs_sim hs_core
-  TIMEOUT 900)
+  TIMEOUT 900
+  SHARED_FIXTURE_SUITES SphericalCorrespondence)  # its three tests share the template's sphere (7 s)
 
 # Figures for docs/REGISTRATION_SPHERICAL.md.
 add_executable(spherical_tool spherical_tool.cpp)
