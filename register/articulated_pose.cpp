@@ -89,6 +89,9 @@ ArticulatedPose FitArticulatedPose(const model::HandTemplate& t, const model::Sk
         }
   // Samples per bone: vertices of the parts in its subtree (fitted bones only).
   std::array<std::vector<int>, kNumBones> samples;
+  // Per bone, the positions in samples[b] in spatial order: the order of its closest-point
+  // queries (coherent queries, triangle_tree.h).
+  std::array<std::vector<int>, kNumBones> query_order;
   std::vector<int> bone_of_vertex(nv);
   for (int i = 0; i < nv; ++i) bone_of_vertex[i] = bone_of_part[t.mesh.labels[i]];
   for (int b = 0; b < kNumBones; ++b) {
@@ -103,6 +106,10 @@ ArticulatedPose FitArticulatedPose(const model::HandTemplate& t, const model::Sk
       if (b == 0 && t.mesh.V(i, 1) < o.root_proximal_band_mm) continue;
       if (k++ % o.vertex_stride == 0) samples[b].push_back(i);
     }
+    const std::vector<int> spatial = SpatialOrder(t.mesh.V, samples[b]);
+    std::vector<int> position(nv, -1);
+    for (int k = 0; k < static_cast<int>(samples[b].size()); ++k) position[samples[b][k]] = k;
+    for (const int i : spatial) query_order[b].push_back(position[i]);
   }
 
   // Per-bone similarity x = s R v + t (rest -> posed).
@@ -132,7 +139,7 @@ ArticulatedPose FitArticulatedPose(const model::HandTemplate& t, const model::Sk
   std::vector<int> scan_hint(nv, -1);
   // The posed template's tree, refitted every sweep, and per scan sample its last face.
   std::optional<TriangleTree> template_tree;
-  std::vector<int> template_hint;
+  std::vector<int> template_hint, reverse_order;
   auto Posed = [&](int i) { return T[bone_of_vertex[i]] * Eigen::Vector3d(t.mesh.V.row(i).transpose()); };
   // Scan vertices for the reverse matches, and the wrist plane rest positions.
   const Vertices& SV = scan_vertices;
@@ -174,8 +181,10 @@ ArticulatedPose FitArticulatedPose(const model::HandTemplate& t, const model::Sk
       const int count = static_cast<int>(SV.rows()) / stride;
       std::vector<int> pulled(count, -1);
       template_hint.resize(count, -1);
+      if (static_cast<int>(reverse_order.size()) != count) reverse_order = SpatialSampleOrder(SV, count, stride);
 #pragma omp parallel for schedule(static)
-      for (int k = 0; k < count; ++k) {
+      for (int kk = 0; kk < count; ++kk) {
+        const int k = reverse_order[kk];
         const Eigen::Vector3d p = SV.row(k * stride).transpose();
         if ((p - wrist).dot(axis) < o.root_proximal_band_mm) continue;
         const double reach = std::min(threshold, o.max_reverse_distance_mm);
@@ -210,7 +219,8 @@ ArticulatedPose FitArticulatedPose(const model::HandTemplate& t, const model::Sk
         Vertices X(n + nr, 3), C(n + nr, 3);
         Eigen::VectorXd w(n + nr);
 #pragma omp parallel for
-        for (int k = 0; k < n; ++k) {
+        for (int kk = 0; kk < n; ++kk) {
+          const int k = query_order[b][kk];
           const int i = S[k];
           const Motion& Tb = T[bone_of_vertex[i]];
           const Eigen::Vector3d x = Posed(i);

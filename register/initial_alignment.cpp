@@ -93,13 +93,16 @@ Candidate RunIcp(const TriangleTree& query, const Vertices& face_normals, const 
   Eigen::VectorXd dist(n), weight(n);
   // Per sample, the face of its last closest point: the next iteration's search hint.
   std::vector<int> hint(n, -1), reverse_hint(reverse ? reverse->P.rows() : 0, -1);
+  // The closest-point queries in spatial order (coherent queries, triangle_tree.h).
+  const std::vector<int> order = SpatialOrder(P);
+  const std::vector<int> reverse_order = reverse ? SpatialOrder(reverse->P) : std::vector<int>();
   Candidate c;
   for (int it = 0; it <= iterations; ++it) {
     const double threshold = std::max(o.inlier_distance_mm, 40.0 * std::pow(0.75, it));
     hits.conservativeResize(n, 3);
     weight.conservativeResize(n);
     const Eigen::Matrix3d R = scan_from_model.rotation.toRotationMatrix();
-    for (int k = 0; k < n; ++k) {
+    for (const int k : order) {
       const Eigen::Vector3d p = scan_from_model * Eigen::Vector3d(P.row(k).transpose());
       // Farther than both the score's cap and the match threshold: the same as no match.
       const TriangleTree::Hit h = query.Closest(p, hint[k], std::max(threshold, cap));
@@ -132,7 +135,7 @@ Candidate RunIcp(const TriangleTree& query, const Vertices& face_normals, const 
       Vertices model_r = Vertices::Zero(nr, 3), scan_r = Vertices::Zero(nr, 3);  // unmatched rows: weight 0
       Eigen::VectorXd weight_r = Eigen::VectorXd::Zero(nr);
       const Sim3d model_from_scan = scan_from_model.Inverse();
-      for (int k = 0; k < nr; ++k) {
+      for (const int k : reverse_order) {
         const Eigen::Vector3d p = model_from_scan * Eigen::Vector3d(reverse->P.row(k).transpose());
         if (p.y() < 0) continue;
         const TriangleTree::Hit h = reverse->model_query->Closest(p, reverse_hint[k], threshold);

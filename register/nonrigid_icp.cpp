@@ -249,13 +249,19 @@ NicpResult NonRigidIcp(const Vertices& V0_mm, const Faces& F, const TriangleMesh
   // template face (the searches' hints), and the template's tree (refitted).
   std::vector<int> scan_hint(n, -1), template_hint(scan.NumVertices(), -1);
   std::optional<TriangleTree> template_tree;
+  // Both query sets in spatial order (coherent queries, triangle_tree.h).
+  const std::vector<int> vertex_order = SpatialOrder(V0_mm);
+  const int scan_stride = o.reverse_samples > 0 ? std::max(1, scan.NumVertices() / o.reverse_samples) : 1;
+  const std::vector<int> sample_order =
+      SpatialSampleOrder(scan.V, (scan.NumVertices() + scan_stride - 1) / scan_stride, scan_stride);
   auto Correspond = [&](const Vertices& V) {
     TriangleMesh current;
     current.V = V;
     current.F = F;
     const Vertices normals = VertexNormals(current);
 #pragma omp parallel for schedule(static)
-    for (int i = 0; i < n; ++i) {
+    for (int k = 0; k < n; ++k) {
+      const int i = vertex_order[k];
       weight(i) = 0.0;
       forward_match[i] = false;
       target.row(i).setZero();
@@ -289,10 +295,11 @@ NicpResult NonRigidIcp(const Vertices& V0_mm, const Faces& F, const TriangleMesh
       axis = (palm - wrist).normalized();
     }
     const int ns = scan.NumVertices();
-    const int stride = o.reverse_samples > 0 ? std::max(1, ns / o.reverse_samples) : 1;
+    const int stride = scan_stride;
     std::vector<int> pulled(ns, -1);
 #pragma omp parallel for schedule(static)
-    for (int s = 0; s < ns; s += stride) {
+    for (int k = 0; k < static_cast<int>(sample_order.size()); ++k) {
+      const int s = sample_order[k] * stride;
       const Eigen::Vector3d p = scan.V.row(s).transpose();
       if (has_plane && (p - wrist).dot(axis) < 0) continue;
       const TriangleTree::Hit h = template_query.Closest(p, template_hint[s], o.max_distance_mm);
@@ -438,7 +445,10 @@ NicpResult NonRigidIcp(const Vertices& V0_mm, const Faces& F, const TriangleMesh
   result.matched = forward_match;
   result.residual.resize(n);
 #pragma omp parallel for schedule(static)
-  for (int i = 0; i < n; ++i) result.residual(i) = query.Closest(result.V.row(i).transpose(), scan_hint[i]).distance;
+  for (int k = 0; k < n; ++k) {
+    const int i = vertex_order[k];
+    result.residual(i) = query.Closest(result.V.row(i).transpose(), scan_hint[i]).distance;
+  }
   double sq = 0;
   int matched = 0;
   for (int i = 0; i < n; ++i)

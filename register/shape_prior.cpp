@@ -51,11 +51,14 @@ struct Match {
 struct MatchState {
   std::optional<TriangleTree> template_tree;
   std::vector<int> scan_hint, template_hint;
+  std::vector<int> forward_order, reverse_order;  // the samples in SpatialOrder (triangle_tree.h)
   void Reset() {
     scan_hint.clear();
     template_hint.clear();
+    reverse_order.clear();
   }
 };
+
 
 // Matches of the posed hand V (hand frame) with the scan.
 std::vector<Match> FindMatches(const model::HandTemplate& t, const Vertices& V, const TriangleTree& scan_query,
@@ -73,8 +76,10 @@ std::vector<Match> FindMatches(const model::HandTemplate& t, const Vertices& V, 
   std::vector<Match> forward(nf);
   std::vector<char> ok(nf, 0);
   state.scan_hint.resize(nf, -1);
+  if (static_cast<int>(state.forward_order.size()) != nf) state.forward_order = SpatialSampleOrder(t.mesh.V, nf, o.vertex_stride);
 #pragma omp parallel for schedule(static)
-  for (int k = 0; k < nf; ++k) {
+  for (int kk = 0; kk < nf; ++kk) {
+    const int k = state.forward_order[kk];
     const int i = k * o.vertex_stride;
     if (wrist_cap[i] || t.mesh.V(i, 1) < o.proximal_band_mm) continue;
     const TriangleTree::Hit h = scan_query.Closest(V.row(i).transpose(), state.scan_hint[k], max_distance_mm);
@@ -113,8 +118,10 @@ std::vector<Match> FindMatches(const model::HandTemplate& t, const Vertices& V, 
   std::vector<Match> reverse(nr);
   ok.assign(nr, 0);
   state.template_hint.resize(nr, -1);
+  if (static_cast<int>(state.reverse_order.size()) != nr) state.reverse_order = SpatialSampleOrder(scan.V, nr, stride);
 #pragma omp parallel for schedule(static)
-  for (int k = 0; k < nr; ++k) {
+  for (int kk = 0; kk < nr; ++kk) {
+    const int k = state.reverse_order[kk];
     const int s = k * stride;
     const Eigen::Vector3d p = scan.V.row(s).transpose();
     if ((p - wrist).dot(axis) < o.proximal_band_mm) continue;

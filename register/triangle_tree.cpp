@@ -2,7 +2,9 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <limits>
+#include <numeric>
 
 #include "core/error.h"
 
@@ -11,6 +13,30 @@ namespace hs::reg {
 namespace {
 
 constexpr int kLeafSize = 4;
+
+// x rounded to single precision, moved outwards by two units in the last place (the
+// rounding moves it by at most half a unit; the absolute term covers zero): the box still
+// holds the triangle.
+float Down(double x) {
+  const float f = static_cast<float>(x);
+  return f - std::abs(f) * 2.4e-7f - 1e-30f;
+}
+float Up(double x) {
+  const float f = static_cast<float>(x);
+  return f + std::abs(f) * 2.4e-7f + 1e-30f;
+}
+
+// Squared distance from p to the box (0 inside): a lower bound of the distance to anything in it.
+template <typename Box>
+double BoxDistance2(const Eigen::Vector3d& p, const Box& b) {
+  double d2 = 0;
+  for (int a = 0; a < 3; ++a) {
+    const double below = static_cast<double>(b.lo[a]) - p(a), above = p(a) - static_cast<double>(b.hi[a]);
+    const double d = std::max(std::max(below, above), 0.0);
+    d2 += d * d;
+  }
+  return d2;
+}
 
 // Closest point on segment ab to p: squared distance, the point and its weight t on b.
 double SegmentDistance2(const Eigen::Vector3d& p, const Eigen::Vector3d& a, const Eigen::Vector3d& b,
@@ -151,16 +177,12 @@ int TriangleTree::Build(int begin, int end, std::vector<Eigen::Vector3d>& centro
 }
 
 void TriangleTree::FitLeaf(Node& node) const {
-  for (int a = 0; a < 3; ++a) {
-    node.lo[a] = std::numeric_limits<double>::infinity();
-    node.hi[a] = -std::numeric_limits<double>::infinity();
-  }
-  for (int s = node.first; s < node.first + node.count; ++s)
-    for (const Eigen::Vector3d& x : triangles_[s])
-      for (int a = 0; a < 3; ++a) {
-        node.lo[a] = std::min(node.lo[a], x(a));
-        node.hi[a] = std::max(node.hi[a], x(a));
-      }
+  node.box = slot_boxes_[node.first];
+  for (int s = node.first + 1; s < node.first + node.count; ++s)
+    for (int a = 0; a < 3; ++a) {
+      node.box.lo[a] = std::min(node.box.lo[a], slot_boxes_[s].lo[a]);
+      node.box.hi[a] = std::max(node.box.hi[a], slot_boxes_[s].hi[a]);
+    }
 }
 
 void TriangleTree::Refit(const Vertices& V) {
@@ -171,8 +193,8 @@ void TriangleTree::Refit(const Vertices& V) {
   for (int s = 0; s < nf; ++s) {
     for (int k = 0; k < 3; ++k) triangles_[s][k] = V.row(corners_[s][k]).transpose();
     for (int a = 0; a < 3; ++a) {
-      slot_boxes_[s][a] = std::min({triangles_[s][0](a), triangles_[s][1](a), triangles_[s][2](a)});
-      slot_boxes_[s][3 + a] = std::max({triangles_[s][0](a), triangles_[s][1](a), triangles_[s][2](a)});
+      slot_boxes_[s].lo[a] = Down(std::min({triangles_[s][0](a), triangles_[s][1](a), triangles_[s][2](a)}));
+      slot_boxes_[s].hi[a] = Up(std::max({triangles_[s][0](a), triangles_[s][1](a), triangles_[s][2](a)}));
     }
   }
   // Children come after their parent in nodes_: bottom-up is the reverse order.
@@ -185,8 +207,8 @@ void TriangleTree::Refit(const Vertices& V) {
     const Node& l = nodes_[i + 1];
     const Node& r = nodes_[node.first];
     for (int a = 0; a < 3; ++a) {
-      node.lo[a] = std::min(l.lo[a], r.lo[a]);
-      node.hi[a] = std::max(l.hi[a], r.hi[a]);
+      node.box.lo[a] = std::min(l.box.lo[a], r.box.lo[a]);
+      node.box.hi[a] = std::max(l.box.hi[a], r.box.hi[a]);
     }
   }
 }
@@ -200,14 +222,7 @@ double TriangleTree::SlotDistance2(const Eigen::Vector3d& p, int slot, Eigen::Ve
 TriangleTree::Hit TriangleTree::Closest(const Eigen::Vector3d& p, int hint_face, double max_distance) const {
   HS_CHECK(p.allFinite(), "query point ", p.transpose(), " is not finite");
   HS_CHECK(!nodes_.empty(), "query on an empty tree");
-  const auto box_distance2 = [&p](const Node& n) {
-    double d2 = 0;
-    for (int a = 0; a < 3; ++a) {
-      const double d = std::max({n.lo[a] - p(a), 0.0, p(a) - n.hi[a]});
-      d2 += d * d;
-    }
-    return d2;
-  };
+  const auto box_distance2 = [&p](const Node& n) { return BoxDistance2(p, n.box); };
   // Anything at most max_distance away counts (the bound a hair above its square).
   double best = std::isfinite(max_distance) ? max_distance * max_distance * (1 + 1e-12)
                                             : std::numeric_limits<double>::infinity();
@@ -232,13 +247,7 @@ TriangleTree::Hit TriangleTree::Closest(const Eigen::Vector3d& p, int hint_face,
     const Node& node = nodes_[index];
     if (node.count > 0) {
       for (int s = node.first; s < node.first + node.count; ++s) {
-        const std::array<double, 6>& b = slot_boxes_[s];
-        double box2 = 0;
-        for (int a = 0; a < 3; ++a) {
-          const double d = std::max({b[a] - p(a), 0.0, p(a) - b[3 + a]});
-          box2 += d * d;
-        }
-        if (box2 >= best) continue;  // the triangle lies in its box: no nearer than that
+        if (BoxDistance2(p, slot_boxes_[s]) >= best) continue;  // the triangle lies in its box: no nearer than that
         const double e = SlotDistance2(p, s, &q, &w);
         if (e < best) {
           best = e;
@@ -280,14 +289,7 @@ bool TriangleTree::Within(const Eigen::Vector3d& p, double r) const {
   HS_CHECK(!nodes_.empty(), "query on an empty tree");
   if (!(r > 0)) return false;
   const double r2 = r * r;
-  const auto box_distance2 = [&p](const Node& n) {
-    double d2 = 0;
-    for (int a = 0; a < 3; ++a) {
-      const double d = std::max({n.lo[a] - p(a), 0.0, p(a) - n.hi[a]});
-      d2 += d * d;
-    }
-    return d2;
-  };
+  const auto box_distance2 = [&p](const Node& n) { return BoxDistance2(p, n.box); };
   Eigen::Vector3d q, w;
   std::array<int, 128> stack;
   int top = 0;
@@ -297,7 +299,7 @@ bool TriangleTree::Within(const Eigen::Vector3d& p, double r) const {
     const Node& node = nodes_[stack[--top]];
     if (node.count > 0) {
       for (int s = node.first; s < node.first + node.count; ++s)
-        if (std::sqrt(SlotDistance2(p, s, &q, &w)) < r) return true;
+        if (BoxDistance2(p, slot_boxes_[s]) < r2 && std::sqrt(SlotDistance2(p, s, &q, &w)) < r) return true;
       continue;
     }
     const int l = &node - nodes_.data() + 1, rr = node.first;
@@ -312,6 +314,59 @@ bool TriangleTree::Within(const Eigen::Vector3d& p, double r) const {
     }
   }
   return false;
+}
+
+namespace {
+
+// The bits of x (21 of them) spread out to every third bit.
+std::uint64_t Spread3(std::uint64_t x) {
+  x &= 0x1fffff;
+  x = (x | x << 32) & 0x1f00000000ffffULL;
+  x = (x | x << 16) & 0x1f0000ff0000ffULL;
+  x = (x | x << 8) & 0x100f00f00f00f00fULL;
+  x = (x | x << 4) & 0x10c30c30c30c30c3ULL;
+  x = (x | x << 2) & 0x1249249249249249ULL;
+  return x;
+}
+
+}  // namespace
+
+std::vector<int> SpatialOrder(const Vertices& P, const std::vector<int>& rows) {
+  if (rows.empty()) return {};
+  Eigen::RowVector3d lo = P.row(rows[0]), hi = lo;
+  for (int i : rows) {
+    lo = lo.cwiseMin(P.row(i));
+    hi = hi.cwiseMax(P.row(i));
+  }
+  const double extent = std::max((hi - lo).maxCoeff(), 1e-12);
+  const double cells = static_cast<double>((1 << 21) - 1);
+  std::vector<std::pair<std::uint64_t, int>> keyed(rows.size());
+  for (size_t k = 0; k < rows.size(); ++k) {
+    std::uint64_t code = 0;
+    for (int a = 0; a < 3; ++a) {
+      const double u = std::clamp((P(rows[k], a) - lo(a)) / extent, 0.0, 1.0);
+      code |= Spread3(static_cast<std::uint64_t>(u * cells)) << a;
+    }
+    keyed[k] = {code, rows[k]};
+  }
+  std::sort(keyed.begin(), keyed.end());
+  std::vector<int> order(rows.size());
+  for (size_t k = 0; k < rows.size(); ++k) order[k] = keyed[k].second;
+  return order;
+}
+
+std::vector<int> SpatialSampleOrder(const Vertices& P, int count, int stride) {
+  std::vector<int> rows(count);
+  for (int k = 0; k < count; ++k) rows[k] = k * stride;
+  std::vector<int> order = SpatialOrder(P, rows);
+  for (int& r : order) r /= stride;
+  return order;
+}
+
+std::vector<int> SpatialOrder(const Vertices& P) {
+  std::vector<int> rows(P.rows());
+  std::iota(rows.begin(), rows.end(), 0);
+  return SpatialOrder(P, rows);
 }
 
 }  // namespace hs::reg

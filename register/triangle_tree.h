@@ -49,8 +49,13 @@ class TriangleTree {
   int NumVertices() const { return num_vertices_; }
 
  private:
+  // Boxes in single precision, rounded outwards (they only ever bound the search): a node
+  // is 32 bytes, half a cache line, which is most of the traversal's cost.
+  struct Box {
+    std::array<float, 3> lo, hi;
+  };
   struct Node {
-    std::array<double, 3> lo, hi;
+    Box box;
     int first = 0;  // leaf: first slot; inner node: index of the second child (the first is the next node)
     int count = 0;  // leaf: number of slots (> 0); inner node: 0
   };
@@ -64,8 +69,17 @@ class TriangleTree {
   std::vector<int> slot_of_face_;            // face -> slot
   std::vector<std::array<int, 3>> corners_;  // per slot, the face's vertex indices
   std::vector<std::array<Eigen::Vector3d, 3>> triangles_;  // per slot, the corners' positions
-  std::vector<std::array<double, 6>> slot_boxes_;          // per slot, its bounding box (lo xyz, hi xyz)
+  std::vector<Box> slot_boxes_;                            // per slot, its triangle's bounding box
   int num_vertices_ = 0;
 };
+
+// The indices of the rows of P (or of `rows`, a subset of them) in Morton (Z-curve) order:
+// queries made in this order land in the same part of a tree one after the other, so its
+// nodes stay in the cache. (The template's vertex order jumps 40 mm from one vertex to the
+// next; in that order most node visits of a large scan's tree miss the cache.)
+std::vector<int> SpatialOrder(const Vertices& P);
+std::vector<int> SpatialOrder(const Vertices& P, const std::vector<int>& rows);
+// The samples k = 0 .. count-1 (sample k: row k * stride of P) in spatial order.
+std::vector<int> SpatialSampleOrder(const Vertices& P, int count, int stride);
 
 }  // namespace hs::reg

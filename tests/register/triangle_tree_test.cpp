@@ -1,8 +1,10 @@
 // The registration's refittable closest-point tree against core's SurfaceQuery (CGAL).
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
+#include <numeric>
 #include <random>
 
 #include "core/error.h"
@@ -105,6 +107,37 @@ TEST(TriangleTree, DegenerateFacesAndBadInput) {
   empty.V = m.V;
   empty.F.resize(0, 3);
   EXPECT_THROW(TriangleTree{empty}, InputError);
+}
+
+// The query order: a permutation of the points (or of the subset) in which consecutive
+// points are near each other, unlike the template's own vertex order.
+TEST(TriangleTree, SpatialOrderIsAPermutationOfNeighbours) {
+  const Vertices& V = SharedTemplate().mesh.V;
+  const auto mean_step = [&V](const std::vector<int>& order) {
+    double sum = 0;
+    for (size_t k = 1; k < order.size(); ++k) sum += (V.row(order[k]) - V.row(order[k - 1])).norm();
+    return sum / static_cast<double>(order.size() - 1);
+  };
+  const std::vector<int> order = SpatialOrder(V);
+  std::vector<int> sorted = order;
+  std::sort(sorted.begin(), sorted.end());
+  std::vector<int> identity(V.rows());
+  std::iota(identity.begin(), identity.end(), 0);
+  EXPECT_EQ(sorted, identity);
+  std::printf("mean step: template order %.2f mm, spatial order %.2f mm\n", mean_step(identity), mean_step(order));
+  EXPECT_LT(mean_step(order), 0.1 * mean_step(identity));
+  EXPECT_LT(mean_step(order), 3.0);  // the template's edges are 1.37 mm
+  // Samples k (row 3k) and a subset keep their members.
+  const std::vector<int> samples = SpatialSampleOrder(V, 100, 3);
+  std::vector<int> s = samples;
+  std::sort(s.begin(), s.end());
+  for (int k = 0; k < 100; ++k) EXPECT_EQ(s[k], k);
+  const std::vector<int> subset = {7, 3, 3000, 12, 29999};
+  std::vector<int> o = SpatialOrder(V, subset), expected = subset;
+  std::sort(o.begin(), o.end());
+  std::sort(expected.begin(), expected.end());
+  EXPECT_EQ(o, expected);
+  EXPECT_TRUE(SpatialOrder(V, {}).empty());
 }
 
 // Build and query cost against SurfaceQuery (disabled, figures only): the template and a
