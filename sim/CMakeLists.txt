@@ -15,6 +15,9 @@ hs_add_library(hs_sim
     template_builder.cpp
   PUBLIC_DEPS hs_capture hs_model hs_core opencv_core
   PRIVATE_DEPS opencv_imgproc opencv_imgcodecs)
+# Not in a unity batch: its Impl holds types of its anonymous namespace, which GCC reports
+# (-Wsubobject-linkage) when the file is included into another rather than compiled itself.
+set_source_files_properties(rig_renderer.cpp PROPERTIES SKIP_UNITY_BUILD_INCLUSION ON)
 
 # The calibration board in the simulated rig (issue 5): its own target so that
 # hs_sim does not pull in the calibration library.

@@ -80,7 +80,9 @@ TEST(TemplateTest, BuildIsDeterministic) {
 // The other tests use the template CTest's fixture built with `handstation sim template`:
 // it must be exactly what BuildTemplate() gives in this process.
 TEST(TemplateTest, TheFixtureFileIsTheBuiltTemplate) {
-  if (!testing::FixtureTemplateFolder()) GTEST_SKIP() << "HS_TEST_TEMPLATE not set (run outside CTest)";
+  if (!testing::FixtureTemplateFolder()) {
+    GTEST_SKIP() << "HS_TEST_TEMPLATE not set (run outside CTest)";
+  }
   const model::HandTemplate built = BuildTemplate();
   const model::HandTemplate& read = SharedTemplate();
   EXPECT_EQ(read.id, built.id);
@@ -91,7 +93,9 @@ TEST(TemplateTest, TheFixtureFileIsTheBuiltTemplate) {
   EXPECT_EQ(read.joint_weights, built.joint_weights);
   EXPECT_EQ(read.fingertip_vertices, built.fingertip_vertices);
   ASSERT_EQ(read.thumb_cmc.has_value(), built.thumb_cmc.has_value());
-  if (built.thumb_cmc) EXPECT_EQ(*read.thumb_cmc, *built.thumb_cmc);
+  if (built.thumb_cmc) {
+    EXPECT_EQ(*read.thumb_cmc, *built.thumb_cmc);
+  }
   EXPECT_EQ(TemplateShape(read).palm_length, TemplateShape(built).palm_length);
 }
 
