@@ -8,7 +8,7 @@ scripts/install_deps.sh
 rm -rf "$build"
 # A unity build (8 sources a translation unit): the shared headers (Eigen, nlohmann/json, PCL,
 # CGAL, OpenCV) are parsed and instantiated once per batch instead of once per file, a third
-# less compile time from scratch (docs/BENCHMARKS.md, "Build"). Developers' incremental builds
+# less compile time from scratch (docs/BENCHMARKS.md, "Build and test suite"). Developers' incremental builds
 # can leave it off.
 cmake -S . -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=Release -DHS_SANITIZE="${HS_SANITIZE:-OFF}" \
   -DCMAKE_UNITY_BUILD=ON -DCMAKE_UNITY_BUILD_BATCH_SIZE=8
