@@ -14,16 +14,6 @@ namespace {
 
 constexpr int kLeafSize = 4;
 
-// The number of nodes of the subtrees over n and n + 1 slots (n > 0), in O(log n): a
-// subtree over n > kLeafSize slots is a node and the subtrees over n / 2 and n - n / 2.
-std::pair<int, int> SubtreeNodePair(int n) {
-  if (n < kLeafSize) return {1, 1};
-  if (n == kLeafSize) return {1, 1 + SubtreeNodePair(kLeafSize / 2 + 1).first + SubtreeNodePair(kLeafSize / 2).first};
-  const auto [a, b] = SubtreeNodePair(n / 2);  // subtrees over m = n / 2 and m + 1 slots
-  return n % 2 == 0 ? std::pair{1 + 2 * a, 1 + a + b} : std::pair{1 + a + b, 1 + 2 * b};
-}
-int SubtreeNodes(int n) { return SubtreeNodePair(n).first; }
-
 // x rounded to single precision, moved outwards by two units in the last place (the
 // rounding moves it by at most half a unit; the absolute term covers zero): the box still
 // holds the triangle.
@@ -147,10 +137,8 @@ TriangleTree::TriangleTree(const Vertices& V, const Faces& F) {
     face_of_slot_[f] = f;
     centroids[f] = (V.row(F(f, 0)) + V.row(F(f, 1)) + V.row(F(f, 2))).transpose() / 3.0;
   }
-  nodes_.resize(SubtreeNodes(nf));
-#pragma omp parallel
-#pragma omp single
-  Build(0, 0, nf, centroids);
+  nodes_.reserve(2 * (nf / kLeafSize + 1));
+  Build(0, nf, centroids);
   slot_of_face_.resize(nf);
   corners_.resize(nf);
   triangles_.resize(nf);
@@ -162,16 +150,14 @@ TriangleTree::TriangleTree(const Vertices& V, const Faces& F) {
   Refit(V);
 }
 
-// Slots [begin, end) into node `index` and the SubtreeNodes(end - begin) - 1 after it:
-// median split of the centroids along their longest extent. The first child is the next
-// node, the second follows the first's subtree, so both halves are built at once (OpenMP
-// tasks near the root) into the same places as one after the other.
-void TriangleTree::Build(int index, int begin, int end, std::vector<Eigen::Vector3d>& centroids) {
-  Node& node = nodes_[index];
+// Slots [begin, end): median split of the centroids along their longest extent.
+int TriangleTree::Build(int begin, int end, std::vector<Eigen::Vector3d>& centroids) {
+  const int index = static_cast<int>(nodes_.size());
+  nodes_.emplace_back();
   if (end - begin <= kLeafSize) {
-    node.first = begin;
-    node.count = end - begin;
-    return;
+    nodes_[index].first = begin;
+    nodes_[index].count = end - begin;
+    return index;
   }
   Eigen::Vector3d lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity()), hi = -lo;
   for (int s = begin; s < end; ++s) {
@@ -183,13 +169,11 @@ void TriangleTree::Build(int index, int begin, int end, std::vector<Eigen::Vecto
   const int mid = begin + (end - begin) / 2;
   std::nth_element(face_of_slot_.begin() + begin, face_of_slot_.begin() + mid, face_of_slot_.begin() + end,
                    [&](int x, int y) { return centroids[x](axis) < centroids[y](axis); });
-  node.first = index + 1 + SubtreeNodes(mid - begin);
-  node.count = 0;
-  const int second = node.first;
-#pragma omp task if (end - begin > 20000) default(shared) firstprivate(index, begin, mid)
-  Build(index + 1, begin, mid, centroids);
-  Build(second, mid, end, centroids);
-#pragma omp taskwait
+  Build(begin, mid, centroids);
+  const int second = Build(mid, end, centroids);
+  nodes_[index].first = second;
+  nodes_[index].count = 0;
+  return index;
 }
 
 void TriangleTree::FitLeaf(Node& node) const {

@@ -59,7 +59,7 @@ class TriangleTree {
     int first = 0;  // leaf: first slot; inner node: index of the second child (the first is the next node)
     int count = 0;  // leaf: number of slots (> 0); inner node: 0
   };
-  void Build(int index, int begin, int end, std::vector<Eigen::Vector3d>& centroids);
+  int Build(int begin, int end, std::vector<Eigen::Vector3d>& centroids);
   void FitLeaf(Node& node) const;
   // Squared distance from p to the triangle in slot s; *point and *bary (of the face's corners) set.
   double SlotDistance2(const Eigen::Vector3d& p, int slot, Eigen::Vector3d* point, Eigen::Vector3d* bary) const;

@@ -633,7 +633,6 @@ void Server::Routes() {
     return WithFiles(*s);
   }));
 
-  // A session's exports (report, pictures, meshes): one file name, no folders.
   // What the session's export holds (the clinic's and the splint designer's files).
   http.Get(R"(/api/sessions/(\d+)/files)", wrap(kSessionReader, false, [this, readable_session](Request& r) {
     const auto s = readable_session(r);
@@ -653,6 +652,7 @@ void Server::Routes() {
     catalogue_->Audit(r.who(), "view.session_files", s->subject_id, Concat("session ", s->id, ": ", files.size(), " files"));
     return json{{"session_id", s->id}, {"files", files}};
   }));
+  // A session's exports (report, pictures, meshes): one file name, no folders.
   http.Get(R"(/api/sessions/(\d+)/files/([A-Za-z0-9_][A-Za-z0-9_.-]{0,127}))", wrap(kSessionReader, false, [this, readable_session](Request& r) {
     const auto s = readable_session(r);
     const std::string name = r.http.matches[2];
