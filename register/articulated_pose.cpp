@@ -8,6 +8,7 @@
 
 #include "core/error.h"
 #include "core/mesh_measures.h"
+#include "core/timing.h"
 #include "model/hand_topology.h"
 #include "model/skeleton.h"
 
@@ -43,6 +44,215 @@ bool IsInterphalangeal(int b) {
   return parent > 0 && kBones[parent].part != model::kPalm && kBones[parent].part != model::kThumbMetacarpal;
 }
 
+// Per-bone affine x = A v + t (rest -> posed): rotations, the root's scale along the
+// hand's axes (palm length and breadth differ between hands independently) and the
+// digit bones' uniform scales.
+struct Motion {
+  Eigen::Matrix3d A = Eigen::Matrix3d::Identity();
+  Eigen::Vector3d t = Eigen::Vector3d::Zero();
+  Eigen::Vector3d operator*(const Eigen::Vector3d& v) const { return A * v + t; }
+  Motion operator*(const Motion& o) const { return {A * o.A, A * o.t + t}; }
+};
+
+double DistanceToSegment(const Eigen::Vector3d& p, const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
+  const Eigen::Vector3d ab = b - a;
+  const double len2 = ab.squaredNorm();
+  const double s = len2 > 0 ? std::clamp((p - a).dot(ab) / len2, 0.0, 1.0) : 0.0;
+  return (p - a - s * ab).norm();
+}
+
+// The rotation R about the line through `pivot`, as a motion.
+Motion RotationAbout(const Eigen::Matrix3d& R, const Eigen::Vector3d& pivot) { return {R, pivot - R * pivot}; }
+
+// What SearchFingerPostures needs of the pose fit's state.
+struct FingerSearchInput {
+  const model::HandTemplate& hand_template;
+  const model::KeyPoints& rest_joints;                          // of the template as it lies
+  const Vertices& normals;                                      // the template's vertex normals
+  const std::vector<int>& bone_of_vertex;
+  const std::array<std::vector<int>, kNumBones>& samples;       // per bone, its subtree's sample vertices
+  const TriangleTree& scan;
+  const Vertices& face_normals;
+  const Vertices& scan_vertices;
+  double cos_max_normal_angle;
+};
+
+// A finger's posture about the template's rest joints, degrees: flexion at the MCP, PIP
+// and DIP (towards the palm positive), abduction at the MCP (about the palm's normal).
+struct FingerPosture {
+  double mcp = 0, abduction = 0, pip = 0, dip = 0;
+};
+
+// Every finger's posture (index to little; the thumb is left to the ICP) from a grid over
+// the postures a hand takes, then a pattern search from the best, scored by how well the
+// finger and the scan explain each other. Started from straight fingers, the ICP brings a
+// finger flexed by more than about 30 degrees onto its neighbour (the flexed finger's scan
+// is beyond the match threshold, the neighbour within it). Only the fingers' bones of T
+// change, and only where the search beats their current posture.
+void SearchFingerPostures(const FingerSearchInput& in, std::vector<Motion>& T) {
+  const model::HandTemplate& t = in.hand_template;
+  const model::KeyPoints& J0 = in.rest_joints;
+  // Coarse subsets: the search compares postures several mm apart.
+  constexpr int kSampleStride = 4;      // of the bones' samples
+  constexpr int kScanSamples = 1500;    // scan vertices (whole scan) for the scan -> hand term
+  constexpr double kTruncation = 10.0;  // mm: a distance counts at most this much (squared)
+  constexpr double kExplained = 2.0;    // mm: scan points this close to the rest of the hand are its
+  const Eigen::Vector3d palm_normal = Eigen::Vector3d::UnitZ();
+  auto Radians = [](double a) { return a * M_PI / 180.0; };
+  auto FlexionAxis = [&](int b) {
+    const Eigen::Vector3d a = (J0.row(kBones[b].to) - J0.row(kBones[b].from)).transpose().cross(palm_normal);
+    return Eigen::Vector3d(a.norm() > 1e-9 ? a.normalized() : Eigen::Vector3d::UnitX());
+  };
+  auto Rest = [&](int i) { return Eigen::Vector3d(t.mesh.V.row(i).transpose()); };
+  const int scan_stride = std::max<int>(1, static_cast<int>(in.scan_vertices.rows()) / kScanSamples);
+
+  for (int finger = 1; finger <= 4; ++finger) {
+    const int metacarpal = 4 * finger, proximal = metacarpal + 1, middle = metacarpal + 2, distal = metacarpal + 3;
+    std::vector<int> S;  // the finger's samples
+    for (size_t k = 0; k < in.samples[proximal].size(); k += kSampleStride) S.push_back(in.samples[proximal][k]);
+    if (S.size() < 10) continue;
+    const int ns = static_cast<int>(S.size());
+    // The rest of the hand as posed now, and the scan points this finger may explain:
+    // within its reach of the MCP and not explained by the rest of the hand.
+    std::vector<Eigen::Vector3d> others;
+    for (int b = 0; b < kNumBones; ++b) {
+      if (b == proximal || b == middle || b == distal) continue;
+      for (size_t k = 0; k < in.samples[b].size(); k += kSampleStride) {
+        const int i = in.samples[b][k];
+        if (in.bone_of_vertex[i] == b) others.push_back(T[b] * Rest(i));
+      }
+    }
+    const Eigen::Vector3d mcp_rest = J0.row(kBones[proximal].from).transpose();
+    const Eigen::Vector3d pip_rest = J0.row(kBones[middle].from).transpose();
+    const Eigen::Vector3d dip_rest = J0.row(kBones[distal].from).transpose();
+    const Eigen::Vector3d mcp = T[metacarpal] * mcp_rest;
+    const double reach = 1.25 * (J0.row(kBones[distal].to).transpose() - mcp_rest).norm();
+    std::vector<Eigen::Vector3d> zone;
+    std::vector<double> zone_other;  // squared distance to the rest of the hand, truncated
+    for (int k = 0; k < in.scan_vertices.rows(); k += scan_stride) {
+      const Eigen::Vector3d p = in.scan_vertices.row(k).transpose();
+      if ((p - mcp).norm() > reach) continue;
+      double d2 = kTruncation * kTruncation;
+      for (const Eigen::Vector3d& o : others) d2 = std::min(d2, (p - o).squaredNorm());
+      if (d2 < kExplained * kExplained) continue;
+      zone.push_back(p);
+      zone_other.push_back(d2);
+    }
+    const Eigen::Vector3d axis_proximal = FlexionAxis(proximal), axis_middle = FlexionAxis(middle),
+                          axis_distal = FlexionAxis(distal);
+    // For the zone -> finger term the finger is three capsules (a point's distance to the
+    // skin: its distance to the bone's axis less the bone's radius), far cheaper than its
+    // samples and as good at the search's resolution. Radius: the median distance of the
+    // bone's samples to its axis, at rest.
+    const std::array<int, 3> bones = {proximal, middle, distal};
+    std::array<double, 3> radius{};
+    for (int j = 0; j < 3; ++j) {
+      std::vector<double> r;
+      for (int i : S)
+        if (in.bone_of_vertex[i] == bones[j])
+          r.push_back(DistanceToSegment(Rest(i), J0.row(kBones[bones[j]].from).transpose(),
+                                        J0.row(kBones[bones[j]].to).transpose()));
+      if (r.empty()) continue;
+      std::nth_element(r.begin(), r.begin() + r.size() / 2, r.end());
+      radius[j] = r[r.size() / 2];
+    }
+    using FingerMotions = std::array<Motion, 3>;  // proximal, middle, distal
+    auto MotionsOf = [&](const FingerPosture& f) {
+      const Eigen::Matrix3d at_mcp = Eigen::AngleAxisd(Radians(f.abduction), palm_normal).toRotationMatrix() *
+                                     Eigen::AngleAxisd(Radians(f.mcp), axis_proximal).toRotationMatrix();
+      FingerMotions M;
+      M[0] = T[metacarpal] * RotationAbout(at_mcp, mcp_rest);
+      M[1] = M[0] * RotationAbout(Eigen::AngleAxisd(Radians(f.pip), axis_middle).toRotationMatrix(), pip_rest);
+      M[2] = M[1] * RotationAbout(Eigen::AngleAxisd(Radians(f.dip), axis_distal).toRotationMatrix(), dip_rest);
+      return M;
+    };
+    // Mean truncated squared distance, finger -> scan (with compatible normals; every
+    // stride-th sample) plus scan zone -> hand. hint: per sample, a scan face near its
+    // answer (read only while calls run in parallel); faces: if given, the faces found.
+    std::vector<int> hint(ns, -1);
+    auto Score = [&](const FingerMotions& M, int stride, std::vector<int>* faces = nullptr) {
+      double forward = 0;
+      int used = 0;
+      for (int k = 0; k < ns; k += stride, ++used) {
+        const int i = S[k];
+        const Motion& Mb = M[std::clamp(in.bone_of_vertex[i] - proximal, 0, 2)];
+        const TriangleTree::Hit h = in.scan.Closest(Mb * Rest(i), hint[k], kTruncation);
+        if (faces) (*faces)[k] = h.face;
+        double d2 = kTruncation * kTruncation;
+        if (h.face >= 0 && (Mb.A * Eigen::Vector3d(in.normals.row(i).transpose()))
+                                   .normalized()
+                                   .dot(in.face_normals.row(h.face).transpose()) >= in.cos_max_normal_angle)
+          d2 = std::min(d2, h.distance * h.distance);
+        forward += d2;
+      }
+      std::array<Eigen::Vector3d, 3> from, to;
+      for (int j = 0; j < 3; ++j) {
+        from[j] = M[j] * Eigen::Vector3d(J0.row(kBones[bones[j]].from).transpose());
+        to[j] = M[j] * Eigen::Vector3d(J0.row(kBones[bones[j]].to).transpose());
+      }
+      double reverse = 0;
+      for (size_t z = 0; z < zone.size(); ++z) {
+        double d2 = zone_other[z];
+        for (int j = 0; j < 3; ++j) {
+          const double d = DistanceToSegment(zone[z], from[j], to[j]) - radius[j];
+          d2 = std::min(d2, d * d);
+        }
+        reverse += d2;
+      }
+      return forward / used + (zone.empty() ? 0.0 : reverse / zone.size());
+    };
+    // The best of `candidates` if it beats best_score (ties: the first), else -1.
+    double best_score = 0;
+    auto BestOf = [&](const std::vector<FingerPosture>& candidates, int stride) {
+      std::vector<double> scores(candidates.size());
+#pragma omp parallel for schedule(dynamic)
+      for (int c = 0; c < static_cast<int>(candidates.size()); ++c) scores[c] = Score(MotionsOf(candidates[c]), stride);
+      int best = -1;
+      for (int c = 0; c < static_cast<int>(candidates.size()); ++c)
+        if (scores[c] < best_score) {
+          best_score = scores[c];
+          best = c;
+        }
+      return best;
+    };
+    // Flexion -10 to 70 degrees at the MCP, 0 to 80 at the PIP with the DIP following
+    // (0.7 of the PIP), abduction -12 to 12: the range of the wide preset and beyond;
+    // against the finger as posed now. A third of the samples: the grid's postures are
+    // 10 to 20 degrees apart.
+    constexpr int kGridStride = 3;
+    std::vector<FingerPosture> grid;
+    for (double mcp = -10; mcp <= 70; mcp += 10)
+      for (double pip = 0; pip <= 80; pip += 20)
+        for (double abduction = -12; abduction <= 12; abduction += 12) grid.push_back({mcp, abduction, pip, 0.7 * pip});
+    best_score = Score({T[proximal], T[middle], T[distal]}, kGridStride);
+    const int g = BestOf(grid, kGridStride);
+    if (g < 0) continue;
+    // Pattern search, all samples: the best of the 8 neighbours (each angle up and down by
+    // the step) while one improves, at 5 then 2.5 degrees; the hints from the best so far.
+    FingerPosture posture = grid[g];
+    best_score = Score(MotionsOf(posture), 1, &hint);
+    for (double step = 5.0; step >= 2.5; step /= 2) {
+      for (;;) {
+        std::vector<FingerPosture> neighbours;
+        for (double* angle : {&posture.mcp, &posture.abduction, &posture.pip, &posture.dip})
+          for (const double sign : {-1.0, 1.0}) {
+            *angle += sign * step;
+            neighbours.push_back(posture);
+            *angle -= sign * step;
+          }
+        const int n = BestOf(neighbours, 1);
+        if (n < 0) break;
+        posture = neighbours[n];
+        Score(MotionsOf(posture), 1, &hint);
+      }
+    }
+    const FingerMotions M = MotionsOf(posture);
+    T[proximal] = M[0];
+    T[middle] = M[1];
+    T[distal] = M[2];
+  }
+}
+
 }  // namespace
 
 void ArticulatedPoseOptions::Check() const {
@@ -56,7 +266,8 @@ void ArticulatedPoseOptions::Check() const {
 }
 
 nlohmann::json ArticulatedPose::ToJson() const {
-  return {{"root_axis_scale", {root_axis_scale.x(), root_axis_scale.y(), root_axis_scale.z()}}, {"inlier_rmse_mm", inlier_rmse}, {"fitness", fitness}, {"seconds", seconds}};
+  return {{"root_axis_scale", {root_axis_scale.x(), root_axis_scale.y(), root_axis_scale.z()}}, {"inlier_rmse_mm", inlier_rmse}, {"fitness", fitness}, {"seconds", seconds},
+          {"finger_search_seconds", finger_search_seconds}};
 }
 
 ArticulatedPose FitArticulatedPose(const model::HandTemplate& t, const model::SkinningWeights& weights,
@@ -112,15 +323,6 @@ ArticulatedPose FitArticulatedPose(const model::HandTemplate& t, const model::Sk
     for (const int i : spatial) query_order[b].push_back(position[i]);
   }
 
-  // Per-bone similarity x = s R v + t (rest -> posed).
-  // Per-bone affine x = A v + t (rest -> posed): rotations, the root's scale along the
-  // hand's axes (palm length and breadth differ between hands independently) and the
-  // digit bones' uniform scales.
-  struct Motion {
-    Eigen::Matrix3d A = Eigen::Matrix3d::Identity();
-    Eigen::Vector3d t = Eigen::Vector3d::Zero();
-    Eigen::Vector3d operator*(const Eigen::Vector3d& v) const { return A * v + t; }
-  };
   std::vector<Motion> T(kNumBones);
   if (initial) {
     HS_CHECK(static_cast<int>(initial->size()) == kNumBones, "initial bone transforms ", initial->size());
@@ -132,7 +334,7 @@ ArticulatedPose FitArticulatedPose(const model::HandTemplate& t, const model::Sk
   std::vector<double> relative_scale(kNumBones, 1.0);
   Eigen::Vector3d root_axis_scale = Eigen::Vector3d::Ones();
   const double cos_max = std::cos(o.max_normal_angle_deg * M_PI / 180.0);
-  double last_sq = 0;
+  double last_sq = 0, finger_search_seconds = 0;
   int last_inliers = 0, last_total = 0;
   const TriangleTree* scan = &query;
   // Per template vertex, the scan face of its last closest point (the search's hint).
@@ -369,6 +571,11 @@ ArticulatedPose FitArticulatedPose(const model::HandTemplate& t, const model::Sk
           T[c].t = sigma * (R * T[c].t) + tr;
         }
       }
+      if (b == 0 && sweep == 0 && o.search_finger_postures) {
+        const auto search_start = std::chrono::steady_clock::now();
+        SearchFingerPostures({t, J0, normals, bone_of_vertex, samples, *scan, face_normals, scan_vertices, cos_max}, T);
+        finger_search_seconds = SecondsSince(search_start);
+      }
     }
   }
 
@@ -389,7 +596,8 @@ ArticulatedPose FitArticulatedPose(const model::HandTemplate& t, const model::Sk
   }
   pose.fitness = last_total > 0 ? static_cast<double>(last_inliers) / last_total : 0.0;
   pose.inlier_rmse = last_inliers > 0 ? std::sqrt(last_sq / last_inliers) : 0.0;
-  pose.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  pose.finger_search_seconds = finger_search_seconds;
+  pose.seconds = SecondsSince(start);
   return pose;
 }
 

@@ -58,6 +58,10 @@ struct ArticulatedPoseOptions {
   // threshold is larger (tissue bridging fused fingers pulls them together otherwise).
   double max_reverse_distance_mm = 1e9;
   int reverse_samples = 6000;            // scan vertices matched to the template per sweep (0: none)
+  // true: right after the first sweep's palm fit, each finger's flexion and abduction come
+  // from a grid search (articulated_pose.cpp, SearchFingerPostures) instead of from the
+  // pose it starts in: the ICP alone does not bring a straight finger to a flexed one.
+  bool search_finger_postures = true;
   int vertex_stride = 3;                 // every n-th vertex of a part is matched
   void Check() const;
 };
@@ -71,6 +75,7 @@ struct ArticulatedPose {
   double inlier_rmse = 0.0;              // mm, last sweep's matches
   double fitness = 0.0;                  // fraction of matched samples in the last sweep
   double seconds = 0.0;
+  double finger_search_seconds = 0.0;    // of `seconds`: SearchFingerPostures (0 when off)
   nlohmann::json ToJson() const;
 };
 

@@ -9,6 +9,7 @@
 #include <optional>
 
 #include "core/error.h"
+#include "core/timing.h"
 #include "core/mesh_measures.h"
 #include "core/transform.h"
 #include "model/hand_topology.h"
@@ -314,6 +315,7 @@ ShapePriorOptions::ShapePriorOptions() {
   first_pose.joint_slack_mm = 3.0;
   first_pose.hinge_interphalangeal = true;
   repose = first_pose;
+  repose.search_finger_postures = false;  // it starts from the fitted pose
   repose.sweeps = 3;
   repose.start_distance_mm = 8.0;
   repose.end_distance_mm = 4.0;
@@ -339,6 +341,8 @@ nlohmann::json ShapePriorFit::ToJson() const {
           {"pose", pose.ToJson()},
           {"bridge_faces_cut", bridge_faces},
           {"shape_iterations", step_moves_mm.size()},
+          {"first_pose_seconds", first_pose_seconds},
+          {"finger_search_seconds", finger_search_seconds},
           {"seconds", seconds}};
 }
 
@@ -484,6 +488,8 @@ ShapePriorFit FitShapePrior(const model::HandTemplate& t, const model::SkinningW
   model::HandTemplate rest = WithRestShape(t, fit.rest);
   fit.pose = FitArticulatedPose(rest, weights, scan_query, scan_face_normals, scan.V, scan_vertex_normals, wrist_cap,
                                 o.first_pose);
+  fit.first_pose_seconds = fit.pose.seconds;
+  fit.finger_search_seconds = fit.pose.finger_search_seconds;
   for (int round = 0; round < o.rounds; ++round) {
     if (round == o.bridge_round && o.remove_bridges) {
       const std::vector<bool> cut = BridgeFaces(t, fit.pose.V, scan, o);
@@ -515,7 +521,7 @@ ShapePriorFit FitShapePrior(const model::HandTemplate& t, const model::SkinningW
     fit.pose = FitArticulatedPose(rest, weights, *view.query, *view.face_normals, view.mesh->V, *view.vertex_normals,
                                   wrist_cap, o.repose, &start_pose);
   }
-  fit.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  fit.seconds = SecondsSince(start);
   return fit;
 }
 

@@ -99,6 +99,8 @@ struct ShapePriorFit {
   TriangleMesh scan;             // the scan the last round saw (hand frame): bridges cut out
   int bridge_faces = 0;          // scan faces cut out as bridges between fingers
   std::vector<double> step_moves_mm;  // per shape iteration, the posed vertices' mean displacement
+  double first_pose_seconds = 0.0;     // the first pose (of the prior's mean) ...
+  double finger_search_seconds = 0.0;  // ... and its finger search
   double seconds = 0.0;
   nlohmann::json ToJson() const;
 };

@@ -252,6 +252,11 @@ TEST(RegistrationDev, DISABLED_Seeds) {
     const double d = std::atof(std::getenv("SLACK"));
     o.pose.joint_slack_mm = o.shape_prior_fit.first_pose.joint_slack_mm = o.shape_prior_fit.repose.joint_slack_mm = d;
   }
+  if (std::getenv("NOSEARCH")) o.pose.search_finger_postures = o.shape_prior_fit.first_pose.search_finger_postures = false;
+  if (std::getenv("WIDEOPT")) {
+    o.pose.sweeps = o.shape_prior_fit.first_pose.sweeps = 12;
+    o.pose.start_distance_mm = o.shape_prior_fit.first_pose.start_distance_mm = 30.0;
+  }
   const std::string seeds = std::getenv("SEEDS") ? std::getenv("SEEDS") : "11,12,13,14";
   double sum_mean = 0;
   int count = 0;

@@ -1,6 +1,7 @@
 // Registration against the simulator's ground truth (scan-like meshes with artefacts).
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <array>
 #include <cmath>
 #include <cstdio>
@@ -41,6 +42,12 @@ constexpr double kFreeJoints = 1.4;        // mm
 constexpr double kLeftCorrMean = 1.9;      // mm
 constexpr double kLeftCorrP95 = 3.9;       // mm
 constexpr double kLeftJoints = 1.8;        // mm
+// Wide preset (fingers flexed up to 60 degrees per joint), with the prior: seed 5 (index
+// and middle MCP flexed 45 and 49 degrees) 1.21 / 3.39 / 0.73 mm since the fingers' grid
+// search (4.49 / 29.2 / 7.52 mm without it: fingers on their neighbours).
+constexpr double kWideCorrMean = 1.5;      // mm
+constexpr double kWideCorrP95 = 4.2;       // mm
+constexpr double kWideJoints = 1.0;        // mm
 // Met as specified by the issue on every scan measured.
 constexpr double kSurfaceMatched = 0.2;    // mm
 // Loose bound for the scans registered only to check another behaviour (scale, components).
@@ -170,6 +177,21 @@ TEST(Registration, LeftHandIsDetectedAndRegistered) {
   EXPECT_LT(f.joints, kLeftJoints);
   // Outward faces on the mirrored result too.
   EXPECT_GT(SignedVolume(r.registered), 0.0);
+}
+
+// Strongly flexed fingers: the first pose's finger search finds each finger's flexion
+// from straight; the ICP alone put flexed fingers onto their neighbours.
+TEST(Registration, FlexedFingersWithShapePrior) {
+  const sim::Subject s = MakeSubject(5, sim::PosturePreset::kWide);
+  ASSERT_GT(*std::max_element(s.posture.mcp_flexion.begin() + 1, s.posture.mcp_flexion.end()), 40.0);
+  const RegistrationResult r = RegisterScan(SharedTemplate(), SharedWeights(), s.scan, WithPrior());
+  std::printf("wide seed 5, shape prior:");
+  const Figures f = Measure(r, s.posed.V, s.joints);
+  EXPECT_LT(f.corr_mean, kWideCorrMean);
+  EXPECT_LT(f.corr_p95, kWideCorrP95);
+  EXPECT_LT(f.surface_matched, kSurfaceMatched);
+  EXPECT_LT(f.joints, kWideJoints);
+  EXPECT_GT(r.ToJson().at("shape_prior").at("finger_search_seconds").get<double>(), 0.0);
 }
 
 TEST(Registration, ArbitraryOrientationIsHandled) {
