@@ -13,7 +13,7 @@ packages=(
   libaravis-dev libusb-1.0-0-dev libv4l-dev libcamera-dev
   libceres-dev libpcl-dev colmap opencv-doc
   python3 python3-numpy python3-sklearn
-  libsqlite3-dev libsodium-dev libcpp-httplib-dev chromium
+  libsqlite3-dev libsodium-dev libcpp-httplib-dev libssl-dev chromium
 )
 # The browser test needs node and npm; a node that is already there (with its own npm) is kept.
 command -v npm >/dev/null || packages+=(nodejs npm)

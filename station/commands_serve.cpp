@@ -170,7 +170,7 @@ std::string Thumbnail(const fs::path& image, int max_px) {
 }
 
 struct ServeArgs {
-  std::string data, ui = HS_WEB_STATIC_DIR, vendor = HS_WEB_VENDOR_DIR, bind = "127.0.0.1", rig, model;
+  std::string data, ui = HS_WEB_STATIC_DIR, vendor = HS_WEB_VENDOR_DIR, bind = "127.0.0.1", rig, model, tls_cert, tls_key;
   bool no_colmap = false;
   SimCaptureSpec sim;
   int port = 8080, workers = 2, capacity = 32, session_minutes = 480;
@@ -187,6 +187,11 @@ void Serve(const ServeArgs& a) {
               << ": the 3D viewer is unavailable (build the web_vendor target, or pass --vendor)\n";
   o.bind = a.bind;
   o.port = a.port;
+  o.tls_certificate = a.tls_cert;
+  o.tls_private_key = a.tls_key;
+  if (a.tls_cert.empty() && a.bind != "127.0.0.1" && a.bind != "::1" && a.bind != "localhost")
+    std::cerr << "warning: listening on " << a.bind << " without TLS: passwords and patient data cross the network in "
+              << "clear; pass --tls-cert and --tls-key, or put a TLS proxy in front\n";
   o.jobs.num_workers = a.workers;
   o.jobs.capacity = a.capacity;
   if (a.workers < 1 || a.capacity < 1) throw InputError("--workers and --capacity: at least 1");
@@ -222,7 +227,8 @@ void Serve(const ServeArgs& a) {
   if (r.interrupted_jobs > 0)
     std::cout << r.interrupted_jobs << " job(s) were interrupted by the last stop; resume them from the UI\n";
   const int port = server.Start();
-  std::cout << "handstation serve: http://" << a.bind << ":" << port << "/ (data " << a.data << ")" << std::endl;
+  std::cout << "handstation serve: " << (server.Tls() ? "https" : "http") << "://" << a.bind << ":" << port
+            << "/ (data " << a.data << ")" << std::endl;
   int sig = 0;
   sigwait(&stop, &sig);
   std::cout << "handstation serve: stopping (running jobs finish first)" << std::endl;
@@ -249,6 +255,8 @@ void RegisterServeCommands(CLI::App& app) {
   serve->add_option("--data", serve_args->data, "data folder (catalogue, scans, models)")->required();
   serve->add_option("--port", serve_args->port, "TCP port (0: any free one)")->capture_default_str();
   serve->add_option("--bind", serve_args->bind, "address to listen on")->capture_default_str();
+  serve->add_option("--tls-cert", serve_args->tls_cert, "PEM certificate (chain): serve HTTPS only (with --tls-key)");
+  serve->add_option("--tls-key", serve_args->tls_key, "PEM private key of --tls-cert");
   serve->add_option("--ui", serve_args->ui, "folder of the UI files")->capture_default_str();
   serve->add_option("--vendor", serve_args->vendor, "folder of the npm packages served under /vendor/ (three.js)")
       ->capture_default_str();

@@ -1,11 +1,12 @@
 # The station's web server and UI (issue 7).
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
+find_package(OpenSSL REQUIRED)  # the HTTPS server's context (Debian's httplib is built with OpenSSL)
 
 hs_add_library(hs_web
   SOURCES job_queue.cpp login_throttle.cpp server.cpp
   PUBLIC_DEPS hs_catalogue hs_core Threads::Threads
-  PRIVATE_DEPS PkgConfig::HTTPLIB)
+  PRIVATE_DEPS PkgConfig::HTTPLIB OpenSSL::SSL OpenSSL::Crypto)
 # Where `handstation serve` finds the UI unless --ui says otherwise.
 target_compile_definitions(hs_web PUBLIC HS_WEB_STATIC_DIR="${CMAKE_CURRENT_SOURCE_DIR}/static")
 

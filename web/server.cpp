@@ -1,6 +1,8 @@
 #include "web/server.h"
 
 #include <httplib.h>
+#include <openssl/err.h>
+#include <openssl/ssl.h>
 #include <sodium.h>
 
 #include <algorithm>
@@ -190,6 +192,36 @@ bool IsRole(const Account& a, std::initializer_list<Role> roles) {
   return false;
 }
 
+// An HTTPS server on the PEM certificate (chain) and private key; InputError naming the
+// file when OpenSSL refuses one (unreadable, not PEM, key not the certificate's).
+std::unique_ptr<httplib::Server> TlsServer(const fs::path& certificate, const fs::path& private_key) {
+  for (const fs::path& f : {certificate, private_key})
+    if (!std::ifstream(f)) throw InputError(Concat("TLS file '", f.string(), "' cannot be read"));
+  std::string failure;
+  auto OpenSslError = [] {
+    char text[256] = "";
+    ERR_error_string_n(ERR_get_error(), text, sizeof text);
+    ERR_clear_error();
+    return std::string(text);
+  };
+  auto server = std::make_unique<httplib::SSLServer>([&](SSL_CTX& ctx) {
+    SSL_CTX_set_min_proto_version(&ctx, TLS1_2_VERSION);
+    if (SSL_CTX_use_certificate_chain_file(&ctx, certificate.c_str()) != 1) {
+      failure = Concat("TLS certificate '", certificate.string(), "' is not a PEM certificate: ", OpenSslError());
+      return false;
+    }
+    if (SSL_CTX_use_PrivateKey_file(&ctx, private_key.c_str(), SSL_FILETYPE_PEM) != 1 ||
+        SSL_CTX_check_private_key(&ctx) != 1) {
+      failure = Concat("TLS private key '", private_key.string(), "' is not the PEM key of certificate '",
+                       certificate.string(), "': ", OpenSslError());
+      return false;
+    }
+    return true;
+  });
+  if (!server->is_valid()) throw InputError(failure.empty() ? "TLS context could not be created" : failure);
+  return server;
+}
+
 }  // namespace
 
 void ServerOptions::Check() const {
@@ -200,6 +232,8 @@ void ServerOptions::Check() const {
   HS_CHECK(max_body_bytes > 0, "max_body_bytes=", max_body_bytes);
   HS_CHECK(http_threads >= 2, "http_threads=", http_threads);
   HS_CHECK(preview_interval.count() > 0, "preview_interval=", preview_interval.count());
+  if (tls_certificate.empty() != tls_private_key.empty())
+    throw InputError("TLS needs both a certificate and its private key (--tls-cert and --tls-key)");
   jobs.Check();
   catalogue.Check();
   login_throttle.Check();
@@ -259,6 +293,10 @@ struct Server::Request {
 Server::Server(ServerOptions options, Stages stages) : options_(std::move(options)), stages_(std::move(stages)) {
   options_.Check();
   HS_CHECK(stages_.capture && stages_.rebuild, "every stage needs a function");
+  // First: bad TLS files are refused before the catalogue is touched.
+  http_ = options_.tls_certificate.empty() ? std::make_unique<httplib::Server>()
+                                           : TlsServer(options_.tls_certificate, options_.tls_private_key);
+  if (Tls()) secure_cookie_ = "; Secure";
   if (!fs::is_regular_file(options_.ui_dir / "index.html"))
     throw InputError(Concat("UI folder ", options_.ui_dir.string(), ": no index.html"));
   ui_root_ = fs::canonical(options_.ui_dir);
@@ -271,7 +309,6 @@ Server::Server(ServerOptions options, Stages stages) : options_(std::move(option
   recovery_ = catalogue_->MarkInterruptedWork();
   login_throttle_ = std::make_unique<LoginThrottle>(options_.login_throttle);
   queue_ = std::make_unique<JobQueue>(options_.jobs);
-  http_ = std::make_unique<httplib::Server>();
   Routes();
 }
 
@@ -466,6 +503,7 @@ void Server::Routes() {
     res.set_header("Referrer-Policy", "no-referrer");
     if (!res.has_header("Content-Security-Policy")) res.set_header("Content-Security-Policy", csp_);
     if (req.path.rfind("/api/", 0) == 0) res.set_header("Cache-Control", "no-store");
+    if (Tls()) res.set_header("Strict-Transport-Security", "max-age=31536000");
   });
 
   // kSessionReader: technicians (their own sessions) and curators (all); admins pass every check.
@@ -551,14 +589,14 @@ void Server::Routes() {
     login_throttle_->Succeeded(user);
     if (a->disabled) throw ApiError(403, "this account is disabled: ask a station administrator");
     const catalogue::LoginSession s = catalogue_->CreateLoginSession(*a, options_.session_ttl);
-    r.res.set_header("Set-Cookie", Concat(kCookie, "=", s.token, "; Path=/; HttpOnly; SameSite=Strict; Max-Age=",
-                                          options_.session_ttl.count()));
+    r.res.set_header("Set-Cookie", Concat(kCookie, "=", s.token, "; Path=/; HttpOnly; SameSite=Strict", secure_cookie_,
+                                          "; Max-Age=", options_.session_ttl.count()));
     return json{{"username", a->username}, {"role", catalogue::RoleName(a->role)}, {"csrf_token", s.csrf_token},
                 {"expires_unix", s.expires_unix}};
   }));
   http.Post("/api/logout", wrap(kAnyone, true, [this](Request& r) {
     catalogue_->DeleteLoginSession(r.session.token);
-    r.res.set_header("Set-Cookie", Concat(kCookie, "=; Path=/; HttpOnly; SameSite=Strict; Max-Age=0"));
+    r.res.set_header("Set-Cookie", Concat(kCookie, "=; Path=/; HttpOnly; SameSite=Strict", secure_cookie_, "; Max-Age=0"));
     return json{{"ok", true}};
   }));
   http.Get("/api/me", wrap(kAnyone, false, [](Request& r) {

@@ -35,8 +35,12 @@ struct ServerOptions {
   std::filesystem::path data_dir;          // required: catalogue and every file the API can reach
   std::filesystem::path ui_dir;            // required: static files of the UI (index.html, ...)
   std::filesystem::path vendor_dir;        // optional: npm packages served under /vendor/ (three.js); empty or missing: 404 saying so
-  std::string bind = "127.0.0.1";          // loopback by default; a clinic network needs TLS in front
+  std::string bind = "127.0.0.1";          // loopback by default; on a clinic network use TLS (below)
   int port = 0;                            // 0: an ephemeral port (tests)
+  // Both or neither: PEM files of the server's certificate (chain) and its private key.
+  // Given, the server speaks HTTPS only (TLS 1.2 or later), its cookies are Secure and it
+  // sends Strict-Transport-Security; unreadable or mismatched files are an InputError.
+  std::filesystem::path tls_certificate, tls_private_key;
   std::chrono::seconds session_ttl{8 * 3600};  // > 0: login session lifetime (one shift)
   size_t max_body_bytes = 64 * 1024;       // > 0: larger request bodies get 413
   int http_threads = 16;                   // >= 2: concurrent connections served
@@ -114,6 +118,7 @@ class Server {
   Server& operator=(const Server&) = delete;
 
   int Start();  // binds and listens on a background thread; returns the port; InputError if it cannot bind
+  bool Tls() const { return !options_.tls_certificate.empty(); }
   void Stop();  // stops listening, lets running jobs finish
   void WaitForJobs();
 
@@ -147,6 +152,7 @@ class Server {
   std::shared_ptr<const PreviewCache> preview_;
   std::atomic<int> captures_running_{0};
   std::string csp_;                 // Content-Security-Policy, with the hash of index.html's import map
+  std::string secure_cookie_;       // "; Secure" over TLS (the browser then never sends the cookie in clear)
   std::filesystem::path vendor_root_;  // canonical vendor_dir; empty when not installed
   std::unique_ptr<catalogue::Catalogue> catalogue_;
   catalogue::RecoveryReport recovery_;

@@ -1,8 +1,9 @@
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
+find_package(OpenSSL REQUIRED)
 hs_add_test(web_test
   SOURCES job_queue_test.cpp server_test.cpp
-  DEPS hs_web PkgConfig::HTTPLIB
+  DEPS hs_web PkgConfig::HTTPLIB OpenSSL::SSL OpenSSL::Crypto
   TIMEOUT 120)
 
 # The browser tests: real headless Chromium (Debian's) driven by playwright-core from

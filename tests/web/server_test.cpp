@@ -3,6 +3,8 @@
 
 #include <gtest/gtest.h>
 #include <httplib.h>
+#include <openssl/pem.h>
+#include <openssl/x509v3.h>
 
 #include <algorithm>
 #include <atomic>
@@ -894,6 +896,106 @@ TEST(WebServer, VendorFilesAndTheImportMapHash) {
 
   Station bare("web_no_vendor");
   ExpectJsonError(bare.Client().Get("/vendor/three/build/three.module.js"), 404, "three.js is not installed");
+}
+
+// A self-signed certificate for 127.0.0.1 (P-256 key, valid for an hour) as PEM files.
+void WriteSelfSignedCertificate(const fs::path& certificate, const fs::path& private_key) {
+  EVP_PKEY* key = EVP_EC_gen("P-256");
+  ASSERT_NE(key, nullptr);
+  X509* x = X509_new();
+  ASN1_INTEGER_set(X509_get_serialNumber(x), 1);
+  X509_gmtime_adj(X509_getm_notBefore(x), -60);
+  X509_gmtime_adj(X509_getm_notAfter(x), 3600);
+  X509_set_pubkey(x, key);
+  X509_NAME* name = X509_get_subject_name(x);
+  X509_NAME_add_entry_by_txt(name, "CN", MBSTRING_ASC, reinterpret_cast<const unsigned char*>("127.0.0.1"), -1, -1, 0);
+  X509_set_issuer_name(x, name);
+  X509V3_CTX ctx;
+  X509V3_set_ctx_nodb(&ctx);
+  X509V3_set_ctx(&ctx, x, x, nullptr, nullptr, 0);
+  X509_EXTENSION* san = X509V3_EXT_conf_nid(nullptr, &ctx, NID_subject_alt_name, "IP:127.0.0.1");
+  X509_add_ext(x, san, -1);
+  X509_EXTENSION_free(san);
+  ASSERT_GT(X509_sign(x, key, EVP_sha256()), 0);
+  FILE* f = std::fopen(certificate.c_str(), "w");
+  PEM_write_X509(f, x);
+  std::fclose(f);
+  f = std::fopen(private_key.c_str(), "w");
+  PEM_write_PrivateKey(f, key, nullptr, nullptr, 0, nullptr, nullptr);
+  std::fclose(f);
+  X509_free(x);
+  EVP_PKEY_free(key);
+}
+
+TEST(WebServer, TlsServesHttpsOnlyWithSecureCookies) {
+  TempDir keys("web_tls_keys");
+  const fs::path cert = keys.path / "station.crt", key = keys.path / "station.key";
+  WriteSelfSignedCertificate(cert, key);
+  ServerOptions o;
+  o.tls_certificate = cert;
+  o.tls_private_key = key;
+  Station s("web_tls", o);
+  ASSERT_TRUE(s.server->Tls());
+  httplib::SSLClient c("127.0.0.1", s.port);
+  c.set_ca_cert_path(cert.c_str());
+  c.enable_server_certificate_verification(true);
+  c.set_read_timeout(20, 0);
+  const auto r = c.Post("/api/login", json{{"username", "tech1"}, {"password", "tech1-password"}}.dump(), "application/json");
+  ASSERT_TRUE(r) << "no HTTPS response: " << httplib::to_string(r.error());
+  EXPECT_EQ(r->status, 200) << r->body;
+  const std::string set_cookie = r->get_header_value("Set-Cookie");
+  EXPECT_NE(set_cookie.find("; Secure"), std::string::npos) << set_cookie;
+  EXPECT_NE(set_cookie.find("HttpOnly"), std::string::npos) << set_cookie;
+  EXPECT_EQ(r->get_header_value("Strict-Transport-Security"), "max-age=31536000");
+  const auto me = c.Get("/api/me", {{"Cookie", set_cookie.substr(0, set_cookie.find(';'))}});
+  ASSERT_TRUE(me);
+  EXPECT_EQ(json::parse(me->body)["username"], "tech1");
+  // Plain HTTP on the HTTPS port gets no answer; nor does a client that does not trust the certificate.
+  EXPECT_FALSE(s.Client().Get("/api/me"));
+  WriteSelfSignedCertificate(keys.path / "other.crt", keys.path / "other.key");
+  httplib::SSLClient untrusting("127.0.0.1", s.port);
+  untrusting.enable_server_certificate_verification(true);
+  untrusting.set_ca_cert_path((keys.path / "other.crt").c_str());
+  const auto refused = untrusting.Get("/api/me");
+  EXPECT_FALSE(refused);
+  EXPECT_EQ(refused.error(), httplib::Error::SSLServerVerification);
+  // Without TLS: no Secure cookie (the browser would not send it over HTTP), no HSTS.
+  Station plain("web_tls_plain");
+  EXPECT_FALSE(plain.server->Tls());
+  const auto pr = plain.Client().Post("/api/login", json{{"username", "tech1"}, {"password", "tech1-password"}}.dump(),
+                                      "application/json");
+  ASSERT_TRUE(pr);
+  EXPECT_EQ(pr->get_header_value("Set-Cookie").find("Secure"), std::string::npos);
+  EXPECT_FALSE(pr->has_header("Strict-Transport-Security"));
+}
+
+TEST(WebServer, BadTlsFilesAreRefusedBeforeAnythingIsWritten) {
+  TempDir keys("web_tls_bad");
+  const fs::path cert = keys.path / "a.crt", key = keys.path / "a.key", other_cert = keys.path / "b.crt",
+                 other_key = keys.path / "b.key", garbage = keys.path / "garbage.pem";
+  WriteSelfSignedCertificate(cert, key);
+  WriteSelfSignedCertificate(other_cert, other_key);
+  WriteTextAtomically(garbage, "not a certificate\n");
+  auto expect_refused = [&](const fs::path& c, const fs::path& k, const std::string& message) {
+    TempDir dir("web_tls_bad_data");
+    ServerOptions o;
+    o.data_dir = dir.path / "data";
+    o.ui_dir = HS_WEB_STATIC_DIR;
+    o.tls_certificate = c;
+    o.tls_private_key = k;
+    try {
+      Server server(o, TestStages());
+      ADD_FAILURE() << "accepted " << c << " / " << k;
+    } catch (const InputError& e) {
+      EXPECT_NE(std::string(e.what()).find(message), std::string::npos) << e.what();
+    }
+    EXPECT_FALSE(fs::exists(o.data_dir / "catalogue.sqlite")) << "the catalogue was opened";
+  };
+  expect_refused(cert, "", "both a certificate and its private key");
+  expect_refused(keys.path / "missing.crt", key, "missing.crt' cannot be read");
+  expect_refused(garbage, key, "garbage.pem' is not a PEM certificate");
+  expect_refused(cert, other_key, "b.key' is not the PEM key of certificate");
+  expect_refused(cert, garbage, "garbage.pem' is not the PEM key");
 }
 
 }  // namespace
