@@ -2,6 +2,7 @@
 
 #include <chrono>
 #include <cmath>
+#include <filesystem>
 #include <opencv2/core.hpp>
 #include <opencv2/imgproc.hpp>
 #include <sstream>
@@ -111,10 +112,15 @@ class SimCamera : public Camera {
 
     FrameRequest request{Label(), info_.id, settings_, sequence_, free_run ? -1 : trigger, exposure_start};
     cv::Mat image;
-    try {
-      image = source_->Render(request);
-    } catch (const std::exception& e) {
-      return GrabResult::Fail(GrabStatus::kError, who + ": frame source failed: " + e.what());
+    std::error_code ec;
+    if (!faults_.lens_cap.empty() && std::filesystem::exists(faults_.lens_cap, ec)) {
+      image = cv::Mat::zeros(settings_.height, settings_.width, CvTypeOf(settings_.pixel_format));
+    } else {
+      try {
+        image = source_->Render(request);
+      } catch (const std::exception& e) {
+        return GrabResult::Fail(GrabStatus::kError, who + ": frame source failed: " + e.what());
+      }
     }
     SleepUntilNs(exposure_end);  // the frame cannot be read out before the exposure ends
     ++sequence_;
@@ -241,10 +247,14 @@ SimFaults SimFaults::Parse(const std::string& query, const std::string& address)
       f.corrupt_first = static_cast<int>(number());
     } else if (key == "fail_open") {
       f.fail_open = number() != 0;
+    } else if (key == "lens_cap") {
+      if (eq == std::string::npos || value.empty())
+        throw InputError(Concat("sim camera address '", address, "': lens_cap needs a file (lens_cap=<path>)"));
+      f.lens_cap = value;
     } else {
       throw InputError(Concat("sim camera address '", address, "': unknown option '", key,
                               "' (known: latency_ms, jitter_ms, line_delay_us, line_jitter_us, never_answer, fail_first, "
-                              "corrupt_first, miss_edge, fail_open)"));
+                              "corrupt_first, miss_edge, fail_open, lens_cap)"));
     }
   }
   return f;

@@ -6,7 +6,7 @@
 //
 // Address syntax: "<name>[?key=value&...]", e.g. "cam07?latency_ms=3&corrupt_first=1".
 // Keys (all optional, see SimFaults): latency_ms, jitter_ms, line_delay_us, line_jitter_us,
-// never_answer, fail_first, corrupt_first, miss_edge, fail_open.
+// never_answer, fail_first, corrupt_first, miss_edge, fail_open, lens_cap.
 //
 // Triggers: in software mode a camera exposes at its own Trigger() time plus its
 // latency; in hardware mode every camera of one SimBackend hangs on the backend's
@@ -72,6 +72,10 @@ struct SimFaults {
   int corrupt_first = 0;      // the first N frames arrive truncated (-1: every frame)
   bool miss_edge = false;     // hardware mode: the trigger input sees no edge (a loose trigger cable)
   bool fail_open = false;     // Open() fails as for an unreachable camera
+  // A file: while it exists the lens is capped and every frame is black (well formed, so the
+  // capture succeeds and the quality gate says retake). Kept outside the camera, the fault
+  // outlives the re-opened cameras of a retake until it is cleared, by removing the file.
+  std::string lens_cap;
 
   // Parses "key=value&key=value"; InputError naming `address` for unknown keys or bad values.
   static SimFaults Parse(const std::string& query, const std::string& address);

@@ -1,5 +1,6 @@
 #include <gtest/gtest.h>
 
+#include <fstream>
 #include <opencv2/core.hpp>
 #include <thread>
 
@@ -7,6 +8,7 @@
 #include "capture/camera.h"
 #include "capture/sim_camera.h"
 #include "core/error.h"
+#include "tests/capture/test_util.h"
 
 namespace hs::capture {
 namespace {
@@ -198,6 +200,39 @@ TEST(SimCamera, FaultInjection) {
   big.height = 4000;
   auto c = backend.Open("c");
   EXPECT_THROW(c->Configure(big), InputError);
+}
+
+// The lens cap is a file, not a count in the camera: a camera opened again (as a retake
+// opens the rig again) is still capped, and the next frame after the file goes is the hand's.
+TEST(SimCamera, LensCapBlacksFramesWhileItsFileExists) {
+  testing::TempDir tmp;
+  const std::filesystem::path cap = tmp.path() / "cam.cap";
+  std::ofstream(cap) << "on\n";
+  SimBackend backend;
+  const std::string address = "capped?lens_cap=" + cap.string();
+  auto open = [&] {
+    auto cam = backend.Open(address);
+    cam->Configure(Small(PixelFormat::kMono16));
+    cam->Start();
+    return cam;
+  };
+  auto grab = [](Camera& cam) {
+    cam.Trigger();
+    GrabResult r = cam.Grab(milliseconds(500));
+    EXPECT_TRUE(r.ok()) << r.reason;  // a capped camera still delivers well-formed frames
+    EXPECT_EQ(r.frame.image.type(), CvTypeOf(PixelFormat::kMono16));
+    EXPECT_EQ(r.frame.image.size(), cv::Size(64, 48));
+    return r.frame.image;
+  };
+  auto cam = open();
+  EXPECT_EQ(cv::countNonZero(grab(*cam)), 0);
+  cam->Close();
+  cam = open();
+  EXPECT_EQ(cv::countNonZero(grab(*cam)), 0) << "the cap came off when the camera was opened again";
+  std::filesystem::remove(cap);
+  EXPECT_GT(cv::mean(grab(*cam))[0], 1000.0);  // the test pattern: mean ~3300 (128 x 256 at 10 ms, here 1 ms)
+  EXPECT_THROW(backend.Open("x?lens_cap"), InputError);
+  EXPECT_THROW(backend.Open("x?lens_cap="), InputError);
 }
 
 TEST(SimCamera, FrameSourceIsPluggable) {

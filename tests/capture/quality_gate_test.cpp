@@ -1,5 +1,6 @@
 #include <gtest/gtest.h>
 
+#include <fstream>
 #include <opencv2/imgproc.hpp>
 
 #include "capture/quality_gate.h"
@@ -97,6 +98,27 @@ TEST(QualityGate, BlurClippingMissingAndLateCamerasAskForRetake) {
   EXPECT_EQ(r.late, std::vector<std::string>{"late"});
   // Exposure starts differ by the injected 30 ms plus at most the trigger spread.
   EXPECT_NEAR(r.sync_skew_ms, 30.0, shot->set.trigger_spread_ns * 1e-6 + 1e-3);
+}
+
+// The sim's lens cap (a file) on one camera: the take is complete, and the gate says retake
+// for that camera alone; the cap off, the rig opened again for the retake passes.
+TEST(QualityGate, ACappedLensAsksForARetakeThatPassesOnceTheCapIsOff) {
+  TempDir caps;
+  const std::filesystem::path cap = caps.path() / "b.cap";
+  std::ofstream(cap) << "on\n";
+  const std::string cameras = "  - {id: a, address: a}\n  - {id: b, address: \"b?lens_cap=" + cap.string() + "\"}\n";
+  QualityGateOptions o;
+  o.max_sync_skew_ms = 1000;  // thread wake-up jitter, as in the accepted set above
+  const auto first = Capture(cameras);
+  const QualityReport r = CheckCaptureSet(first->set, o);
+  EXPECT_EQ(r.verdict, Verdict::kRetake);
+  EXPECT_TRUE(HasReason(r, "b: under-exposed: 100% pixels black")) << r.ToJson().dump(2);
+  EXPECT_TRUE(HasReason(r, "b: blurred"));
+  EXPECT_FALSE(HasReason(r, "a:"));
+  std::filesystem::remove(cap);
+  const auto retake = Capture(cameras);
+  const QualityReport again = CheckCaptureSet(retake->set, o);
+  EXPECT_EQ(again.verdict, Verdict::kAccept) << again.ToJson().dump(2);
 }
 
 TEST(QualityGate, MeasuresMatchKnownImages) {

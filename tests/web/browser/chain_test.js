@@ -1,11 +1,13 @@
 // The whole scan chain driven from the browser: `handstation serve --model` on the
 // simulated 50-camera rig (no COLMAP, supersampling 1: both have their own tests), a
 // technician in headless Chromium watches the preview of all 50 cameras, confirms the
-// posture, starts a session and follows the stages live until the report (the station
-// is killed in the reconstruction and the job resumed); then the quality verdict, the
+// posture and starts a session with one camera's lens capped (the sim's lens_cap fault):
+// the quality gate stops the chain, she sees why with that camera's picture, takes the
+// cap off and retakes; she follows the stages live until the report (the station is
+// killed in the reconstruction and the job resumed); then the quality verdict, the
 // report (HTML and PDF), the 3D result of the fitted model with its measurements, and
-// the files, all as the chain wrote them. Prints the time from the click to the report
-// and each stage's time.
+// the files, all as the chain wrote them. Prints the times from the clicks to the
+// verdict and to the report and each stage's time.
 //   chain_test.js <handstation> <work folder> <rig file>
 'use strict';
 const fs = require('fs');
@@ -18,6 +20,19 @@ const [exe, work, rig] = process.argv.slice(2);
 const data = fs.mkdtempSync(path.join(os.tmpdir(), 'hs_browser_chain_'));
 const CHAIN_ORDER = ['capture', 'quality', 'reconstruct', 'register', 'correct', 'fit', 'restore', 'measure', 'evaluate', 'export'];
 const handstation = (args, input) => h.handstation(exe, args, input);
+
+// The rig served: the given one with a lens cap on one camera while the file `lensCap`
+// exists (capture/sim_camera.h); the cap goes on after the preview check, off for the retake.
+const CAPPED = 'cam17';
+const rigDir = fs.mkdtempSync(path.join(os.tmpdir(), 'hs_browser_chain_rig_'));
+const lensCap = path.join(rigDir, `${CAPPED}.lens-cap`);
+const servedRig = path.join(rigDir, path.basename(rig));
+{
+  const text = fs.readFileSync(rig, 'utf8');
+  const capped = text.replace(`address: ${CAPPED},`, `address: "${CAPPED}?lens_cap=${lensCap}",`);
+  assert(capped !== text, `no camera ${CAPPED} in ${rig}`);
+  fs.writeFileSync(servedRig, capped);
+}
 
 // A small posture-invariant model (12 simulated subjects) with its template and weights,
 // as tests/station/station_test_util.h builds it.
@@ -37,7 +52,7 @@ function buildModel(dir) {
   return model;
 }
 
-const startServer = (model) => h.startServer(exe, ['--data', data, '--port', '0', '--rig', rig, '--model', model,
+const startServer = (model) => h.startServer(exe, ['--data', data, '--port', '0', '--rig', servedRig, '--model', model,
   '--no-colmap', '--sim-supersampling', '1', '--workers', '1'], 60000);
 
 h.run(async () => {
@@ -52,6 +67,9 @@ h.run(async () => {
   const logIn = (user, password) => h.logIn(browser, station.url, user, password);
   const row = 'tr[data-pseudonym="CHAIN-01"]';
   let sessionId = null;
+  const sessionFile = () => JSON.parse(fs.readFileSync(path.join(data, 'captures', `session_${sessionId}`, 'session.json'), 'utf8'));
+  let firstTake = null;  // the capped take's capture stage in session.json, once the gate stopped the chain
+  let retakeClicked = null;  // when the retake was asked for
   let chainDone = false;  // the checks after the chain need its result
   const needChain = () => assert(chainDone, 'not checked: the chain did not finish');
   try {
@@ -85,7 +103,8 @@ h.run(async () => {
       assert(without.length === 0, `no hand seen in the tiles of cameras ${without.join(', ')}: ${JSON.stringify(tiles[without[0]])}`);
     });
 
-    await check('a session started in the browser runs the whole chain to the report, live, through a station killed in the reconstruction', async () => {
+    await check(`a session taken with ${CAPPED}'s lens capped is stopped by the quality gate, which shows why with ${CAPPED}'s picture`, async () => {
+      fs.writeFileSync(lensCap, 'on\n');
       await tina.check('#posture-ok');
       await tina.fill('#pseudonym', 'CHAIN-01');
       await tina.selectOption('#consent', 'given');
@@ -94,9 +113,82 @@ h.run(async () => {
       await tina.waitForSelector(`${row}`, { timeout: 10000 });
       sessionId = await tina.getAttribute(row, 'data-session');
       const seen = [];
+      let failedSince = null;  // the job's failure and the verdict can come one refresh apart
+      for (;;) {
+        const text = (await tina.textContent(`${row} .progress-text`).catch(() => '')) || '';
+        const m = /^\d+% (\w+)(?: \.\.\.|:)/.exec(text.trim());
+        const stage = m && CHAIN_ORDER.includes(m[1]) ? m[1] : null;
+        if (stage && seen[seen.length - 1] !== stage) seen.push(stage);
+        if (await tina.$(`${row} button[data-action="retake"]`)) break;
+        if (await tina.$(`${row} a[data-action="report"]`)) throw new Error(`the chain ran to the report with ${CAPPED} capped`);
+        if (await tina.$(`${row} .badge[data-state="failed"]`)) {
+          failedSince = failedSince ?? Date.now();
+          if (Date.now() - failedSince > 5000) throw new Error(`the chain failed without a retake verdict: ${text}`);
+        }
+        if (Date.now() - t0 > 600000) throw new Error(`no retake verdict after 600 s (stages seen: ${seen.join(', ')})`);
+        await tina.waitForTimeout(500);
+      }
+      const message = await tina.textContent(`${row} .progress-text`);
+      assert(/quality gate says retake/.test(message), `the job says: ${message}`);
+      const stages = sessionFile().stages;
+      assert(stages.capture.state === 'done' && stages.quality.state === 'failed', `after the first take: ${JSON.stringify(stages)}`);
+      console.log(`# click to the retake verdict: ${((Date.now() - t0) / 1000).toFixed(1)} s (capture ${stages.capture.seconds.toFixed(1)}, ` +
+        `quality ${stages.quality.seconds.toFixed(1)} s; stages seen live: ${seen.join(', ')})`);
+      await tina.click(`${row} button[data-action="quality"]`);
+      await tina.waitForSelector('#quality-card:not([hidden]) #quality-verdict .badge[data-state="retake"]', { timeout: 10000 });
+      const verdict = await tina.textContent('#quality-verdict');
+      assert(/50 cameras checked .*retake the capture/.test(verdict), `verdict: ${verdict}`);
+      const reasons = await tina.$$eval('#quality-reasons li', (all) => all.map((li) => li.textContent));
+      assert(reasons.length > 0 && reasons.every((r) => r.startsWith(`${CAPPED}: `)), `reasons: ${reasons.join('; ')}`);
+      assert(reasons.some((r) => /under-exposed/.test(r)), `reasons: ${reasons.join('; ')}`);
+      const shown = await tina.$$eval('#quality-thumbs figure', (all) => all.map((f) => f.dataset.camera));
+      assert(shown.join() === CAPPED, `failed cameras shown: ${shown.join(', ')}`);
+      assert((await tina.textContent(`#quality-thumbs figure[data-camera="${CAPPED}"] figcaption`)).includes('under-exposed'), 'caption');
+      // The picture is the capped camera's own: black (a hand's picture has bright skin).
+      await tina.waitForFunction((id) => document.querySelector(`#quality-thumbs figure[data-camera="${id}"] img`)?.naturalWidth > 0,
+        CAPPED, { timeout: 10000 });
+      const brightest = await tina.evaluate((id) => {
+        const img = document.querySelector(`#quality-thumbs figure[data-camera="${id}"] img`);
+        const c = document.createElement('canvas');
+        c.width = img.naturalWidth; c.height = img.naturalHeight;
+        const g = c.getContext('2d');
+        g.drawImage(img, 0, 0);
+        const d = g.getImageData(0, 0, c.width, c.height).data;
+        let max = 0;
+        for (let k = 0; k < d.length; k += 4) max = Math.max(max, d[k]);
+        return max;
+      }, CAPPED);
+      assert(brightest < 20, `${CAPPED}'s picture is not black: brightest pixel ${brightest}`);
+      await tina.click('#quality-close');
+      firstTake = stages.capture;
+    });
+
+    await check('Retake capture is refused until the posture is confirmed again, then takes the capture again', async () => {
+      assert(firstTake, 'not checked: the quality gate did not stop the first take');
+      const retake = `${row} button[data-action="retake"]`;
+      const job = () => tina.evaluate(async (id) => (await (await fetch('/api/jobs')).json()).jobs.find((j) => j.session_id === id),
+        Number(sessionId));
+      assert(!(await tina.isChecked('#posture-ok')), 'the posture box is still ticked from the start of the session');
+      await tina.click(retake);
+      await tina.waitForSelector('#notice.error:has-text("Check the scanning posture")', { timeout: 5000 });
+      assert((await job()).state === 'failed', `refused, yet the job is ${(await job()).state}`);
+      fs.rmSync(lensCap);  // the technician takes the cap off, checks the posture again, retakes
+      await tina.check('#posture-ok');
+      await tina.click(retake);
+      await tina.waitForSelector(`#notice.ok:has-text("Session #${sessionId}: capture again")`, { timeout: 10000 });
+      retakeClicked = Date.now();
+      const state = (await job()).state;
+      assert(state === 'queued' || state === 'running', `after the retake the job is ${state}`);
+      assert(!(await tina.isChecked('#posture-ok')), 'the posture box stayed ticked after the retake');
+      await tina.waitForSelector(retake, { state: 'detached', timeout: 10000 });
+    });
+
+    await check('the retake runs the whole chain to the report, live, through a station killed in the reconstruction', async () => {
+      assert(retakeClicked, 'not checked: no retake');
+      const t0 = retakeClicked;
+      const seen = [];
       let paused = false;
       let killed = null;  // the session's capture stage as it was when the station was killed
-      const sessionFile = () => JSON.parse(fs.readFileSync(path.join(data, 'captures', `session_${sessionId}`, 'session.json'), 'utf8'));
       for (;;) {
         const text = (await tina.textContent(`${row} .progress-text`).catch(() => '')) || '';
         const m = /^\d+% (\w+)(?: \.\.\.|:)/.exec(text.trim());  // "40% register ..." or "50% register: <summary>"
@@ -126,7 +218,7 @@ h.run(async () => {
         await tina.waitForTimeout(500);
       }
       const seconds = (Date.now() - t0) / 1000;
-      console.log(`# click to report through the server, with the kill, restart and resume: ${seconds.toFixed(1)} s`);
+      console.log(`# retake to report through the server, with the kill, restart and resume: ${seconds.toFixed(1)} s`);
       console.log(`# stages seen live: ${seen.join(', ')}`);
       const order = seen.map((s) => CHAIN_ORDER.indexOf(s));
       assert(order.every((v, i) => i === 0 || v > order[i - 1]), `stages out of order: ${seen.join(', ')}`);
@@ -139,6 +231,7 @@ h.run(async () => {
       for (const s of CHAIN_ORDER) assert(session.stages[s]?.state === 'done', `stage ${s}: ${JSON.stringify(session.stages[s])}`);
       assert(killed, 'the station was not killed in the reconstruction');
       assert(JSON.stringify(session.stages.capture) === JSON.stringify(killed), `the capture changed: ${JSON.stringify(session.stages.capture)}`);
+      assert(session.stages.capture.finished_utc !== firstTake.finished_utc, `the capture was not taken again: ${JSON.stringify(firstTake)}`);
       const leftovers = fs.readdirSync(path.join(data, 'captures', `session_${sessionId}`)).filter((n) => n.endsWith('.partial'));
       assert(leftovers.length === 0, `left behind: ${leftovers.join(', ')}`);
       console.log(`# ${session.stages.evaluate.summary.line}`);
@@ -240,5 +333,6 @@ h.run(async () => {
     if (h.tally.failed) console.log(station.log());
     fs.rmSync(data, { recursive: true, force: true });
     fs.rmSync(modelDir, { recursive: true, force: true });
+    fs.rmSync(rigDir, { recursive: true, force: true });
   }
 });
