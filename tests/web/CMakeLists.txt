@@ -18,5 +18,7 @@ set_tests_properties(web_browser_test PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 240
 add_test(NAME web_browser_chain_test
   COMMAND ${browser_dir}/run.sh chain_test.js $<TARGET_FILE:handstation> ${CMAKE_CURRENT_BINARY_DIR}/browser
           ${PROJECT_SOURCE_DIR}/config/rigs/sim-50.yaml)
-set_tests_properties(web_browser_chain_test PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 1200 COST 220
+# TIMEOUT above the test's own limits (600 s to the retake verdict, 900 s to the report), so
+# that a slow chain fails with the test's message; COST: 301 s on a clean clone.
+set_tests_properties(web_browser_chain_test PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 1700 COST 300
                      FIXTURES_REQUIRED hs_template)  # the station builds its model from the built-in template
