@@ -52,13 +52,7 @@ const hs::reg::ShapePrior& Prior() {
 }
 
 hs::reg::RegistrationOptions Options(bool wide, bool prior) {
-  hs::reg::RegistrationOptions ro;
-  if (wide) {  // the CLI's --preset wide
-    ro.pose.sweeps = 12;
-    ro.pose.start_distance_mm = 30.0;
-    ro.shape_prior_fit.first_pose.sweeps = 12;
-    ro.shape_prior_fit.first_pose.start_distance_mm = 30.0;
-  }
+  hs::reg::RegistrationOptions ro = hs::reg::RegistrationOptionsForPreset(wide ? "wide" : "standard");
   if (prior) ro.shape_prior = &Prior();
   return ro;
 }

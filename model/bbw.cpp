@@ -8,6 +8,7 @@
 #include <numeric>
 
 #include "core/error.h"
+#include "core/geometry.h"
 #include "model/skeleton.h"
 
 namespace hs::model {
@@ -281,16 +282,6 @@ int BoneOfPart(int part) {
   return -1;
 }
 
-namespace {
-
-double SegmentDistance(const Eigen::Vector3d& p, const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
-  const Eigen::Vector3d ab = b - a;
-  const double t = std::clamp((p - a).dot(ab) / std::max(ab.squaredNorm(), 1e-300), 0.0, 1.0);
-  return (p - (a + t * ab)).norm();
-}
-
-}  // namespace
-
 std::vector<int> SkinningHandles(const HandTemplate& t, const BbwOptions& options) {
   options.Check();
   const TriangleMesh& mesh = t.mesh;
@@ -308,7 +299,7 @@ std::vector<int> SkinningHandles(const HandTemplate& t, const BbwOptions& option
     if (part == kPalm && !options.rigid_palm) {
       double best = std::numeric_limits<double>::infinity();
       for (int b : palm_bones) {
-        const double d = SegmentDistance(mesh.V.row(i).transpose(), skeleton.Origin(b), skeleton.End(b));
+        const double d = PointSegmentDistance(mesh.V.row(i).transpose(), skeleton.Origin(b), skeleton.End(b));
         if (d < best) best = d, region[i] = b;
       }
     }

@@ -7,6 +7,7 @@
 #include <optional>
 
 #include "core/error.h"
+#include "core/geometry.h"
 #include "core/mesh_measures.h"
 #include "core/timing.h"
 #include "model/hand_topology.h"
@@ -53,13 +54,6 @@ struct Motion {
   Eigen::Vector3d operator*(const Eigen::Vector3d& v) const { return A * v + t; }
   Motion operator*(const Motion& o) const { return {A * o.A, A * o.t + t}; }
 };
-
-double DistanceToSegment(const Eigen::Vector3d& p, const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
-  const Eigen::Vector3d ab = b - a;
-  const double len2 = ab.squaredNorm();
-  const double s = len2 > 0 ? std::clamp((p - a).dot(ab) / len2, 0.0, 1.0) : 0.0;
-  return (p - a - s * ab).norm();
-}
 
 // The rotation R about the line through `pivot`, as a motion.
 Motion RotationAbout(const Eigen::Matrix3d& R, const Eigen::Vector3d& pivot) { return {R, pivot - R * pivot}; }
@@ -150,7 +144,7 @@ void SearchFingerPostures(const FingerSearchInput& in, std::vector<Motion>& T) {
       std::vector<double> r;
       for (int i : S)
         if (in.bone_of_vertex[i] == bones[j])
-          r.push_back(DistanceToSegment(Rest(i), J0.row(kBones[bones[j]].from).transpose(),
+          r.push_back(PointSegmentDistance(Rest(i), J0.row(kBones[bones[j]].from).transpose(),
                                         J0.row(kBones[bones[j]].to).transpose()));
       if (r.empty()) continue;
       std::nth_element(r.begin(), r.begin() + r.size() / 2, r.end());
@@ -194,7 +188,7 @@ void SearchFingerPostures(const FingerSearchInput& in, std::vector<Motion>& T) {
       for (size_t z = 0; z < zone.size(); ++z) {
         double d2 = zone_other[z];
         for (int j = 0; j < 3; ++j) {
-          const double d = DistanceToSegment(zone[z], from[j], to[j]) - radius[j];
+          const double d = PointSegmentDistance(zone[z], from[j], to[j]) - radius[j];
           d2 = std::min(d2, d * d);
         }
         reverse += d2;

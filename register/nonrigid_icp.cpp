@@ -295,11 +295,10 @@ NicpResult NonRigidIcp(const Vertices& V0_mm, const Faces& F, const TriangleMesh
       axis = (palm - wrist).normalized();
     }
     const int ns = scan.NumVertices();
-    const int stride = scan_stride;
     std::vector<int> pulled(ns, -1);
 #pragma omp parallel for schedule(static)
     for (int k = 0; k < static_cast<int>(sample_order.size()); ++k) {
-      const int s = sample_order[k] * stride;
+      const int s = sample_order[k] * scan_stride;
       const Eigen::Vector3d p = scan.V.row(s).transpose();
       if (has_plane && (p - wrist).dot(axis) < 0) continue;
       const TriangleTree::Hit h = template_query.Closest(p, template_hint[s], o.max_distance_mm);
@@ -314,8 +313,8 @@ NicpResult NonRigidIcp(const Vertices& V0_mm, const Faces& F, const TriangleMesh
     for (int s = 0; s < ns; ++s) {
       const int i = pulled[s];
       if (i < 0) continue;
-      weight(i) += o.reverse_weight * stride;
-      target.row(i) += o.reverse_weight * stride * scan.V.row(s);
+      weight(i) += o.reverse_weight * scan_stride;
+      target.row(i) += o.reverse_weight * scan_stride * scan.V.row(s);
     }
     for (int i = 0; i < n; ++i)
       if (weight(i) > 0) target.row(i) /= weight(i);

@@ -80,6 +80,19 @@ RegistrationMethod ParseMethod(const std::string& name) {
   throw InputError(Concat("registration method '", name, "' is not one of nicp, spherical, auto"));
 }
 
+RegistrationOptions RegistrationOptionsForPreset(const std::string& preset) {
+  RegistrationOptions o;
+  if (preset == "wide") {
+    o.pose.sweeps = 12;
+    o.pose.start_distance_mm = 30.0;
+    o.shape_prior_fit.first_pose.sweeps = 12;
+    o.shape_prior_fit.first_pose.start_distance_mm = 30.0;
+  } else if (preset != "standard") {
+    throw InputError(Concat("registration preset '", preset, "' is not one of standard, wide"));
+  }
+  return o;
+}
+
 void RegistrationOptions::Check() const {
   preparation.Check();
   alignment.Check();

@@ -69,6 +69,10 @@ struct RegistrationOptions {
   void Check() const;
 };
 
+// "standard" (the scanning posture) or "wide" (flexed fingers: more articulated sweeps of
+// the first pose from a wider match radius); InputError naming any other preset.
+RegistrationOptions RegistrationOptionsForPreset(const std::string& preset);
+
 struct InitialCorrespondence {
   Vertices V;               // #V(template) x 3, template vertex positions on the scan (scan frame, mm)
   std::string method = "spherical";

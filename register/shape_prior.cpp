@@ -60,7 +60,6 @@ struct MatchState {
   }
 };
 
-
 // Matches of the posed hand V (hand frame) with the scan.
 std::vector<Match> FindMatches(const model::HandTemplate& t, const Vertices& V, const TriangleTree& scan_query,
                                const Vertices& scan_face_normals, const TriangleMesh& scan,

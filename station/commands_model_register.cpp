@@ -26,7 +26,7 @@ struct RegisterArgs {
 };
 
 reg::RegistrationOptions OptionsFor(const RegisterArgs& a) {
-  reg::RegistrationOptions o = RegistrationOptionsForPreset(a.preset);
+  reg::RegistrationOptions o = reg::RegistrationOptionsForPreset(a.preset);
   o.method = reg::ParseMethod(a.method);
   if (!(a.scale > 0)) throw InputError(Concat("--scale ", a.scale, " must be positive"));
   o.preparation.scale = a.scale;

@@ -334,7 +334,7 @@ json ScanSession::RunStage(SessionStage stage, const fs::path& out) {
     }
     case SessionStage::kRegister: {
       const TriangleMesh scan = ReadMesh(StageFolder(SessionStage::kReconstruct) / "scan.ply");
-      reg::RegistrationOptions options = RegistrationOptionsForPreset(config_.registration_preset);
+      reg::RegistrationOptions options = reg::RegistrationOptionsForPreset(config_.registration_preset);
       std::optional<reg::ShapePrior> prior;
       std::string prior_off;
       if (config_.registration_shape_prior) {

@@ -22,19 +22,6 @@ json WriteReconstructionOutputs(const fs::path& out, const reconstruct::Reconstr
   return report;
 }
 
-reg::RegistrationOptions RegistrationOptionsForPreset(const std::string& preset) {
-  reg::RegistrationOptions o;
-  if (preset == "wide") {
-    o.pose.sweeps = 12;
-    o.pose.start_distance_mm = 30.0;
-    o.shape_prior_fit.first_pose.sweeps = 12;
-    o.shape_prior_fit.first_pose.start_distance_mm = 30.0;
-  } else if (preset != "standard") {
-    throw InputError(Concat("registration preset '", preset, "' is not one of standard, wide"));
-  }
-  return o;
-}
-
 json WriteRegistrationOutputs(const fs::path& out, const reg::RegistrationResult& r, const json& extra) {
   EnsureDirectory(out);
   WriteMesh(out / "registered.ply", r.registered);

@@ -15,10 +15,6 @@ namespace hs::station {
 nlohmann::json WriteReconstructionOutputs(const std::filesystem::path& out, const reconstruct::ReconstructionResult& result,
                                           const nlohmann::json& extra);
 
-// "standard" (the scanning posture) or "wide" (flexed fingers: more articulated sweeps
-// from a wider match radius); InputError naming any other preset.
-reg::RegistrationOptions RegistrationOptionsForPreset(const std::string& preset);
-
 // registered.ply, residuals.csv, joints.json, report.json (the registration report merged
 // with `extra`). Returns the report written.
 nlohmann::json WriteRegistrationOutputs(const std::filesystem::path& out, const reg::RegistrationResult& result,

@@ -296,7 +296,6 @@ Server::Server(ServerOptions options, Stages stages) : options_(std::move(option
   // First: bad TLS files are refused before the catalogue is touched.
   http_ = options_.tls_certificate.empty() ? std::make_unique<httplib::Server>()
                                            : TlsServer(options_.tls_certificate, options_.tls_private_key);
-  if (Tls()) secure_cookie_ = "; Secure";
   if (!fs::is_regular_file(options_.ui_dir / "index.html"))
     throw InputError(Concat("UI folder ", options_.ui_dir.string(), ": no index.html"));
   ui_root_ = fs::canonical(options_.ui_dir);
@@ -577,7 +576,9 @@ void Server::Routes() {
   };
 
   // ---- accounts and login
-  http.Post("/api/login", wrap(kPublic, true, [this, refuse_throttled_login](Request& r) {
+  // Over TLS the cookie is Secure: the browser never sends it in clear.
+  const std::string cookie_attributes = Concat("; Path=/; HttpOnly; SameSite=Strict", Tls() ? "; Secure" : "");
+  http.Post("/api/login", wrap(kPublic, true, [this, refuse_throttled_login, cookie_attributes](Request& r) {
     const std::string user = RequireString(r.body, "username", 64);
     const std::string pass = RequireString(r.body, "password", 1024);
     refuse_throttled_login(r, user);
@@ -589,14 +590,14 @@ void Server::Routes() {
     login_throttle_->Succeeded(user);
     if (a->disabled) throw ApiError(403, "this account is disabled: ask a station administrator");
     const catalogue::LoginSession s = catalogue_->CreateLoginSession(*a, options_.session_ttl);
-    r.res.set_header("Set-Cookie", Concat(kCookie, "=", s.token, "; Path=/; HttpOnly; SameSite=Strict", secure_cookie_,
-                                          "; Max-Age=", options_.session_ttl.count()));
+    r.res.set_header("Set-Cookie", Concat(kCookie, "=", s.token, cookie_attributes, "; Max-Age=",
+                                          options_.session_ttl.count()));
     return json{{"username", a->username}, {"role", catalogue::RoleName(a->role)}, {"csrf_token", s.csrf_token},
                 {"expires_unix", s.expires_unix}};
   }));
-  http.Post("/api/logout", wrap(kAnyone, true, [this](Request& r) {
+  http.Post("/api/logout", wrap(kAnyone, true, [this, cookie_attributes](Request& r) {
     catalogue_->DeleteLoginSession(r.session.token);
-    r.res.set_header("Set-Cookie", Concat(kCookie, "=; Path=/; HttpOnly; SameSite=Strict", secure_cookie_, "; Max-Age=0"));
+    r.res.set_header("Set-Cookie", Concat(kCookie, "=", cookie_attributes, "; Max-Age=0"));
     return json{{"ok", true}};
   }));
   http.Get("/api/me", wrap(kAnyone, false, [](Request& r) {

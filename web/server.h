@@ -152,7 +152,6 @@ class Server {
   std::shared_ptr<const PreviewCache> preview_;
   std::atomic<int> captures_running_{0};
   std::string csp_;                 // Content-Security-Policy, with the hash of index.html's import map
-  std::string secure_cookie_;       // "; Secure" over TLS (the browser then never sends the cookie in clear)
   std::filesystem::path vendor_root_;  // canonical vendor_dir; empty when not installed
   std::unique_ptr<catalogue::Catalogue> catalogue_;
   catalogue::RecoveryReport recovery_;

@@ -57,7 +57,7 @@ TEST(RegistrationDev, DISABLED_Stages) {
   so.preset = std::getenv("WIDE") ? sim::PosturePreset::kWide : sim::PosturePreset::kStandard;
   const int seed = std::getenv("SEED") ? std::atoi(std::getenv("SEED")) : 12;
   const sim::Subject s = sim::SubjectGenerator(t, so).Generate(seed, 0);
-  RegistrationOptions o;
+  RegistrationOptions o = RegistrationOptionsForPreset(std::getenv("WIDE") ? "wide" : "standard");
   if (std::getenv("NOPOSE")) o.skeleton_pose = false;
   if (std::getenv("PRIOR")) o.shape_prior = &testing::SharedShapePrior(std::atoi(std::getenv("PRIOR")),
                                                                            std::getenv("KPRIOR") ? std::atoi(std::getenv("KPRIOR")) : 0);
@@ -92,12 +92,6 @@ TEST(RegistrationDev, DISABLED_Stages) {
     o.pose.root_whole_hand = o.shape_prior_fit.first_pose.root_whole_hand = o.shape_prior_fit.repose.root_whole_hand =
         std::atoi(std::getenv("WHOLE")) != 0;
   if (std::getenv("NOISE")) o.shape_prior_fit.noise_mm = std::atof(std::getenv("NOISE"));
-  if (std::getenv("WIDE")) {
-    o.pose.sweeps = 12;
-    o.pose.start_distance_mm = 30.0;
-    o.shape_prior_fit.first_pose.sweeps = 12;
-    o.shape_prior_fit.first_pose.start_distance_mm = 30.0;
-  }
   if (o.shape_prior) {
     const ShapePrior& p = *o.shape_prior;
     const Eigen::VectorXd x = FlattenVertices(s.standard.V);
@@ -224,7 +218,8 @@ TEST(RegistrationDev, DISABLED_Seeds) {
   sim::SubjectOptions so;
   so.preset = std::getenv("WIDE") ? sim::PosturePreset::kWide : sim::PosturePreset::kStandard;
   so.left_hand_fraction = std::getenv("LEFT") ? 1.0 : 0.0;
-  RegistrationOptions o;
+  // WIDEOPT: the wide preset's options (WIDE alone: wide subjects, standard options).
+  RegistrationOptions o = RegistrationOptionsForPreset(std::getenv("WIDEOPT") ? "wide" : "standard");
   if (std::getenv("PRIOR")) o.shape_prior = &testing::SharedShapePrior(std::atoi(std::getenv("PRIOR")));
   if (std::getenv("ROUNDS")) o.shape_prior_fit.rounds = std::atoi(std::getenv("ROUNDS"));
   if (std::getenv("SHAPEIT")) o.shape_prior_fit.shape_iterations = std::atoi(std::getenv("SHAPEIT"));
@@ -253,10 +248,6 @@ TEST(RegistrationDev, DISABLED_Seeds) {
     o.pose.joint_slack_mm = o.shape_prior_fit.first_pose.joint_slack_mm = o.shape_prior_fit.repose.joint_slack_mm = d;
   }
   if (std::getenv("NOSEARCH")) o.pose.search_finger_postures = o.shape_prior_fit.first_pose.search_finger_postures = false;
-  if (std::getenv("WIDEOPT")) {
-    o.pose.sweeps = o.shape_prior_fit.first_pose.sweeps = 12;
-    o.pose.start_distance_mm = o.shape_prior_fit.first_pose.start_distance_mm = 30.0;
-  }
   const std::string seeds = std::getenv("SEEDS") ? std::getenv("SEEDS") : "11,12,13,14";
   double sum_mean = 0;
   int count = 0;

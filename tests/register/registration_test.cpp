@@ -382,6 +382,10 @@ TEST(Registration, MethodNames) {
   EXPECT_EQ(ParseMethod("nicp"), RegistrationMethod::kNicp);
   EXPECT_EQ(ParseMethod("auto"), RegistrationMethod::kAuto);
   EXPECT_THROW(ParseMethod("wrap"), InputError);
+  EXPECT_EQ(RegistrationOptionsForPreset("standard").pose.sweeps, RegistrationOptions{}.pose.sweeps);
+  EXPECT_GT(RegistrationOptionsForPreset("wide").shape_prior_fit.first_pose.start_distance_mm,
+            RegistrationOptions{}.shape_prior_fit.first_pose.start_distance_mm);
+  EXPECT_THROW(RegistrationOptionsForPreset("flat"), InputError);
 }
 
 }  // namespace
