@@ -212,6 +212,95 @@ Vertices FaceNormalsOfMesh(const Vertices& V, const Faces& F) {
   return N;
 }
 
+// The coarse stage's normal equations A(w, alpha) = C^T W C + alpha^2 S (C: vertex i's
+// position sum_k b_ik [v_i 1] X_k; S: the node graph's Laplacian (x) G^2), assembled
+// straight into the values of a fixed lower-triangular pattern. A vertex adds
+// w_i b_ik b_il [v_i 1]^T [v_i 1] to the 4 x 4 block of each pair of its blend nodes, so
+// one pass over the vertices' node pairs replaces the sparse product C^T W C, which
+// rebuilt the pattern in every iteration.
+class CoarseNormalEquations {
+ public:
+  CoarseNormalEquations(const DeformationGraph& graph, const Vertices& V0, const Eigen::Vector4d& G2) {
+    const int n = static_cast<int>(V0.rows());
+    std::unordered_map<std::int64_t, int> pair_id;
+    auto pair_of = [&](int k, int l) {  // block row k >= block column l
+      const std::int64_t key = static_cast<std::int64_t>(k) * graph.num_nodes + l;
+      const auto [it, added] = pair_id.emplace(key, static_cast<int>(pairs_.size()));
+      if (added) pairs_.emplace_back(k, l);
+      return it->second;
+    };
+    vertex_offsets_.assign(n + 1, 0);
+    for (int i = 0; i < n; ++i) {
+      for (const auto& [k, bk] : graph.blend[i])
+        for (const auto& [l, bl] : graph.blend[i])
+          if (k >= l) {
+            vertex_pairs_.push_back(pair_of(k, l));
+            vertex_coefficients_.push_back(bk * bl);
+          }
+      vertex_offsets_[i + 1] = static_cast<int>(vertex_pairs_.size());
+    }
+    std::vector<std::pair<int, int>> stiffness_entries;  // (pair, diagonal sign)
+    for (const auto& [a, b] : graph.edges) {
+      stiffness_entries.emplace_back(pair_of(a, a), 1);
+      stiffness_entries.emplace_back(pair_of(b, b), 1);
+      stiffness_entries.emplace_back(pair_of(std::max(a, b), std::min(a, b)), -1);
+    }
+    stiffness_blocks_.assign(16 * pairs_.size(), 0.0);
+    for (const auto& [p, sign] : stiffness_entries)
+      for (int r = 0; r < 4; ++r) stiffness_blocks_[16 * p + 5 * r] += sign * G2(r);
+    vertex_outer_.resize(n);
+    for (int i = 0; i < n; ++i) {
+      const Eigen::Vector4d v(V0(i, 0), V0(i, 1), V0(i, 2), 1.0);
+      vertex_outer_[i] = v * v.transpose();
+    }
+    // The pattern (both triangles, as CHOLMOD was given C^T W C before); each value's
+    // source is its block entry 16 pair + 4 r + c (the blocks are symmetric).
+    std::vector<Eigen::Triplet<double>> t;
+    t.reserve(32 * pairs_.size());
+    for (int p = 0; p < static_cast<int>(pairs_.size()); ++p) {
+      const auto [k, l] = pairs_[p];
+      for (int r = 0; r < 4; ++r)
+        for (int c = 0; c < 4; ++c) {
+          const double source = 16 * p + 4 * r + c;
+          t.emplace_back(4 * k + r, 4 * l + c, source);
+          if (k != l) t.emplace_back(4 * l + c, 4 * k + r, source);
+        }
+    }
+    A_.resize(4 * graph.num_nodes, 4 * graph.num_nodes);
+    A_.setFromTriplets(t.begin(), t.end());
+    A_.makeCompressed();
+    value_source_.resize(A_.nonZeros());
+    for (Eigen::Index e = 0; e < A_.nonZeros(); ++e) value_source_[e] = static_cast<int>(A_.valuePtr()[e]);
+  }
+
+  // A for the per-vertex data weights w (#V) and stiffness alpha.
+  const Eigen::SparseMatrix<double>& Assemble(const Eigen::VectorXd& w, double alpha) {
+    std::vector<double> blocks(stiffness_blocks_.size());
+    const double a2 = alpha * alpha;
+    for (size_t e = 0; e < blocks.size(); ++e) blocks[e] = a2 * stiffness_blocks_[e];
+    for (int i = 0; i < static_cast<int>(vertex_outer_.size()); ++i) {
+      const Eigen::Matrix4d wv = w(i) * vertex_outer_[i];
+      for (int j = vertex_offsets_[i]; j < vertex_offsets_[i + 1]; ++j) {
+        Eigen::Map<Eigen::Matrix<double, 4, 4, Eigen::RowMajor>> block(&blocks[16 * vertex_pairs_[j]]);
+        block.noalias() += vertex_coefficients_[j] * wv;
+      }
+    }
+    double* values = A_.valuePtr();
+    for (size_t e = 0; e < value_source_.size(); ++e) values[e] = blocks[value_source_[e]];
+    return A_;
+  }
+
+ private:
+  std::vector<std::pair<int, int>> pairs_;      // node blocks (k >= l) of the lower triangle
+  std::vector<int> vertex_offsets_;             // #V + 1, into vertex_pairs_ / vertex_coefficients_
+  std::vector<int> vertex_pairs_;               // per vertex: the pairs of its blend nodes ...
+  std::vector<double> vertex_coefficients_;     // ... and b_ik b_il
+  std::vector<Eigen::Matrix4d> vertex_outer_;   // [v 1]^T [v 1] (rest, normalised)
+  std::vector<double> stiffness_blocks_;        // 16 per pair: S's block, row-major
+  std::vector<int> value_source_;               // per nonzero of A_: 16 pair + 4 r + c
+  Eigen::SparseMatrix<double> A_;
+};
+
 }  // namespace
 
 NicpResult NonRigidIcp(const Vertices& V0_mm, const Faces& F, const TriangleMesh& scan, const TriangleTree& query,
@@ -340,20 +429,7 @@ NicpResult NonRigidIcp(const Vertices& V0_mm, const Faces& F, const TriangleMesh
     }
     C.setFromTriplets(t.begin(), t.end());
   }
-  // Stiffness: node-graph Laplacian (x) G^2.
-  Eigen::SparseMatrix<double> S(4 * m, 4 * m);
-  {
-    const Eigen::Vector4d G2(1, 1, 1, o.gamma * o.gamma);
-    std::vector<Eigen::Triplet<double>> t;
-    for (const auto& [a, b] : graph.edges)
-      for (int r = 0; r < 4; ++r) {
-        t.emplace_back(4 * a + r, 4 * a + r, G2(r));
-        t.emplace_back(4 * b + r, 4 * b + r, G2(r));
-        t.emplace_back(4 * a + r, 4 * b + r, -G2(r));
-        t.emplace_back(4 * b + r, 4 * a + r, -G2(r));
-      }
-    S.setFromTriplets(t.begin(), t.end());
-  }
+  CoarseNormalEquations normal_equations(graph, V0, Eigen::Vector4d(1, 1, 1, o.gamma * o.gamma));
   Eigen::VectorXd landmark_w = Eigen::VectorXd::Zero(n);
   Vertices landmark_p = Vertices::Zero(n, 3);
   for (const NicpLandmark& l : landmarks) {
@@ -369,16 +445,15 @@ NicpResult NonRigidIcp(const Vertices& V0_mm, const Faces& F, const TriangleMesh
     for (int it = 0; it < o.max_iterations_per_stiffness; ++it) {
       Correspond(V);
       const auto solve_start = Clock::now();
-      // Tiny weights keep the sparsity pattern of C^T W C fixed for the one analysis.
+      // Tiny weights keep A positive definite where a node has no data (a whole hole).
       Eigen::VectorXd w = (weight + landmark_w).cwiseMax(1e-9);
       Vertices T(n, 3);
       for (int i = 0; i < n; ++i) {
         const Eigen::RowVector3d p = weight(i) * target.row(i) + landmark_p.row(i);
         T.row(i) = (p / w(i) - centre) / unit;
       }
-      const Eigen::SparseMatrix<double, Eigen::RowMajor> WC = w.asDiagonal() * C;
-      Eigen::SparseMatrix<double> A = Eigen::SparseMatrix<double>(C.transpose() * WC) + alpha * alpha * S;
-      const Eigen::MatrixXd B = Eigen::MatrixXd(WC.transpose() * T);
+      const Eigen::SparseMatrix<double>& A = normal_equations.Assemble(w, alpha);
+      const Eigen::MatrixXd B = Eigen::MatrixXd(C.transpose() * (w.asDiagonal() * T));
       if (!analysed) {
         coarse_solver.analyzePattern(A);
         analysed = true;

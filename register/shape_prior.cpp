@@ -2,6 +2,7 @@
 
 #include <Eigen/Cholesky>
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <memory>
@@ -192,9 +193,27 @@ Eigen::VectorXd SolveShape(const ShapePrior& prior, const SkinnedMaps& skin, con
     y.segment<3>(3 * k) = r;
   }
   const double inv_noise2 = 1.0 / (noise_mm * noise_mm);
-  Eigen::MatrixXd A = Eigen::MatrixXd::Zero(n, n);
-  A.selfadjointView<Eigen::Lower>().rankUpdate(Jt);  // lower triangle: LDLT reads only it
-  Eigen::VectorXd rhs = Jt * y;
+  // Eigen's rank update runs on one thread: the matches are cut into a fixed number of
+  // chunks (so the sums do not depend on the thread count), each chunk's update runs on
+  // its own, and the chunks are added in order.
+  constexpr int kChunks = 8;
+  std::array<Eigen::MatrixXd, kChunks> chunk_A;
+  std::array<Eigen::VectorXd, kChunks> chunk_rhs;
+#pragma omp parallel for schedule(dynamic, 1)
+  for (int c = 0; c < kChunks; ++c) {
+    const int begin = static_cast<int>(static_cast<long>(nm) * c / kChunks);
+    const int end = static_cast<int>(static_cast<long>(nm) * (c + 1) / kChunks);
+    chunk_A[c] = Eigen::MatrixXd::Zero(n, n);
+    const auto J = Jt.middleCols(3 * begin, 3 * (end - begin));
+    chunk_A[c].selfadjointView<Eigen::Lower>().rankUpdate(J);  // lower triangle: LDLT reads only it
+    chunk_rhs[c] = J * y.segment(3 * begin, 3 * (end - begin));
+  }
+  Eigen::MatrixXd A = chunk_A[0];
+  Eigen::VectorXd rhs = chunk_rhs[0];
+  for (int c = 1; c < kChunks; ++c) {
+    A += chunk_A[c];
+    rhs += chunk_rhs[c];
+  }
   A *= inv_noise2;
   rhs *= inv_noise2;
   for (int k = 0; k < K; ++k) A(k, k) += 1.0 / (prior.sd(k) * prior.sd(k));

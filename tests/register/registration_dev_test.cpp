@@ -55,6 +55,8 @@ TEST(RegistrationDev, DISABLED_Stages) {
   static const model::SkinningWeights w = model::ComputeSkinningWeights(t);
   sim::SubjectOptions so;
   so.preset = std::getenv("WIDE") ? sim::PosturePreset::kWide : sim::PosturePreset::kStandard;
+  // STUB=<mm>: the scan's forearm stub (the simulator draws 15 to 60 mm).
+  if (std::getenv("STUB")) so.artefacts.forearm_min = so.artefacts.forearm_max = std::atof(std::getenv("STUB"));
   const int seed = std::getenv("SEED") ? std::atoi(std::getenv("SEED")) : 12;
   const sim::Subject s = sim::SubjectGenerator(t, so).Generate(seed, 0);
   RegistrationOptions o = RegistrationOptionsForPreset(std::getenv("WIDE") ? "wide" : "standard");
