@@ -4,8 +4,11 @@
 #include <benchmark/benchmark.h>
 #include <unistd.h>
 
+#include <algorithm>
+#include <cmath>
 #include <filesystem>
 
+#include "core/mesh_decimate.h"
 #include "core/mesh_io.h"
 #include "core/mesh_measures.h"
 #include "core/surface_distance.h"
@@ -95,6 +98,25 @@ void BM_CompareSurfaces(benchmark::State& state) {
   for (auto _ : state) benchmark::DoNotOptimize(CompareSurfaces(HandSizedMesh(), other));
 }
 BENCHMARK(BM_CompareSurfaces)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+// The viewer's quick mesh: the hand-sized sphere with a deviation-like heat map (red to blue
+// along x) decimated to 16 000 faces, as GET ...?faces=16000 does at the first request.
+void BM_DecimateMesh(benchmark::State& state, double colour_weight) {
+  static const TriangleMesh coloured = [] {
+    TriangleMesh m = HandSizedMesh();
+    m.colors.resize(m.NumVertices(), 3);
+    for (int v = 0; v < m.NumVertices(); ++v) {
+      const double t = std::clamp(0.5 + 0.5 * std::sin(m.V(v, 0) / 8.0), 0.0, 1.0);
+      m.colors.row(v) << static_cast<std::uint8_t>(255 * t), 0, static_cast<std::uint8_t>(255 * (1 - t));
+    }
+    return m;
+  }();
+  int faces = 0;
+  for (auto _ : state) faces = DecimateMesh(coloured, {.target_faces = 16000, .colour_weight = colour_weight}).mesh.NumFaces();
+  state.counters["faces"] = faces;
+}
+BENCHMARK_CAPTURE(BM_DecimateMesh, colour_aware, 1.0)->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_DecimateMesh, geometry_only, 0.0)->Unit(benchmark::kMillisecond);
 
 }  // namespace
 }  // namespace hs

@@ -135,6 +135,21 @@ CREATE INDEX audit_subject ON audit_log(subject_id);
       R"sql(
 ALTER TABLE accounts ADD COLUMN disabled INTEGER NOT NULL DEFAULT 0;
 )sql",
+      // 3: failed logins outlive the process (web/login_throttle.h), per username and per client address.
+      R"sql(
+CREATE TABLE login_failures(
+  kind TEXT NOT NULL CHECK(kind IN ('username','address')),
+  key TEXT NOT NULL,
+  failures INTEGER NOT NULL,
+  refused_until_unix_ms INTEGER NOT NULL,
+  last_failure_unix_ms INTEGER NOT NULL,
+  PRIMARY KEY(kind, key)) WITHOUT ROWID;
+CREATE INDEX login_failures_last ON login_failures(last_failure_unix_ms);
+)sql",
+      // 4: where a scan came from: 'capture' (the station's chain) or 'import' (a curator's upload).
+      R"sql(
+ALTER TABLE scans ADD COLUMN source TEXT NOT NULL DEFAULT 'capture';
+)sql",
   };
   return migrations;
 }
@@ -505,6 +520,57 @@ void Catalogue::DeleteLoginSession(const std::string& token) {
   Statement(db_, "DELETE FROM login_sessions WHERE token_hash = ?").Bind(1, HashToken(token)).Run();
 }
 
+// ---------------------------------------------------------------- failed logins
+
+namespace {
+constexpr const char* kUsernameKind = "username";
+constexpr const char* kAddressKind = "address";
+}  // namespace
+
+LoginFailures Catalogue::FindLoginFailuresLocked(const char* kind, const std::string& key) {
+  Statement s(db_, "SELECT failures, refused_until_unix_ms, last_failure_unix_ms FROM login_failures WHERE kind = ? AND key = ?");
+  s.Bind(1, std::string(kind)).Bind(2, key);
+  if (!s.Step()) return {};
+  return {static_cast<int>(s.Int(0)), s.Int(1), s.Int(2)};
+}
+
+void Catalogue::WriteLoginFailuresLocked(const char* kind, const std::string& key, const LoginFailures& f) {
+  Statement(db_,
+            "INSERT INTO login_failures(kind, key, failures, refused_until_unix_ms, last_failure_unix_ms) VALUES(?,?,?,?,?) "
+            "ON CONFLICT(kind, key) DO UPDATE SET failures = excluded.failures, "
+            "refused_until_unix_ms = excluded.refused_until_unix_ms, last_failure_unix_ms = excluded.last_failure_unix_ms")
+      .Bind(1, std::string(kind)).Bind(2, key).Bind(3, f.failures).Bind(4, f.refused_until_unix_ms)
+      .Bind(5, f.last_failure_unix_ms).Run();
+}
+
+LoginFailurePair Catalogue::FindLoginFailures(const std::string& username, const std::string& address) {
+  std::lock_guard lock(mutex_);
+  return {FindLoginFailuresLocked(kUsernameKind, username), FindLoginFailuresLocked(kAddressKind, address)};
+}
+
+void Catalogue::UpdateLoginFailures(const std::string& username, const std::string& address,
+                                    const std::function<void(LoginFailurePair&)>& update) {
+  std::lock_guard lock(mutex_);
+  Transaction t(*this);
+  LoginFailurePair p{FindLoginFailuresLocked(kUsernameKind, username), FindLoginFailuresLocked(kAddressKind, address)};
+  update(p);
+  WriteLoginFailuresLocked(kUsernameKind, username, p.by_username);
+  WriteLoginFailuresLocked(kAddressKind, address, p.by_address);
+  t.Commit();
+}
+
+void Catalogue::ClearLoginFailures(const std::string& username) {
+  std::lock_guard lock(mutex_);
+  Statement(db_, "DELETE FROM login_failures WHERE kind = ? AND key = ?").Bind(1, std::string(kUsernameKind)).Bind(2, username).Run();
+}
+
+int Catalogue::ForgetLoginFailures(int64_t before_unix_ms) {
+  std::lock_guard lock(mutex_);
+  Statement(db_, "DELETE FROM login_failures WHERE last_failure_unix_ms < ? AND refused_until_unix_ms < ?")
+      .Bind(1, before_unix_ms).Bind(2, before_unix_ms).Run();
+  return sqlite3_changes(db_);
+}
+
 // ---------------------------------------------------------------- subjects
 
 namespace {
@@ -652,7 +718,8 @@ void Catalogue::SetStageState(int64_t session_id, const std::string& stage, cons
 namespace {
 const char* kScanSelect =
     "SELECT c.id, c.opaque_id, c.session_id, c.subject_id, s.pseudonym, c.path, c.checksum, c.mesh_path, "
-    "c.in_training_set, c.retired, c.retired_reason, c.created_utc FROM scans c JOIN subjects s ON s.id = c.subject_id ";
+    "c.in_training_set, c.retired, c.retired_reason, c.created_utc, c.source FROM scans c "
+    "JOIN subjects s ON s.id = c.subject_id ";
 Scan ReadScan(auto& s) {
   Scan x;
   x.id = s.Int(0);
@@ -667,6 +734,7 @@ Scan ReadScan(auto& s) {
   x.retired = s.Int(9) != 0;
   x.retired_reason = s.Text(10);
   x.created_utc = s.Text(11);
+  x.source = s.Text(12);
   return x;
 }
 }  // namespace
@@ -695,6 +763,36 @@ Scan Catalogue::AddScan(int64_t session_id, const std::string& path, const std::
   return *FindScan(id);
 }
 
+Scan Catalogue::ImportScan(int64_t subject_id, const std::string& path, const std::string& checksum,
+                           const Account& curator, const std::string& details) {
+  const fs::path rel(path);
+  if (path.empty() || rel.is_absolute() || std::any_of(rel.begin(), rel.end(), [](const fs::path& c) { return c == ".."; }))
+    throw InputError(Concat("scan path '", path, "': must be relative to the data folder"));
+  std::lock_guard lock(mutex_);
+  Transaction t(*this);
+  {
+    Statement s(db_, "SELECT consent FROM subjects WHERE id = ?");
+    s.Bind(1, subject_id);
+    if (!s.Step()) throw InputError(Concat("subject ", subject_id, ": not found"));
+    if (ParseConsent(s.Text(0)) == Consent::kWithdrawn)
+      throw InputError(Concat("subject ", subject_id, ": consent withdrawn, no new scans"));
+  }
+  const std::string now = UtcNow();
+  Statement(db_,
+            "INSERT INTO scan_sessions(subject_id, technician_id, capture_state, created_utc, updated_utc) "
+            "VALUES(?, ?, 'done', ?, ?)")
+      .Bind(1, subject_id).Bind(2, curator.id).Bind(3, now).Bind(4, now).Run();
+  const int64_t session_id = sqlite3_last_insert_rowid(db_);
+  const std::string opaque = "scan-" + RandomHex(8);
+  Statement(db_, "INSERT INTO scans(opaque_id, session_id, subject_id, path, checksum, mesh_path, created_utc, source) "
+                 "VALUES(?,?,?,?,?,'',?,'import')")
+      .Bind(1, opaque).Bind(2, session_id).Bind(3, subject_id).Bind(4, path).Bind(5, checksum).Bind(6, now).Run();
+  const int64_t id = sqlite3_last_insert_rowid(db_);
+  AuditLocked(curator, "scan.import", subject_id, Concat(opaque, " (session ", session_id, "): ", details));
+  t.Commit();
+  return *FindScan(id);
+}
+
 std::optional<Scan> Catalogue::FindScan(int64_t scan_id) {
   std::lock_guard lock(mutex_);
   Statement s(db_, std::string(kScanSelect) + "WHERE c.id = ?");
@@ -718,6 +816,8 @@ void Catalogue::SetInTrainingSet(int64_t scan_id, bool in, const Account& actor)
   if (!scan) throw InputError(Concat("scan ", scan_id, ": not found"));
   if (in) {
     if (scan->retired) throw InputError(Concat("scan ", scan_id, ": retired (", scan->retired_reason, ")"));
+    if (scan->source == "import")
+      throw InputError(Concat("scan ", scan_id, ": imported, not registered to the template yet: it cannot enter the training set"));
     const Subject subject = *FindSubject(scan->subject_id);
     if (subject.consent != Consent::kGiven)
       throw InputError(Concat("scan ", scan_id, ": subject consent is ", ConsentName(subject.consent),

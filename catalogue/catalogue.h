@@ -20,6 +20,7 @@
 #include <chrono>
 #include <cstdint>
 #include <filesystem>
+#include <functional>
 #include <mutex>
 #include <nlohmann/json.hpp>
 #include <optional>
@@ -101,6 +102,7 @@ struct Scan {
   std::string mesh_path;  // template-topology mesh relative to the data folder, empty if none yet
   bool in_training_set = false, retired = false;
   std::string retired_reason, created_utc;
+  std::string source = "capture";  // "capture" (the station's chain) or "import" (uploaded by a curator)
 };
 
 // Model status: "current" (the newest good one), "superseded", "needs_rebuild"
@@ -142,6 +144,17 @@ struct ExportResult {
   std::vector<std::string> skipped;  // opaque ids with the reason
 };
 
+// The failed logins of one username or one client address (web/login_throttle.h
+// decides what they mean); all zero when there were none. Wall-clock milliseconds.
+struct LoginFailures {
+  int failures = 0;                   // in a row
+  int64_t refused_until_unix_ms = 0;  // attempts before this are refused
+  int64_t last_failure_unix_ms = 0;
+};
+struct LoginFailurePair {
+  LoginFailures by_username, by_address;
+};
+
 struct RecoveryReport {
   int interrupted_jobs = 0;
   int interrupted_stages = 0;
@@ -149,7 +162,7 @@ struct RecoveryReport {
 
 class Catalogue {
  public:
-  static constexpr int kSchemaVersion = 2;
+  static constexpr int kSchemaVersion = 4;
 
   // Opens (creating if needed) <data_dir>/catalogue.sqlite and applies missing
   // migrations. InputError naming the file if it is not a catalogue or is newer
@@ -178,6 +191,16 @@ class Catalogue {
   SessionLookup LookupLoginSession(const std::string& token);
   void DeleteLoginSession(const std::string& token);
 
+  // Failed logins, kept in the catalogue so that a restart does not clear them.
+  LoginFailurePair FindLoginFailures(const std::string& username, const std::string& address);
+  // Reads both records, lets `update` change them and writes them back, in one transaction
+  // (`update` runs under the catalogue lock: keep it short).
+  void UpdateLoginFailures(const std::string& username, const std::string& address,
+                           const std::function<void(LoginFailurePair&)>& update);
+  void ClearLoginFailures(const std::string& username);
+  // Deletes the records whose last failure and wait both ended before `before_unix_ms`; returns how many.
+  int ForgetLoginFailures(int64_t before_unix_ms);
+
   // Subjects. The pseudonym is the only identifier the station stores: 1 to 64 of [A-Za-z0-9_-].
   Subject GetOrCreateSubject(const std::string& pseudonym, Consent initial, const Account& actor);
   std::optional<Subject> FindSubject(int64_t subject_id);
@@ -195,9 +218,16 @@ class Catalogue {
   // Scans. `path` and `mesh_path` are relative to the data folder.
   Scan AddScan(int64_t session_id, const std::string& path, const std::string& checksum,
                const std::string& mesh_path);
+  // An external scan mesh a curator uploaded, its files already written (atomically) to the
+  // folder `path`: a scan session of the subject (its technician the curator, capture done,
+  // no stage runs) and a scan with source "import" and no template-topology mesh, in one
+  // transaction, audited as scan.import with `details`. InputError for an unknown subject, one
+  // that has withdrawn consent, or a path that is not relative to the data folder.
+  Scan ImportScan(int64_t subject_id, const std::string& path, const std::string& checksum, const Account& curator,
+                  const std::string& details);
   std::optional<Scan> FindScan(int64_t scan_id);
   std::vector<Scan> ListScans();
-  // InputError if the scan is retired or its subject has not given consent.
+  // InputError if the scan is retired, imported (not registered yet) or its subject has not given consent.
   void SetInTrainingSet(int64_t scan_id, bool in, const Account& actor);
   // Retires the scan (leaves the training set) and flags every model built from
   // it needs_rebuild; returns the model versions flagged.
@@ -241,6 +271,8 @@ class Catalogue {
   std::string HashPassword(const std::string& password) const;  // Argon2id; InputError for a bad length
   std::vector<int> FlagModelsOfScanLocked(int64_t scan_id, const std::string& reason);
   std::vector<int> RetireScanLocked(int64_t scan_id, const std::string& reason);
+  LoginFailures FindLoginFailuresLocked(const char* kind, const std::string& key);
+  void WriteLoginFailuresLocked(const char* kind, const std::string& key, const LoginFailures& failures);
   void AuditLocked(const Account& actor, const std::string& action, int64_t subject_id, const std::string& details);
 
   std::filesystem::path data_dir_;

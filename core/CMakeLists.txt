@@ -1,7 +1,8 @@
 find_package(CGAL REQUIRED)
 find_package(OpenMP REQUIRED)
 
-# CGAL stays in three translation units: mesh_io.cpp (readers), mesh_remesh.cpp and surface_distance.cpp (AABB tree).
+# CGAL stays in four translation units: mesh_io.cpp (readers), mesh_remesh.cpp, mesh_decimate.cpp (edge collapse)
+# and surface_distance.cpp (AABB tree).
 hs_add_library(hs_core
   SOURCES
     camera_model.cpp
@@ -9,6 +10,7 @@ hs_add_library(hs_core
     file_util.cpp
     mesh.cpp
     mesh_io.cpp
+    mesh_decimate.cpp
     mesh_measures.cpp
     mesh_remesh.cpp
     surface_distance.cpp

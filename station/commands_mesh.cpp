@@ -1,9 +1,12 @@
-// handstation mesh info | compare: topology and distance reports for any mesh files.
+// handstation mesh info | compare | decimate: topology and distance reports for any mesh files,
+// and the viewer's quadric edge collapse (core/mesh_decimate.h) by hand.
+#include <chrono>
 #include <iostream>
 #include <memory>
 
 #include "core/error.h"
 #include "core/file_util.h"
+#include "core/mesh_decimate.h"
 #include "core/mesh_io.h"
 #include "core/mesh_measures.h"
 #include "core/surface_distance.h"
@@ -22,6 +25,11 @@ nlohmann::json TopologyJson(const MeshTopologyReport& t) {
           {"components", t.num_components},       {"watertight", t.watertight},
           {"genus", t.genus}};
 }
+
+struct DecimateArgs {
+  std::string in, out;
+  DecimateOptions options;
+};
 
 struct CompareArgs {
   std::string a, b, label, json;
@@ -74,6 +82,41 @@ void RegisterMeshCommands(CLI::App& app) {
     }
     j["surface_distance_mm"] = ToJson(CompareSurfaces(a, b));
     if (!args->json.empty()) WriteJson(args->json, j);
+    std::cout << j.dump(2) << "\n";
+  });
+
+  auto dec = std::make_shared<DecimateArgs>();
+  CLI::App* decimate = mesh->add_subcommand(
+      "decimate", "quadric edge collapse to a face count, keeping vertex colours (what the 3D viewer loads first)");
+  decimate->add_option("in", dec->in, "PLY/OBJ/STL file")->required();
+  decimate->add_option("out", dec->out, "output mesh (format from the extension)")->required();
+  decimate->add_option("--faces", dec->options.target_faces, "at most this many triangles")->capture_default_str();
+  decimate->add_option("--colour-weight", dec->options.colour_weight,
+                       "cost of an edge across a colour change (0: geometry alone)")->capture_default_str();
+  decimate->callback([dec] {
+    const TriangleMesh in = ReadMesh(dec->in);
+    const auto t0 = std::chrono::steady_clock::now();
+    const DecimateResult r = DecimateMesh(in, dec->options);
+    const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+    WriteMesh(dec->out, r.mesh);
+    nlohmann::json j = {{"in", dec->in}, {"out", dec->out}, {"faces", r.mesh.NumFaces()},
+                        {"original_faces", r.original_faces}, {"vertices", r.mesh.NumVertices()},
+                        {"colors", r.mesh.HasColors()}, {"decimate_ms", ms},
+                        {"surface_distance_mm", ToJson(CompareSurfaces(r.mesh, in))}};
+    if (r.mesh.HasColors() && in.HasColors()) {
+      // How far the colour the viewer shows (interpolated across the decimated triangles)
+      // is from the original's at each original vertex: largest channel difference, 0..255.
+      const SurfaceQuery decimated(r.mesh);
+      Eigen::VectorXd error(in.NumVertices());
+      for (int v = 0; v < in.NumVertices(); ++v) {
+        const SurfaceQuery::Hit hit = decimated.Closest(in.V.row(v).transpose());
+        Eigen::Vector3d rgb = Eigen::Vector3d::Zero();
+        for (int k = 0; k < 3; ++k) rgb += hit.barycentric[k] * r.mesh.colors.row(r.mesh.F(hit.face, k)).cast<double>().transpose();
+        error(v) = (rgb - in.colors.row(v).cast<double>().transpose()).cwiseAbs().maxCoeff();
+      }
+      const DistanceStats e = Summarize(error);
+      j["colour_error_levels"] = {{"mean", e.mean}, {"p95", e.p95}, {"max", e.max}};
+    }
     std::cout << j.dump(2) << "\n";
   });
 }

@@ -173,7 +173,7 @@ struct ServeArgs {
   std::string data, ui = HS_WEB_STATIC_DIR, vendor = HS_WEB_VENDOR_DIR, bind = "127.0.0.1", rig, model, tls_cert, tls_key;
   bool no_colmap = false;
   SimCaptureSpec sim;
-  int port = 8080, workers = 2, capacity = 32, session_minutes = 480;
+  int port = 8080, workers = 2, capacity = 32, session_minutes = 480, max_upload_mib = 64;
   bool test_stages = false;
 };
 
@@ -197,6 +197,8 @@ void Serve(const ServeArgs& a) {
   if (a.workers < 1 || a.capacity < 1) throw InputError("--workers and --capacity: at least 1");
   if (a.session_minutes < 1) throw InputError("--session-minutes: at least 1");
   o.session_ttl = std::chrono::minutes(a.session_minutes);
+  if (a.max_upload_mib < 1 || a.max_upload_mib > 4096) throw InputError("--max-upload-mib: 1 to 4096");
+  o.max_upload_bytes = static_cast<size_t>(a.max_upload_mib) << 20;
   web::Stages stages = web::TestStages();
   if (!a.test_stages) {
     if (a.rig.empty()) throw InputError("--rig: needed unless --test-stages (e.g. config/rigs/sim-50.yaml)");
@@ -273,6 +275,8 @@ void RegisterServeCommands(CLI::App& app) {
   serve->add_option("--workers", serve_args->workers, "jobs running at once")->capture_default_str();
   serve->add_option("--capacity", serve_args->capacity, "jobs waiting at most (more get 503)")->capture_default_str();
   serve->add_option("--session-minutes", serve_args->session_minutes, "login session lifetime")->capture_default_str();
+  serve->add_option("--max-upload-mib", serve_args->max_upload_mib, "largest scan mesh a curator may import (MiB)")
+      ->capture_default_str();
   serve->add_flag("--test-stages", serve_args->test_stages, "stand-in stages that need no rig (UI work, tests)");
   serve->callback([serve_args] { Serve(*serve_args); });
 

@@ -15,6 +15,7 @@
 
 #include "core/error.h"
 #include "core/file_util.h"
+#include "web/mesh_files.h"
 
 namespace hs::web {
 namespace fs = std::filesystem;
@@ -96,7 +97,7 @@ json ToJson(const catalogue::Scan& s) {
   return {{"id", s.id}, {"opaque_id", s.opaque_id}, {"session_id", s.session_id}, {"subject_id", s.subject_id},
           {"pseudonym", s.pseudonym}, {"path", s.path}, {"checksum", s.checksum}, {"has_mesh", !s.mesh_path.empty()},
           {"in_training_set", s.in_training_set}, {"retired", s.retired}, {"retired_reason", s.retired_reason},
-          {"created_utc", s.created_utc}};
+          {"created_utc", s.created_utc}, {"source", s.source}};
 }
 json ToJson(const catalogue::Model& m) {
   return {{"id", m.id}, {"version", m.version}, {"status", m.status}, {"status_reason", m.status_reason},
@@ -142,6 +143,40 @@ fs::path FileInside(const fs::path& root, std::string rel, const char* what) {
   if (ec || !fs::is_regular_file(full)) throw ApiError(404, "no such file");
   if (full.string().rfind(root.string() + "/", 0) != 0) throw ApiError(400, Concat("path outside the ", what));
   return full;
+}
+
+// The one route that takes a large body (multipart/form-data, ServerOptions::max_upload_bytes).
+const std::regex kUploadRoute(R"(/api/subjects/(\d+)/scans)");
+
+// "64 MiB", "256 KiB" or "1000 bytes", with the exact count when rounded: for limits in messages.
+std::string SizeText(size_t bytes) {
+  if (bytes % (1 << 20) == 0) return Concat(bytes >> 20, " MiB (", bytes, " bytes)");
+  if (bytes % 1024 == 0) return Concat(bytes >> 10, " KiB (", bytes, " bytes)");
+  return Concat(bytes, " bytes");
+}
+
+// The extension of an uploaded file's name (".ply"), or "" when its last part has none. The
+// name itself is never used as a path, nor stored (it may hold a patient's name).
+std::string UploadExtension(const std::string& file_name) {
+  const size_t dot = file_name.rfind('.');
+  if (dot == std::string::npos || file_name.find_first_of("/\\", dot) != std::string::npos) return "";
+  return file_name.substr(dot, 8);
+}
+
+constexpr int kMinDecimatedFaces = 100, kMaxDecimatedFaces = 2'000'000;
+
+// The ?faces= of a mesh file: 400 naming what is wrong.
+int FacesParameter(const std::string& value, const std::string& name) {
+  const std::string ext = fs::path(name).extension().string();
+  if (ext != ".ply" && ext != ".obj" && ext != ".stl")
+    throw ApiError(400, Concat("faces: only mesh files (.ply, .obj, .stl) can be decimated, not '", name, "'"));
+  if (value.empty() || value.size() > 7 || value.find_first_not_of("0123456789") != std::string::npos)
+    throw ApiError(400, Concat("faces: expected a whole number of triangles from ", kMinDecimatedFaces, " to ",
+                               kMaxDecimatedFaces, " (got '", value.substr(0, 20), "')"));
+  const int faces = std::stoi(value);
+  if (faces < kMinDecimatedFaces || faces > kMaxDecimatedFaces)
+    throw ApiError(400, Concat("faces: ", faces, " is outside ", kMinDecimatedFaces, " to ", kMaxDecimatedFaces));
+  return faces;
 }
 
 // Where a session's quality verdict is: the scan chain's quality stage (done, or
@@ -230,6 +265,7 @@ void ServerOptions::Check() const {
   HS_CHECK(port >= 0 && port <= 65535, "port=", port);
   HS_CHECK(session_ttl.count() > 0, "session_ttl=", session_ttl.count());
   HS_CHECK(max_body_bytes > 0, "max_body_bytes=", max_body_bytes);
+  HS_CHECK(max_upload_bytes >= max_body_bytes, "max_upload_bytes=", max_upload_bytes, " < max_body_bytes=", max_body_bytes);
   HS_CHECK(http_threads >= 2, "http_threads=", http_threads);
   HS_CHECK(preview_interval.count() > 0, "preview_interval=", preview_interval.count());
   if (tls_certificate.empty() != tls_private_key.empty())
@@ -306,7 +342,7 @@ Server::Server(ServerOptions options, Stages stages) : options_(std::move(option
     vendor_root_ = fs::canonical(options_.vendor_dir);
   catalogue_ = std::make_unique<catalogue::Catalogue>(options_.data_dir, options_.catalogue);
   recovery_ = catalogue_->MarkInterruptedWork();
-  login_throttle_ = std::make_unique<LoginThrottle>(options_.login_throttle);
+  login_throttle_ = std::make_unique<LoginThrottle>(*catalogue_, options_.login_throttle);
   queue_ = std::make_unique<JobQueue>(options_.jobs);
   Routes();
 }
@@ -383,6 +419,18 @@ void Server::RunJob(int64_t job_id) {
         std::function<void()> f;
         ~Done() { f(); }
       } done{ctx.cameras_done};
+      // Killed after the scan's row, before this job's end: the capture is done (running it again
+      // would replace the files under that row and add a second row for the session).
+      for (const catalogue::Scan& s : catalogue_->ListScans()) {
+        if (s.session_id != job->session_id) continue;
+        catalogue_->SetStageState(s.session_id, "capture", "done");
+        if (!s.mesh_path.empty()) {  // a registered mesh: the whole chain ran
+          catalogue_->SetStageState(s.session_id, "reconstruct", "done");
+          catalogue_->SetStageState(s.session_id, "register", "done");
+        }
+        catalogue_->UpdateJob(job_id, "done", 1, "scan " + s.opaque_id, {{"scan_id", s.id}, {"opaque_id", s.opaque_id}});
+        return;
+      }
       ReleasePreviewForCapture();
       catalogue_->SetStageState(job->session_id, "capture", "running");
       const std::string rel = SessionFolder(job->session_id);
@@ -397,12 +445,19 @@ void Server::RunJob(int64_t job_id) {
       catalogue_->UpdateJob(job_id, "done", 1, "scan " + scan.opaque_id,
                             {{"scan_id", scan.id}, {"opaque_id", scan.opaque_id}, {"report", out.report}});
     } else if (job->kind == "rebuild") {
+      // Killed after its version's row, before this job's end: that version is the job's result.
+      for (const catalogue::Model& m : catalogue_->ListModels()) {
+        if (!m.parameters.is_object() || m.parameters.value("job_id", int64_t{0}) != job_id) continue;
+        catalogue_->UpdateJob(job_id, "done", 1, Concat("model v", m.version), {{"version", m.version}});
+        return;
+      }
       const std::vector<catalogue::Scan> scans = catalogue_->TrainingSet();
       if (scans.empty()) throw InputError("the training set is empty: add consented scans first");
       const fs::path tmp = options_.data_dir / "models" / Concat("tmp_job", job_id);
       fs::remove_all(tmp);
       EnsureDirectory(tmp);
-      const json params = stages_.rebuild(ctx, scans, tmp);
+      json params = stages_.rebuild(ctx, scans, tmp);
+      params["job_id"] = job_id;  // so that a resume after a kill between the two rows below finds it
       std::vector<int64_t> ids;
       for (const auto& s : scans) ids.push_back(s.id);
       std::lock_guard lock(model_mutex_);
@@ -423,6 +478,46 @@ void Server::RunJob(int64_t job_id) {
       }
     }
     catalogue_->UpdateJob(job_id, "failed", 0, e.what());
+  }
+}
+
+// The cache lies outside the session folder: that folder is the scan's files, whose
+// checksum the catalogue keeps, so nothing is added to it after the scan's row.
+DecimatedFile Server::DecimatedExport(int64_t session_id, const std::string& name, const fs::path& original, int faces) {
+  std::lock_guard lock(decimate_mutex_);  // one decimation at a time: the station has two cores
+  try {
+    return DecimateCached(original, name, options_.data_dir / "cache" / Concat("session_", session_id), faces);
+  } catch (const InputError& e) {
+    std::cerr << "handstation serve: session " << session_id << ": " << e.what() << "\n";
+    throw ApiError(500, Concat(name, " cannot be read as a mesh (logged on the station)"));
+  }
+}
+
+catalogue::Scan Server::StoreImport(int64_t subject_id, const std::string& bytes, const MeshSummary& mesh,
+                                    const Account& curator) {
+  // A name of the server's choosing; the client's file name is neither a path nor stored.
+  const std::string rel = Concat("imports/import_", catalogue::RandomHex(8));
+  const fs::path folder = options_.data_dir / rel;
+  const fs::path partial = folder.string() + ".partial";
+  try {
+    fs::remove_all(partial);
+    EnsureDirectory(partial);
+    const std::string name = "scan." + mesh.format;
+    WriteFileAtomically(partial / name, [&](std::ostream& out) { out.write(bytes.data(), static_cast<std::streamsize>(bytes.size())); });
+    WriteJson(partial / "import.json", {{"format", "handstation.import/1"}, {"mesh", name}, {"mesh_format", mesh.format},
+                                        {"bytes", bytes.size()}, {"vertices", mesh.vertices}, {"faces", mesh.faces},
+                                        {"colors", mesh.colors}, {"imported_by", curator.username},
+                                        {"imported_utc", catalogue::UtcNow()}});
+    fs::rename(partial, folder);
+    // The files first, their row second: a kill in between leaves an orphan folder, never a row without files.
+    return catalogue_->ImportScan(subject_id, rel, catalogue::ChecksumPath(folder), curator,
+                                  Concat(mesh.format, ", ", mesh.vertices, " vertices, ", mesh.faces, " faces, ", bytes.size(),
+                                         " bytes"));
+  } catch (...) {
+    std::error_code ec;
+    fs::remove_all(partial, ec);
+    fs::remove_all(folder, ec);
+    throw;
   }
 }
 
@@ -479,17 +574,22 @@ std::shared_ptr<const Server::PreviewCache> Server::Preview(bool& paused) {
 void Server::Routes() {
   httplib::Server& http = *http_;
   http.new_task_queue = [n = options_.http_threads] { return new httplib::ThreadPool(n); };
-  http.set_payload_max_length(options_.max_body_bytes);
+  // httplib reads a body up to this into memory before any handler; the pre-routing handler
+  // below refuses larger bodies than max_body_bytes (or an unauthorised upload) before that.
+  http.set_payload_max_length(options_.max_upload_bytes);
   http.set_keep_alive_timeout(2);
   http.set_read_timeout(10);
   http.set_write_timeout(10);
   // A status set by httplib itself (404 no route, 413 too large, 400 bad request
   // line) has no body: give it the same JSON shape as ours.
-  http.set_error_handler(httplib::Server::HandlerWithResponse([](const httplib::Request&, httplib::Response& res) {
+  http.set_error_handler(httplib::Server::HandlerWithResponse([this](const httplib::Request& req, httplib::Response& res) {
     if (!res.body.empty()) return httplib::Server::HandlerResponse::Unhandled;
-    const char* what = res.status == 404   ? "no such route"
-                       : res.status == 413 ? "request body too large"
-                                           : "request rejected";
+    const std::string what =
+        res.status == 404   ? "no such route"
+        : res.status == 413 ? (std::regex_match(req.path, kUploadRoute)
+                                   ? Concat("upload too large: the limit is ", SizeText(options_.max_upload_bytes))
+                                   : Concat("request body too large: the limit is ", SizeText(options_.max_body_bytes)))
+                            : "request rejected";
     SendError(res, res.status, what);
     return httplib::Server::HandlerResponse::Handled;
   }));
@@ -507,32 +607,72 @@ void Server::Routes() {
 
   // kSessionReader: technicians (their own sessions) and curators (all); admins pass every check.
   enum Access { kPublic, kAnyone, kTechnician, kSessionReader, kCurator, kAdmin };
-  // Wraps a handler: authentication, role, CSRF, JSON body, and every error to a status.
-  auto wrap = [this](Access access, bool changes_state, std::function<json(Request&)> fn) {
-    return [this, access, changes_state, fn](const httplib::Request& req, httplib::Response& res) {
+  // The login session of a request that `access` lets in (401/403 otherwise; CSRF checked
+  // when it changes state).
+  auto authenticate = [this](const httplib::Request& req, Access access, bool changes_state) {
+    const std::string token = CookieValue(req, kCookie);
+    if (token.empty()) throw ApiError(401, "not logged in");
+    const catalogue::SessionLookup l = catalogue_->LookupLoginSession(token);
+    if (l.status == catalogue::LookupStatus::kExpired) throw ApiError(401, "session expired: log in again");
+    if (l.status != catalogue::LookupStatus::kOk) throw ApiError(401, "not logged in");
+    catalogue::LoginSession session = l.session;
+    session.token = token;
+    if (changes_state && !SameSecret(req.get_header_value("X-CSRF-Token"), l.session.csrf_token))
+      throw ApiError(403, "missing or wrong X-CSRF-Token header");
+    const Account& a = session.account;
+    const bool allowed = access == kAnyone || (access == kTechnician && IsRole(a, {Role::kTechnician})) ||
+                         (access == kSessionReader && IsRole(a, {Role::kTechnician, Role::kCurator})) ||
+                         (access == kCurator && IsRole(a, {Role::kCurator})) ||
+                         (access == kAdmin && a.role == Role::kAdmin);
+    if (!allowed) throw ApiError(403, Concat("role ", catalogue::RoleName(a.role), " may not do this"));
+    return session;
+  };
+  // What a state-changing request must send: a JSON object (which a cross-site form cannot
+  // send), or, on the upload route only, multipart/form-data (CSRF then rests on the token header).
+  enum Body { kJsonBody, kMultipartBody };
+  auto check_content_type = [](const httplib::Request& req, Body body) {
+    const std::string type = req.get_header_value("Content-Type");
+    if (body == kMultipartBody && type.rfind("multipart/form-data", 0) != 0)
+      throw ApiError(415, "Content-Type must be multipart/form-data (the file as a part named 'mesh')");
+    if (body == kJsonBody && type.rfind("application/json", 0) != 0) throw ApiError(415, "Content-Type must be application/json");
+  };
+  // Before httplib reads a body: anything but the upload route gets 413 above max_body_bytes, and
+  // the upload route only reads its (large) body for a curator with the CSRF token.
+  http.set_pre_routing_handler([this, authenticate, check_content_type](const httplib::Request& req, httplib::Response& res) {
+    try {
+      const std::string length = req.get_header_value("Content-Length");
+      const bool upload = req.method == "POST" && std::regex_match(req.path, kUploadRoute);
+      if (upload) {
+        authenticate(req, kCurator, true);
+        check_content_type(req, kMultipartBody);
+      } else if (!length.empty()) {
+        if (length.find_first_not_of("0123456789") != std::string::npos) throw ApiError(400, "bad Content-Length header");
+        if (length.size() > 18 || std::stoull(length) > options_.max_body_bytes)
+          throw ApiError(413, Concat("request body too large: the limit is ", SizeText(options_.max_body_bytes)));
+      }
+      return httplib::Server::HandlerResponse::Unhandled;
+    } catch (const ApiError& e) {
+      SendError(res, e.status, e.what());
+    } catch (const std::exception& e) {
+      std::cerr << "handstation serve: internal error before routing " << req.method << " " << req.path << ": " << e.what() << "\n";
+      SendError(res, 500, "internal error (logged on the station)");
+    }
+    return httplib::Server::HandlerResponse::Handled;
+  });
+  // Wraps a handler: authentication, role, CSRF, the body, and every error to a status.
+  auto wrap = [this, authenticate, check_content_type](Access access, bool changes_state, std::function<json(Request&)> fn,
+                                                        Body body_kind = kJsonBody) {
+    return [this, authenticate, check_content_type, access, changes_state, fn, body_kind](const httplib::Request& req,
+                                                                                          httplib::Response& res) {
       try {
         Request r{req, res, {}, json::object()};
-        if (access != kPublic) {
-          const std::string token = CookieValue(req, kCookie);
-          if (token.empty()) throw ApiError(401, "not logged in");
-          const catalogue::SessionLookup l = catalogue_->LookupLoginSession(token);
-          if (l.status == catalogue::LookupStatus::kExpired) throw ApiError(401, "session expired: log in again");
-          if (l.status != catalogue::LookupStatus::kOk) throw ApiError(401, "not logged in");
-          r.session = l.session;
-          r.session.token = token;
-          if (changes_state && !SameSecret(req.get_header_value("X-CSRF-Token"), l.session.csrf_token))
-            throw ApiError(403, "missing or wrong X-CSRF-Token header");
-          const Account& a = r.session.account;
-          const bool allowed = access == kAnyone || (access == kTechnician && IsRole(a, {Role::kTechnician})) ||
-                               (access == kSessionReader && IsRole(a, {Role::kTechnician, Role::kCurator})) ||
-                               (access == kCurator && IsRole(a, {Role::kCurator})) ||
-                               (access == kAdmin && a.role == Role::kAdmin);
-          if (!allowed) throw ApiError(403, Concat("role ", catalogue::RoleName(a.role), " may not do this"));
-        }
-        if (changes_state) {
-          const std::string type = req.get_header_value("Content-Type");
-          if (type.rfind("application/json", 0) != 0)
-            throw ApiError(415, "Content-Type must be application/json");
+        if (access != kPublic) r.session = authenticate(req, access, changes_state);
+        if (changes_state && body_kind == kMultipartBody) {
+          check_content_type(req, kMultipartBody);
+        } else if (changes_state) {
+          check_content_type(req, kJsonBody);
+          if (req.body.size() > options_.max_body_bytes)  // a chunked body has no Content-Length to refuse it by earlier
+            throw ApiError(413, Concat("request body too large: the limit is ", SizeText(options_.max_body_bytes)));
           if (!req.body.empty()) {
             try {
               r.body = json::parse(req.body);
@@ -692,12 +832,21 @@ void Server::Routes() {
     return json{{"session_id", s->id}, {"files", files}};
   }));
   // A session's exports (report, pictures, meshes): one file name, no folders.
+  // ?faces=N on a mesh file: the same mesh decimated to about N triangles (cached, see DecimatedExport).
   http.Get(R"(/api/sessions/(\d+)/files/([A-Za-z0-9_][A-Za-z0-9_.-]{0,127}))", wrap(kSessionReader, false, [this, readable_session](Request& r) {
     const auto s = readable_session(r);
     const std::string name = r.http.matches[2];
-    const fs::path file = options_.data_dir / SessionFolder(s->id) / "export" / name;
+    fs::path file = options_.data_dir / SessionFolder(s->id) / "export" / name;
     if (name.find("..") != std::string::npos || !fs::is_regular_file(file)) throw ApiError(404, "no such file");
-    catalogue_->Audit(r.who(), "view.session_file", s->subject_id, Concat("session ", s->id, ": ", name));
+    std::string decimated;
+    if (r.http.has_param("faces")) {
+      const DecimatedFile d = DecimatedExport(s->id, name, file, FacesParameter(r.http.get_param_value("faces"), name));
+      r.res.set_header("X-Mesh-Faces", std::to_string(d.faces));
+      r.res.set_header("X-Mesh-Original-Faces", std::to_string(d.original_faces));
+      decimated = Concat(" (", d.faces, " of ", d.original_faces, " faces", d.from_cache ? ", cached" : "", ")");
+      file = d.path;
+    }
+    catalogue_->Audit(r.who(), "view.session_file", s->subject_id, Concat("session ", s->id, ": ", name, decimated));
     r.res.status = 200;
     // An exported document (the report) runs no script at all and loads nothing but its own
     // pictures; its inline style sheet is allowed, as it is part of the document.
@@ -852,6 +1001,25 @@ void Server::Routes() {
                            OptionalString(r.body, "note", "", 1000), r.who());
     return ToJson(*catalogue_->FindSubject(id));
   }));
+  // A curator imports an external scan mesh (PLY, OBJ or STL) for a subject: one multipart part
+  // named "mesh", at most max_upload_bytes, parsed in full before anything is written.
+  http.Post(R"(/api/subjects/(\d+)/scans)", wrap(kCurator, true, [this](Request& r) {
+    const auto subject = catalogue_->FindSubject(PathId(r.http));
+    if (!subject) throw ApiError(404, "no such subject");
+    if (subject->consent == catalogue::Consent::kWithdrawn)
+      throw ApiError(409, Concat("subject ", subject->pseudonym, " has withdrawn consent: no new scans"));
+    for (const auto& part : r.http.files)
+      if (part.first != "mesh")
+        throw ApiError(400, Concat("unexpected part '", part.first.substr(0, 64), "': send the file as the one part named 'mesh'"));
+    if (r.http.files.count("mesh") != 1) throw ApiError(400, "mesh: expected one file part named 'mesh'");
+    const httplib::MultipartFormData& file = r.http.files.find("mesh")->second;
+    const MeshSummary mesh = CheckMeshUpload(file.content, UploadExtension(file.filename), "mesh");
+    const catalogue::Scan scan = StoreImport(subject->id, file.content, mesh, r.who());
+    r.res.status = 201;
+    return json{{"scan", ToJson(scan)},
+                {"mesh", {{"format", mesh.format}, {"vertices", mesh.vertices}, {"faces", mesh.faces},
+                          {"colors", mesh.colors}, {"bytes", file.content.size()}}}};
+  }, kMultipartBody));
   http.Get("/api/scans", wrap(kCurator, false, [this](Request& r) {
     json out = json::array();
     for (const auto& s : catalogue_->ListScans()) out.push_back(ToJson(s));
@@ -975,7 +1143,7 @@ void Server::Routes() {
     return nullptr;
   }));
   http.Get("/api/health", wrap(kPublic, false, [this](Request&) {
-    return json{{"ok", true}, {"schema_version", catalogue_->SchemaVersion()}};
+    return json{{"ok", true}, {"schema_version", catalogue_->SchemaVersion()}, {"max_upload_bytes", options_.max_upload_bytes}};
   }));
 
   // ---- everything else: /api/ is JSON 404, other GETs are UI files

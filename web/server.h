@@ -24,6 +24,7 @@
 #include "catalogue/catalogue.h"
 #include "web/job_queue.h"
 #include "web/login_throttle.h"
+#include "web/mesh_files.h"
 
 namespace httplib {
 class Server;
@@ -43,6 +44,7 @@ struct ServerOptions {
   std::filesystem::path tls_certificate, tls_private_key;
   std::chrono::seconds session_ttl{8 * 3600};  // > 0: login session lifetime (one shift)
   size_t max_body_bytes = 64 * 1024;       // > 0: larger request bodies get 413
+  size_t max_upload_bytes = 64 << 20;      // >= max_body_bytes: a curator's scan-mesh upload (POST /api/subjects/<id>/scans)
   int http_threads = 16;                   // >= 2: concurrent connections served
   std::chrono::milliseconds preview_interval{200};  // > 0: the rig preview is grabbed at most this often
   JobQueueOptions jobs;
@@ -129,10 +131,19 @@ class Server {
   struct Request;
   void Routes();
   void SubmitJob(int64_t job_id);  // throws 503 when the queue is full
+  // Writes an uploaded mesh (already parsed) and its import.json into imports/import_<random>/
+  // (built in a .partial folder, then renamed) and records it; removes what it wrote on failure.
+  catalogue::Scan StoreImport(int64_t subject_id, const std::string& bytes, const MeshSummary& mesh,
+                              const catalogue::Account& curator);
   void RunJob(int64_t job_id);
   // The session as JSON with "report" (export/report.html exists), "deviation"
   // (export/deviation.ply exists) and "quality" (the quality gate's verdict or null).
   nlohmann::json WithFiles(const catalogue::ScanSession& s) const;
+
+  // A session's exported mesh decimated to at most `faces` triangles, cached in
+  // <data>/cache/session_<id>/ (web/mesh_files.h); 500 when the export is not a readable mesh.
+  DecimatedFile DecimatedExport(int64_t session_id, const std::string& name, const std::filesystem::path& original,
+                                int faces);
 
   struct PreviewCache {
     std::string jpeg, jpeg_small;
@@ -160,6 +171,7 @@ class Server {
   std::unique_ptr<JobQueue> queue_;
   std::thread listener_;
   std::mutex model_mutex_;  // one model version is finished at a time
+  std::mutex decimate_mutex_;  // one mesh decimation at a time
   std::filesystem::path ui_root_;
 };
 

@@ -46,18 +46,60 @@ TEST(Catalogue, AVersionOneCatalogueIsMigratedKeepingItsAccounts) {
     Catalogue c{dir.path, {.password_cost = CatalogueOptions::PasswordCost::kTestOnly}};
     c.CreateAccount("tina", "tina-password", Role::kTechnician);
   }
-  {  // back to what a version-1 station wrote: no disabled column, one schema row
+  {  // back to what a version-1 station wrote: no disabled column, no login_failures, no scan source, one schema row
     sqlite3* h = nullptr;
     ASSERT_EQ(sqlite3_open((dir.path / "catalogue.sqlite").c_str(), &h), SQLITE_OK);
-    ASSERT_EQ(sqlite3_exec(h, "ALTER TABLE accounts DROP COLUMN disabled; DELETE FROM schema_version WHERE version = 2",
+    ASSERT_EQ(sqlite3_exec(h,
+                           "ALTER TABLE accounts DROP COLUMN disabled; DROP TABLE login_failures; "
+                           "ALTER TABLE scans DROP COLUMN source; DELETE FROM schema_version WHERE version >= 2",
                            nullptr, nullptr, nullptr), SQLITE_OK);
     sqlite3_close(h);
   }
   Catalogue c{dir.path, {.password_cost = CatalogueOptions::PasswordCost::kTestOnly}};
-  EXPECT_EQ(c.SchemaVersion(), 2);
+  EXPECT_EQ(c.SchemaVersion(), Catalogue::kSchemaVersion);
   const auto a = c.Authenticate("tina", "tina-password");
   ASSERT_TRUE(a.has_value());
   EXPECT_FALSE(a->disabled);
+  EXPECT_EQ(c.FindLoginFailures("tina", "10.0.0.1").by_username.failures, 0);
+  EXPECT_EQ(c.IntegrityCheck(), "ok");
+}
+
+TEST(Catalogue, AVersionTwoCatalogueGetsTheLoginFailuresTableAndScanSources) {
+  TempDir dir("cat_migrate_v2");
+  {
+    Catalogue c{dir.path, {.password_cost = CatalogueOptions::PasswordCost::kTestOnly}};
+    c.CreateAccount("tina", "tina-password", Role::kTechnician);
+  }
+  {
+    Catalogue c{dir.path, {.password_cost = CatalogueOptions::PasswordCost::kTestOnly}};
+    const Account tina = *c.Authenticate("tina", "tina-password");
+    const Subject s = c.GetOrCreateSubject("MIG-2", Consent::kGiven, tina);
+    c.AddScan(c.StartScanSession(s.id, tina).id, "captures/session_1", "00", "");
+  }
+  {  // what a version-2 station wrote
+    sqlite3* h = nullptr;
+    ASSERT_EQ(sqlite3_open((dir.path / "catalogue.sqlite").c_str(), &h), SQLITE_OK);
+    ASSERT_EQ(sqlite3_exec(h, "DROP TABLE login_failures; ALTER TABLE scans DROP COLUMN source; "
+                              "DELETE FROM schema_version WHERE version >= 3", nullptr, nullptr, nullptr), SQLITE_OK);
+    sqlite3_close(h);
+  }
+  Catalogue c{dir.path, {.password_cost = CatalogueOptions::PasswordCost::kTestOnly}};
+  EXPECT_EQ(c.SchemaVersion(), Catalogue::kSchemaVersion);
+  ASSERT_TRUE(c.Authenticate("tina", "tina-password").has_value());
+  c.UpdateLoginFailures("tina", "10.0.0.1", [](LoginFailurePair& p) {
+    p.by_username = {2, 5000, 1000};
+    p.by_address.failures = 1;
+  });
+  const LoginFailurePair p = c.FindLoginFailures("tina", "10.0.0.1");
+  EXPECT_EQ(p.by_username.failures, 2);
+  EXPECT_EQ(p.by_username.refused_until_unix_ms, 5000);
+  EXPECT_EQ(p.by_address.failures, 1);
+  EXPECT_EQ(c.FindLoginFailures("tina", "10.0.0.2").by_address.failures, 0);
+  c.ClearLoginFailures("tina");
+  EXPECT_EQ(c.FindLoginFailures("tina", "10.0.0.1").by_username.failures, 0);
+  EXPECT_EQ(c.FindLoginFailures("tina", "10.0.0.1").by_address.failures, 1);  // the address's count stays
+  ASSERT_EQ(c.ListScans().size(), 1u);
+  EXPECT_EQ(c.ListScans()[0].source, "capture");  // scans from before version 4 came from the chain
   EXPECT_EQ(c.IntegrityCheck(), "ok");
 }
 
@@ -176,6 +218,45 @@ TEST(Catalogue, PseudonymsAreValidated) {
   const Subject b = f.c.GetOrCreateSubject("P-0001", Consent::kGiven, f.tech);
   EXPECT_EQ(a.id, b.id);
   EXPECT_EQ(b.consent, Consent::kPending);  // an existing subject keeps its recorded consent
+}
+
+TEST(Catalogue, AnImportedScanGetsASessionOfItsOwnAndNeedsAConsentingSubject) {
+  TempDir dir("cat_import");
+  Catalogue c{dir.path, {.password_cost = CatalogueOptions::PasswordCost::kTestOnly}};
+  const Account cora = c.CreateAccount("cora", "cora-password", Role::kCurator);
+  const Subject s = c.GetOrCreateSubject("IMP-1", Consent::kGiven, cora);
+  const Scan scan = c.ImportScan(s.id, "imports/import_00ff", "abcd", cora, "ply, 12 faces");
+  EXPECT_EQ(scan.source, "import");
+  EXPECT_EQ(scan.subject_id, s.id);
+  EXPECT_EQ(scan.path, "imports/import_00ff");
+  EXPECT_TRUE(scan.mesh_path.empty()) << "an external mesh is not of the template's topology";
+  const auto session = c.FindScanSession(scan.session_id);
+  ASSERT_TRUE(session.has_value());
+  EXPECT_EQ(session->technician, "cora");
+  EXPECT_EQ(session->capture_state, "done");
+  EXPECT_EQ(session->reconstruct_state, "pending");
+  const auto audit = c.ListAudit(1);
+  ASSERT_EQ(audit.size(), 1u);
+  EXPECT_EQ(audit[0].action, "scan.import");
+  EXPECT_EQ(audit[0].subject_id, s.id);
+  EXPECT_EQ(audit[0].details, Concat(scan.opaque_id, " (session ", scan.session_id, "): ply, 12 faces"));
+
+  try {
+    c.SetInTrainingSet(scan.id, true, cora);
+    ADD_FAILURE() << "an unregistered import entered the training set";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("imported, not registered"), std::string::npos) << e.what();
+  }
+  EXPECT_TRUE(c.TrainingSet().empty());
+  const size_t sessions = c.ListScanSessions().size(), scans = c.ListScans().size();
+  EXPECT_THROW(c.ImportScan(s.id, "../outside", "abcd", cora, ""), InputError);
+  EXPECT_THROW(c.ImportScan(s.id, "/abs/path", "abcd", cora, ""), InputError);
+  EXPECT_THROW(c.ImportScan(999, "imports/import_01", "abcd", cora, ""), InputError);
+  c.SetConsent(s.id, Consent::kWithdrawn, "asked to leave", cora);
+  EXPECT_THROW(c.ImportScan(s.id, "imports/import_02", "abcd", cora, ""), InputError);
+  EXPECT_EQ(c.ListScanSessions().size(), sessions) << "a refused import leaves no session";
+  EXPECT_EQ(c.ListScans().size(), scans);
+  EXPECT_EQ(c.IntegrityCheck(), "ok");
 }
 
 TEST(Catalogue, ScanPathsMustStayInsideTheDataFolder) {

@@ -3,6 +3,7 @@ hs_add_test(core_test
     transform_test.cpp
     file_util_test.cpp
     mesh_io_test.cpp
+    mesh_decimate_test.cpp
     mesh_measures_test.cpp
     surface_distance_test.cpp
   DEPS hs_core)

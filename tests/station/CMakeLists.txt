@@ -9,3 +9,19 @@ hs_add_test(station_test TEMPLATE
 target_compile_definitions(station_test PRIVATE HS_HANDSTATION_EXE="$<TARGET_FILE:handstation>"
                                                 HS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(station_test handstation)
+
+# `handstation serve` SIGKILLed at seven points of the real model rebuild and at three of the
+# capture stage, restarted and resumed over HTTP (tests/station/serve_kill_test.cpp). Measured:
+# 7 to 29 s (rebuild) and 6 to 10 s (capture) at load 2 to 5, 86 s and 50 s at load 6 to 8;
+# TIMEOUT for a heavily loaded machine.
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
+find_package(OpenSSL REQUIRED)
+hs_add_test(station_serve_kill_test
+  SOURCES serve_kill_test.cpp
+  DEPS hs_station PkgConfig::HTTPLIB OpenSSL::SSL OpenSSL::Crypto
+  TIMEOUT 300
+  COST 20)
+target_compile_definitions(station_serve_kill_test PRIVATE HS_HANDSTATION_EXE="$<TARGET_FILE:handstation>"
+                                                          HS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_dependencies(station_serve_kill_test handstation)

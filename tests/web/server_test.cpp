@@ -1,6 +1,11 @@
 // The HTTP API in-process: the server on an ephemeral loopback port, httplib::Client as the browser.
 #include "web/server.h"
 
+// Eigen before httplib.h: httplib includes <resolv.h>, whose `_res` macro breaks Eigen's headers.
+#include "core/mesh_io.h"
+#include "core/surface_distance.h"
+#include "tests/core/test_meshes.h"
+
 #include <gtest/gtest.h>
 #include <httplib.h>
 #include <openssl/pem.h>
@@ -9,6 +14,7 @@
 #include <algorithm>
 #include <atomic>
 #include <mutex>
+#include <regex>
 #include <chrono>
 #include <thread>
 #include <set>
@@ -39,6 +45,7 @@ class Station {
     o.data_dir = dir.path / "data";
     o.ui_dir = HS_WEB_STATIC_DIR;
     o.catalogue.password_cost = catalogue::CatalogueOptions::PasswordCost::kTestOnly;
+    options = o;
     server = std::make_unique<Server>(o, std::move(stages));
     auto& c = server->catalogue();
     c.CreateAccount("tech1", "tech1-password", Role::kTechnician);
@@ -84,7 +91,15 @@ class Station {
     return {};
   }
 
+  // The station process ends and a new one starts on the same data folder.
+  void Restart(Stages stages = TestStages(20ms, 3)) {
+    server.reset();
+    server = std::make_unique<Server>(options, std::move(stages));
+    port = server->Start();
+  }
+
   TempDir dir;
+  ServerOptions options;
   std::unique_ptr<Server> server;
   int port = 0;
 };
@@ -116,7 +131,9 @@ TEST(WebServer, LoginMeLogout) {
 }
 
 TEST(LoginThrottle, WaitsDoubleAfterTheFreeFailuresAndASuccessClearsThem) {
-  LoginThrottle t({.free_failures = 3, .first_wait = 10s, .max_wait = 60s, .address_free_failures = 5});
+  TempDir dir("throttle_unit");
+  catalogue::Catalogue store(dir.path);
+  LoginThrottle t(store, {.free_failures = 3, .first_wait = 10s, .max_wait = 60s, .address_free_failures = 5});
   const auto t0 = LoginThrottle::Clock::now();
   for (int i = 0; i < 2; ++i) {
     EXPECT_FALSE(t.Refused("tina", "10.0.0.1", t0));
@@ -137,8 +154,38 @@ TEST(LoginThrottle, WaitsDoubleAfterTheFreeFailuresAndASuccessClearsThem) {
   EXPECT_EQ(t.Refused("tina", "10.0.0.9", t0 + 70s), 60s);
   t.Succeeded("tina");
   EXPECT_FALSE(t.Refused("tina", "10.0.0.9", t0 + 70s));
-  EXPECT_THROW(LoginThrottle({.free_failures = 0}), InputError);
-  EXPECT_THROW(LoginThrottle({.first_wait = 10s, .max_wait = 5s}), InputError);
+  EXPECT_THROW(LoginThrottle(store, {.free_failures = 0}), InputError);
+  EXPECT_THROW(LoginThrottle(store, {.first_wait = 10s, .max_wait = 5s}), InputError);
+  EXPECT_THROW(LoginThrottle(store, {.forget_after = std::chrono::hours(0)}), InputError);
+}
+
+TEST(LoginThrottle, CountsOutliveTheThrottleAndOldRecordsAreForgotten) {
+  TempDir dir("throttle_store");
+  const LoginThrottleOptions o{.free_failures = 2, .first_wait = 10s, .max_wait = 60s, .address_free_failures = 3,
+                               .forget_after = std::chrono::hours(1)};
+  const auto t0 = LoginThrottle::Clock::now();
+  {
+    catalogue::Catalogue store(dir.path);
+    LoginThrottle t(store, o);
+    t.Failed("tina", "10.0.0.1", t0);
+    t.Failed("tina", "10.0.0.1", t0);
+    EXPECT_EQ(t.Refused("tina", "10.0.0.2", t0 + 1s), 9s);
+  }
+  catalogue::Catalogue store(dir.path);  // a new process on the same data folder
+  LoginThrottle t(store, o);
+  EXPECT_EQ(t.Refused("tina", "10.0.0.2", t0 + 1s), 9s);
+  EXPECT_EQ(store.FindLoginFailures("tina", "10.0.0.1").by_address.failures, 2);
+  t.Failed("tina", "10.0.0.1", t0 + 10s);  // the third in a row (20 s), the address's third (10 s)
+  EXPECT_EQ(t.Refused("tom", "10.0.0.1", t0 + 10s), 10s);
+  EXPECT_EQ(t.Refused("tina", "10.0.0.2", t0 + 10s), 20s);
+  // The wall clock set back by a day: the wait is cut to max_wait from now, not a day longer.
+  EXPECT_EQ(t.Refused("tina", "10.0.0.2", t0 - std::chrono::hours(24)), 60s);
+  EXPECT_EQ(t.Refused("tina", "10.0.0.2", t0 - std::chrono::hours(24) + 30s), 30s);
+  // An hour after the last failure (the waits long over) the records are dropped at the next failure.
+  t.Failed("tom", "10.0.0.7", t0 + std::chrono::hours(2));
+  EXPECT_EQ(store.FindLoginFailures("tina", "10.0.0.1").by_username.failures, 0);
+  EXPECT_EQ(store.FindLoginFailures("tina", "10.0.0.1").by_address.failures, 0);
+  EXPECT_EQ(store.FindLoginFailures("tom", "10.0.0.7").by_username.failures, 1);
 }
 
 TEST(WebServer, RepeatedWrongPasswordsAreThrottledEvenBeforeTheRightOne) {
@@ -155,6 +202,62 @@ TEST(WebServer, RepeatedWrongPasswordsAreThrottledEvenBeforeTheRightOne) {
   s.LogIn("tech2");  // another account logs in meanwhile
   std::this_thread::sleep_for(2100ms);
   s.LogIn("tech1");
+}
+
+TEST(WebServer, TheLoginThrottleStillRefusesAfterARestartAndASuccessClearsIt) {
+  ServerOptions o;
+  o.login_throttle.free_failures = 3;
+  o.login_throttle.first_wait = 2s;
+  Station s("web_throttle_restart", o);
+  const std::string wrong = R"({"username":"tech1","password":"wrong-password"})";
+  const std::string right = R"({"username":"tech1","password":"tech1-password"})";
+  {
+    auto c = s.Client();
+    for (int i = 0; i < 3; ++i) ExpectJsonError(c.Post("/api/login", wrong, "application/json"), 401, "wrong username or password");
+  }
+  const auto failed_at = std::chrono::steady_clock::now();
+  s.Restart();
+  {
+    auto c = s.Client();
+    const auto refused = c.Post("/api/login", right, "application/json");
+    ExpectJsonError(refused, 429, "too many failed logins: try again in ");
+    const int retry_after = std::stoi(refused->get_header_value("Retry-After"));
+    EXPECT_GE(retry_after, 1);
+    EXPECT_LE(retry_after, 2);
+  }
+  s.LogIn("tech2");  // another account is not held up
+  std::this_thread::sleep_until(failed_at + 2100ms);
+  s.LogIn("tech1");  // clears tech1's count ...
+  s.Restart();
+  {
+    auto c = s.Client();  // ... for good: one more wrong password is the first of a new series, not the fourth
+    ExpectJsonError(c.Post("/api/login", wrong, "application/json"), 401, "wrong username or password");
+  }
+  s.LogIn("tech1");
+}
+
+TEST(WebServer, TheAddressLimitOfTheLoginThrottleOutlivesARestart) {
+  ServerOptions o;
+  o.login_throttle.free_failures = 10;
+  o.login_throttle.address_free_failures = 4;
+  o.login_throttle.first_wait = 2s;
+  Station s("web_throttle_address", o);
+  {
+    auto c = s.Client();  // a guesser tries one password on each of four usernames
+    for (const char* user : {"tech1", "tech2", "cur", "nobody"})
+      ExpectJsonError(c.Post("/api/login", json{{"username", user}, {"password", "guess-guess"}}.dump(), "application/json"),
+                      401, "wrong username or password");
+  }
+  const auto failed_at = std::chrono::steady_clock::now();
+  s.Restart();
+  {
+    auto c = s.Client();  // every login from that address waits now, the right password of an untried account too
+    const auto refused = c.Post("/api/login", R"({"username":"admin","password":"admin-password"})", "application/json");
+    ExpectJsonError(refused, 429, "too many failed logins: try again in ");
+    EXPECT_FALSE(refused->get_header_value("Retry-After").empty());
+  }
+  std::this_thread::sleep_until(failed_at + 2100ms);
+  s.LogIn("admin");
 }
 
 TEST(WebServer, PasswordChangeNeedsTheCurrentOneAndEndsTheOtherLogins) {
@@ -831,6 +934,265 @@ TEST(WebServer, SessionsSayWhenTheDeviationMeshExists) {
   const auto f = s.Get(tech, base + "/files/deviation.ply");
   ASSERT_EQ(f->status, 200);
   EXPECT_EQ(f->body.rfind("ply\n", 0), 0u);
+}
+
+// A deviation PLY as the export writes it: a sphere of radius 50 mm with a heat map
+// along z (red at the top, blue at the bottom), binary, double coordinates.
+TriangleMesh HeatSphere(int subdivisions) {
+  TriangleMesh m = test::Icosphere(50, subdivisions);
+  m.colors.resize(m.NumVertices(), 3);
+  for (int v = 0; v < m.NumVertices(); ++v) {
+    const int red = static_cast<int>(std::lround(255.0 * (m.V(v, 2) + 50.0) / 100.0));
+    m.colors.row(v) << static_cast<std::uint8_t>(red), 0, static_cast<std::uint8_t>(255 - red);
+  }
+  return m;
+}
+
+TEST(WebServer, TheViewerGetsADecimatedMeshCachedUntilTheOriginalChanges) {
+  Station s("web_decimate");
+  const Login tech = s.LogIn("tech1"), other = s.LogIn("tech2"), cur = s.LogIn("cur"), admin = s.LogIn("admin");
+  const auto r = json::parse(s.Post(tech, "/api/sessions", {{"pseudonym", "DM-1"}})->body);
+  ASSERT_EQ(s.WaitJob(tech, r["job"]["id"])["state"], "done");
+  const int session = r["session"]["id"];
+  const std::string file = Concat("/api/sessions/", session, "/files/deviation.ply");
+  const fs::path data = s.dir.path / "data";
+  const fs::path ply = data / "captures" / Concat("session_", session) / "export" / "deviation.ply";
+  const TriangleMesh original = HeatSphere(5);  // 20 480 faces
+  WriteMesh(ply, original);
+  const std::string scan_files = catalogue::ChecksumPath(ply.parent_path().parent_path());
+
+  const auto full = s.Get(tech, file);
+  ASSERT_EQ(full->status, 200);
+  const auto small = s.Get(tech, file + "?faces=2000");
+  ASSERT_EQ(small->status, 200) << small->body;
+  EXPECT_EQ(small->get_header_value("X-Mesh-Original-Faces"), "20480");
+  const TriangleMesh got = ParseMesh(small->body, MeshFormat::kPlyBinary, "decimated response");
+  EXPECT_EQ(small->get_header_value("X-Mesh-Faces"), std::to_string(got.NumFaces()));
+  EXPECT_LE(got.NumFaces(), 2000);
+  EXPECT_GE(got.NumFaces(), 1900);
+  EXPECT_LT(small->body.size() * 5, full->body.size()) << small->body.size() << " vs " << full->body.size() << " bytes";
+  EXPECT_LT(CompareSurfaces(got, original).hausdorff, 0.5) << "mm from the original";
+  ASSERT_TRUE(got.HasColors());
+  for (int v = 0; v < got.NumVertices(); ++v) {  // the heat map stays where it was
+    const double red = 255.0 * (got.V(v, 2) + 50.0) / 100.0;
+    ASSERT_NEAR(got.colors(v, 0), red, 4.0) << "vertex " << v << " at z " << got.V(v, 2);
+    ASSERT_NEAR(got.colors(v, 2), 255.0 - red, 4.0) << "vertex " << v;
+  }
+
+  // Cached outside the session folder (whose checksum is the scan's), served again as it was.
+  const fs::path cache = data / "cache" / Concat("session_", session);
+  ASSERT_TRUE(fs::is_directory(cache));
+  const auto again = s.Get(cur, file + "?faces=2000");
+  ASSERT_EQ(again->status, 200);
+  EXPECT_EQ(again->body, small->body);
+  EXPECT_EQ(catalogue::ChecksumPath(ply.parent_path().parent_path()), scan_files) << "the session folder changed";
+  for (const auto& e : fs::directory_iterator(cache)) EXPECT_EQ(e.path().string().find(".tmp-"), std::string::npos) << e.path();
+
+  // A new original replaces the cached copy (and its old entries are removed).
+  const TriangleMesh coarser = HeatSphere(4);  // 5 120 faces
+  WriteMesh(ply, coarser);
+  const auto changed = s.Get(tech, file + "?faces=2000");
+  ASSERT_EQ(changed->status, 200);
+  EXPECT_EQ(changed->get_header_value("X-Mesh-Original-Faces"), "5120");
+  int entries = 0;
+  for ([[maybe_unused]] const auto& e : fs::directory_iterator(cache)) ++entries;
+  EXPECT_EQ(entries, 2) << "one mesh and its face counts";
+  // More faces asked than the file has: the file as it is.
+  const auto whole = s.Get(tech, file + "?faces=100000");
+  ASSERT_EQ(whole->status, 200);
+  EXPECT_EQ(whole->get_header_value("X-Mesh-Faces"), "5120");
+  EXPECT_EQ(whole->body, ReadTextFile(ply));
+
+  for (const char* bad : {"", "abc", "0", "-5", "99", "12.5", "2000x", "3000000", "99999999999999999999"})
+    ExpectJsonError(s.Get(tech, file + "?faces=" + bad), 400, "faces: ");
+  ExpectJsonError(s.Get(tech, Concat("/api/sessions/", session, "/files/report.html?faces=2000")), 400,
+                  "only mesh files (.ply, .obj, .stl) can be decimated, not 'report.html'");
+  ExpectJsonError(s.Get(other, file + "?faces=2000"), 404, "no such session");
+  ExpectJsonError(s.Client().Get((file + "?faces=2000").c_str()), 401, "not logged in");
+  ExpectJsonError(s.Get(tech, Concat("/api/sessions/", session, "/files/missing.ply?faces=2000")), 404, "no such file");
+  EXPECT_EQ(s.Get(admin, file + "?faces=2000")->status, 200);
+
+  std::vector<std::string> rows;
+  for (const auto& a : json::parse(s.Get(admin, "/api/audit")->body))
+    if (a["action"] == "view.session_file") rows.push_back(a["actor"].get<std::string>() + ": " + a["details"].get<std::string>());
+  const auto has = [&](const std::string& row) { return std::find(rows.begin(), rows.end(), row) != rows.end(); };
+  EXPECT_TRUE(has(Concat("tech1: session ", session, ": deviation.ply (", got.NumFaces(), " of 20480 faces)")));
+  EXPECT_TRUE(has(Concat("cur: session ", session, ": deviation.ply (", got.NumFaces(), " of 20480 faces, cached)")));
+  EXPECT_TRUE(has(Concat("tech1: session ", session, ": deviation.ply (5120 of 5120 faces)")));
+}
+
+// A curator's upload: one multipart part named "mesh".
+httplib::Result Upload(Station& s, const Login& l, int64_t subject, const std::string& file_name, const std::string& bytes,
+                       bool with_csrf = true) {
+  auto c = s.Client();
+  httplib::Headers h{{"Cookie", l.cookie}};
+  if (with_csrf) h.emplace("X-CSRF-Token", l.csrf);
+  const httplib::MultipartFormDataItems items{{"mesh", bytes, file_name, "application/octet-stream"}};
+  return c.Post(Concat("/api/subjects/", subject, "/scans").c_str(), h, items);
+}
+
+// Every file under the data folder but the catalogue's own, and the catalogue's session and scan counts.
+std::string DataSnapshot(Station& s) {
+  std::set<std::string> files;
+  for (const auto& e : fs::recursive_directory_iterator(s.dir.path / "data"))
+    if (e.path().filename().string().rfind("catalogue.sqlite", 0) != 0) files.insert(e.path().string());
+  std::string out = Concat(s.server->catalogue().ListScanSessions().size(), " sessions, ",
+                           s.server->catalogue().ListScans().size(), " scans:");
+  for (const auto& f : files) out += " " + f;
+  return out;
+}
+
+std::string MeshBytes(const TriangleMesh& mesh, const std::string& ext) {
+  TempDir tmp("web_mesh_bytes");
+  WriteMesh(tmp.path / ("m" + ext), mesh);
+  return ReadTextFile(tmp.path / ("m" + ext));
+}
+
+TEST(WebServer, ACuratorUploadsAScanMeshStoredUnderANameOfTheServersChoosing) {
+  Station s("web_upload");
+  const Login cur = s.LogIn("cur"), admin = s.LogIn("admin");
+  auto& cat = s.server->catalogue();
+  const catalogue::Subject subject = cat.GetOrCreateSubject("UP-1", catalogue::Consent::kGiven, cat.ListAccounts()[0]);
+  const std::string ply = MeshBytes(HeatSphere(3), ".ply");  // 1280 faces, with colours
+  const auto r = Upload(s, cur, subject.id, "Jane Doe right hand.PLY", ply);
+  ASSERT_EQ(r->status, 201) << r->body;
+  const json j = json::parse(r->body);
+  EXPECT_EQ(j["scan"]["source"], "import");
+  EXPECT_EQ(j["scan"]["subject_id"], subject.id);
+  EXPECT_EQ(j["scan"]["has_mesh"], false) << "not of the template's topology";
+  EXPECT_EQ(j["mesh"]["format"], "ply");
+  EXPECT_EQ(j["mesh"]["faces"], 1280);
+  EXPECT_EQ(j["mesh"]["colors"], true);
+  EXPECT_EQ(j["mesh"]["bytes"], ply.size());
+  const std::string rel = j["scan"]["path"];
+  EXPECT_TRUE(std::regex_match(rel, std::regex("imports/import_[0-9a-f]{16}"))) << rel;
+  const fs::path folder = s.dir.path / "data" / rel;
+  EXPECT_EQ(ReadTextFile(folder / "scan.ply"), ply);
+  EXPECT_EQ(j["scan"]["checksum"], catalogue::ChecksumPath(folder));
+  const json meta = ReadJson(folder / "import.json");
+  EXPECT_EQ(meta["faces"], 1280);
+  EXPECT_EQ(meta["imported_by"], "cur");
+  EXPECT_EQ(meta.dump().find("Jane"), std::string::npos) << "the client's file name is stored nowhere";
+  const auto scans = json::parse(s.Get(cur, "/api/scans")->body);
+  ASSERT_EQ(scans.size(), 1u);
+  EXPECT_EQ(scans[0]["source"], "import");
+  ExpectJsonError(s.Post(cur, Concat("/api/scans/", scans[0]["id"].get<int>(), "/training"), {{"in", true}}), 400,
+                  "imported, not registered to the template yet");
+  const auto session = cat.FindScanSession(j["scan"]["session_id"].get<int64_t>());
+  ASSERT_TRUE(session.has_value());
+  EXPECT_EQ(session->technician, "cur");
+  bool audited = false;
+  for (const auto& a : json::parse(s.Get(admin, "/api/audit")->body)) {
+    EXPECT_EQ(a["details"].get<std::string>().find("Jane"), std::string::npos);
+    if (a["action"] == "scan.import" && a["subject_id"] == subject.id && a["actor"] == "cur") {
+      audited = true;
+      EXPECT_NE(a["details"].get<std::string>().find(j["scan"]["opaque_id"].get<std::string>()), std::string::npos);
+      EXPECT_NE(a["details"].get<std::string>().find("1280 faces"), std::string::npos) << a["details"];
+    }
+  }
+  EXPECT_TRUE(audited);
+
+  // OBJ and STL too (any case of the extension), and an admin may import.
+  const std::string obj = "v 0 0 0\nv 10 0 0\nv 0 10 0\nv 0 0 10\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n";
+  const auto o = Upload(s, cur, subject.id, "scan.obj", obj);
+  ASSERT_EQ(o->status, 201) << o->body;
+  EXPECT_EQ(ReadTextFile(s.dir.path / "data" / json::parse(o->body)["scan"]["path"].get<std::string>() / "scan.obj"), obj);
+  const auto stl = Upload(s, admin, subject.id, "SCAN.Stl", MeshBytes(test::Icosphere(40, 2), ".stl"));
+  ASSERT_EQ(stl->status, 201) << stl->body;
+  EXPECT_EQ(json::parse(stl->body)["mesh"]["faces"], 320);
+  EXPECT_EQ(json::parse(s.Get(admin, "/api/health")->body)["max_upload_bytes"], s.options.max_upload_bytes);
+
+  // File names that would leave the folder change nothing: the name is never a path.
+  const std::string outside = Concat("hs_upload_escape_", ::getpid(), ".ply");
+  for (const std::string& name : {"../../../../../../tmp/" + outside, "..\\..\\" + outside, "/tmp/" + outside,
+                                 "imports/../../" + outside, "./.././" + outside, "%2e%2e%2f" + outside}) {
+    const auto t = Upload(s, cur, subject.id, name, ply);
+    ASSERT_EQ(t->status, 201) << name << ": " << t->body;
+    const std::string p = json::parse(t->body)["scan"]["path"];
+    EXPECT_TRUE(std::regex_match(p, std::regex("imports/import_[0-9a-f]{16}"))) << name << " -> " << p;
+  }
+  EXPECT_FALSE(fs::exists(fs::temp_directory_path() / outside));
+  EXPECT_FALSE(fs::exists(s.dir.path / outside));
+  EXPECT_FALSE(fs::exists(s.dir.path / "data" / outside));
+  int folders = 0;
+  for (const auto& e : fs::directory_iterator(s.dir.path / "data" / "imports")) {
+    EXPECT_TRUE(std::regex_match(e.path().filename().string(), std::regex("import_[0-9a-f]{16}"))) << e.path();
+    std::set<std::string> inside;
+    for (const auto& f : fs::directory_iterator(e.path())) inside.insert(f.path().filename().string());
+    EXPECT_EQ(inside.size(), 2u) << e.path();
+    EXPECT_EQ(inside.count("import.json"), 1u) << e.path();
+    ++folders;
+  }
+  EXPECT_EQ(folders, 9);
+  EXPECT_EQ(cat.ListScans().size(), 9u);
+}
+
+TEST(WebServer, RefusedUploadsSayWhyAndLeaveNothingBehind) {
+  ServerOptions o;
+  o.max_upload_bytes = 256 * 1024;
+  Station s("web_upload_refused", o);
+  const Login cur = s.LogIn("cur"), tech = s.LogIn("tech1");
+  auto& cat = s.server->catalogue();
+  const catalogue::Subject subject = cat.GetOrCreateSubject("UP-2", catalogue::Consent::kGiven, cat.ListAccounts()[0]);
+  const catalogue::Subject gone = cat.GetOrCreateSubject("UP-3", catalogue::Consent::kWithdrawn, cat.ListAccounts()[0]);
+  const std::string ply = MeshBytes(HeatSphere(3), ".ply");
+  std::string point_cloud = "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n"
+                            "end_header\n0 0 0\n1 0 0\n0 1 0\n";
+  const std::string before = DataSnapshot(s);
+  const auto expect_refused = [&](const httplib::Result& r, int status, const std::string& contains, const std::string& what) {
+    SCOPED_TRACE(what);
+    ExpectJsonError(r, status, contains);
+    EXPECT_EQ(DataSnapshot(s), before) << "something was left behind";
+  };
+  expect_refused(Upload(s, cur, subject.id, "big.ply", std::string(300 * 1024, 'x')), 413,
+                 "upload too large: the limit is 256 KiB (262144 bytes)", "oversized");
+  expect_refused(Upload(s, cur, subject.id, "half.ply", ply.substr(0, ply.size() / 2)), 400, "mesh", "truncated PLY");
+  expect_refused(Upload(s, cur, subject.id, "bad.obj", "v 0 0 0\nv 1 0 0\nf 1 2 7\n"), 400, "mesh", "OBJ index out of range");
+  expect_refused(Upload(s, cur, subject.id, "nan.obj", "v 0 0 nan\nv 1 0 0\nv 0 1 0\nf 1 2 3\n"), 400, "mesh", "NaN");
+  expect_refused(Upload(s, cur, subject.id, "junk.stl", "hello, this is not a mesh"), 400, "mesh", "junk STL");
+  expect_refused(Upload(s, cur, subject.id, "empty.ply", ""), 400, "mesh: the file is empty", "empty");
+  expect_refused(Upload(s, cur, subject.id, "cloud.ply", point_cloud), 400, "mesh: has no faces", "point cloud");
+  expect_refused(Upload(s, cur, subject.id, "scan.txt", ply), 400, "must end in .ply, .obj or .stl", "extension");
+  expect_refused(Upload(s, cur, subject.id, "scan", ply), 400, "must end in .ply, .obj or .stl", "no extension");
+  expect_refused(Upload(s, cur, subject.id, "scan.ply/", ply), 400, "must end in .ply, .obj or .stl", "a folder");
+  expect_refused(Upload(s, tech, subject.id, "scan.ply", ply), 403, "role technician may not", "technician");
+  expect_refused(Upload(s, cur, subject.id, "scan.ply", ply, false), 403, "X-CSRF-Token", "no CSRF token");
+  expect_refused(Upload(s, Login{"hs_session=nope", "x"}, subject.id, "scan.ply", ply), 401, "not logged in", "no login");
+  expect_refused(s.Post(cur, Concat("/api/subjects/", subject.id, "/scans"), {{"mesh", "v 0 0 0"}}), 415,
+                 "multipart/form-data", "JSON instead of a file");
+  expect_refused(Upload(s, cur, 999, "scan.ply", ply), 404, "no such subject", "unknown subject");
+  expect_refused(Upload(s, cur, gone.id, "scan.ply", ply), 409, "withdrawn consent", "withdrawn consent");
+  {
+    auto c = s.Client();
+    const httplib::Headers h{{"Cookie", cur.cookie}, {"X-CSRF-Token", cur.csrf}};
+    const std::string path = Concat("/api/subjects/", subject.id, "/scans");
+    expect_refused(c.Post(path.c_str(), h, httplib::MultipartFormDataItems{{"mesh", ply, "a.ply", ""}, {"note", "x", "", ""}}),
+                   400, "unexpected part 'note'", "a second part");
+    expect_refused(c.Post(path.c_str(), h, httplib::MultipartFormDataItems{{"file", ply, "a.ply", ""}}), 400,
+                   "unexpected part 'file'", "a part of another name");
+    expect_refused(c.Post(path.c_str(), h, httplib::MultipartFormDataItems{{"mesh", ply, "a.ply", ""}, {"mesh", ply, "b.ply", ""}}),
+                   400, "one file part named 'mesh'", "two meshes");
+  }
+  {  // A Content-Length that is not a number is the client's error, not the station's.
+    const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+    sockaddr_in addr{};
+    addr.sin_family = AF_INET;
+    addr.sin_port = htons(static_cast<uint16_t>(s.port));
+    addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    ASSERT_EQ(::connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr), 0);
+    const std::string msg = "POST /api/login HTTP/1.1\r\nHost: x\r\nConnection: close\r\nContent-Type: application/json\r\n"
+                            "Content-Length: 12abc\r\n\r\n{}";
+    ASSERT_EQ(::send(fd, msg.data(), msg.size(), 0), static_cast<ssize_t>(msg.size()));
+    std::string reply;
+    char buf[4096];
+    for (ssize_t n; (n = ::recv(fd, buf, sizeof buf, 0)) > 0;) reply.append(buf, n);
+    ::close(fd);
+    EXPECT_EQ(reply.rfind("HTTP/1.1 400", 0), 0u) << reply;
+  }
+  // Other routes keep their own small limit; the upload's own limit is not theirs.
+  ExpectJsonError(s.Post(cur, Concat("/api/subjects/", subject.id, "/consent"), {{"consent", "given"}, {"note", std::string(70000, 'n')}}),
+                  413, "request body too large: the limit is 64 KiB (65536 bytes)");
+  EXPECT_EQ(Upload(s, cur, subject.id, "scan.ply", ply)->status, 201) << "the same station takes a good one";
 }
 
 TEST(WebServer, CuratorsCompareTwoModelVersions) {

@@ -74,6 +74,11 @@ function enter(me) {
   const views = { technician: ['tech-view'], curator: ['curator-view'], admin: ['curator-view', 'admin-view'] }[me.role];
   show(views);
   if (me.role === 'technician') startPreview();
+  if (me.role !== 'technician')
+    api('GET', '/api/health').then((h) => {
+      state.maxUpload = h.max_upload_bytes;
+      $('import-limit').textContent = kB(h.max_upload_bytes);
+    }).catch(() => { /* the station checks the size anyway */ });
   refresh();
   clearInterval(state.timer);
   state.timer = setInterval(refresh, 1000);
@@ -254,24 +259,40 @@ async function showFiles(session) {
   } catch (e) { notify(`files: ${e.message}`); }
 }
 
-async function openResultViewer(session) {
-  showMeasurements(session);
-  showFiles(session);
+// The viewer first loads the deviation mesh decimated to this many triangles (the
+// server's ?faces=, cached on the station); "Full resolution" loads the whole file.
+const VIEWER_FACES = 16000;
+async function showResultMesh(session, full) {
   const status = $('viewer-status');
-  $('viewer-session').textContent = `#${session.id} (${session.pseudonym})`;
-  $('viewer-card').hidden = false;
+  const button = $('viewer-full');
+  button.hidden = true;
   status.dataset.state = 'loading';
-  status.textContent = 'Loading the 3D result ...';
+  status.textContent = full ? 'Loading the full-resolution mesh ...' : 'Loading the 3D result ...';
   try {
     viewerModule = viewerModule || await import('/viewer.js');
-    const r = await viewerModule.openViewer($('viewer-canvas'), `/api/sessions/${session.id}/files/deviation.ply`);
+    const url = `/api/sessions/${session.id}/files/deviation.ply${full ? '' : `?faces=${VIEWER_FACES}`}`;
+    const r = await viewerModule.openViewer($('viewer-canvas'), url);
+    const reduced = r.originalTriangles && r.originalTriangles > r.triangles;
     status.dataset.state = 'ready';
+    status.dataset.resolution = reduced ? 'decimated' : 'full';
     status.textContent = `Fitted hand: ${r.vertices} vertices, ${r.triangles} triangles` +
+      (reduced ? ` (simplified from ${r.originalTriangles} for a quick view, ${kB(r.bytes)})` : '') +
       (r.colors ? ', coloured by the deviation of the fit from the scan.' : ' (the file has no deviation colours).');
+    button.hidden = !reduced;
   } catch (e) {
     status.dataset.state = 'error';
+    delete status.dataset.resolution;
     status.textContent = e.message.startsWith('3D viewer') ? e.message : `3D viewer: ${e.message}`;
   }
+}
+async function openResultViewer(session) {
+  if (viewerModule) viewerModule.closeViewer();
+  showMeasurements(session);
+  showFiles(session);
+  $('viewer-session').textContent = `#${session.id} (${session.pseudonym})`;
+  $('viewer-card').hidden = false;
+  $('viewer-full').onclick = () => showResultMesh(session, true);
+  await showResultMesh(session, false);
   $('viewer-card').scrollIntoView({ block: 'nearest' });
 }
 function closeResultViewer() {
@@ -366,6 +387,45 @@ function fillCompareChoices(models) {
   $('compare-go').disabled = versions.length < 2;
 }
 
+// The curator's import of an external scan mesh: multipart upload of one part "mesh".
+function fillImportChoices(subjects) {
+  const sel = $('import-subject');
+  const open = subjects.filter((s) => s.consent !== 'withdrawn');
+  const keep = sel.value;
+  if ([...sel.options].map((o) => o.value).join() !== open.map((s) => String(s.id)).join())
+    sel.replaceChildren(...open.map((s) => el('option', { value: String(s.id) }, s.pseudonym)));
+  if (open.some((s) => String(s.id) === keep)) sel.value = keep;
+  $('import-go').disabled = open.length === 0;
+}
+async function importScan(ev) {
+  ev.preventDefault();
+  const file = $('import-file').files[0];
+  const subject = $('import-subject').value;
+  if (!file || !subject) return;
+  // Refused here already when too large: the station answers 413 too, but a browser may not show it mid-upload.
+  if (state.maxUpload && file.size > state.maxUpload) {
+    notify(`${file.name} is ${kB(file.size)}: the station takes at most ${kB(state.maxUpload)}.`);
+    return;
+  }
+  const form = new FormData();
+  form.append('mesh', file);
+  $('import-go').disabled = true;
+  try {
+    let res;
+    try {
+      res = await fetch(`/api/subjects/${subject}/scans`, { method: 'POST', body: form, credentials: 'same-origin',
+        headers: { 'X-CSRF-Token': state.csrf } });
+    } catch (e) { throw new Error('The station is not reachable. Check the network and try again.'); }
+    let data = null;
+    try { data = await res.json(); } catch (e) { /* not JSON */ }
+    if (!res.ok) throw new Error((data && data.error) || `import failed (${res.status})`);
+    notify(`Imported ${data.scan.opaque_id} for ${data.scan.pseudonym}: ${data.mesh.format.toUpperCase()}, ` +
+      `${data.mesh.vertices} vertices, ${data.mesh.faces} triangles.`, 'ok');
+    $('import-form').reset();
+    refresh();
+  } catch (e) { notify(`Import: ${e.message}`); } finally { $('import-go').disabled = false; }
+}
+
 async function refreshCurator() {
   const [subjects, scans, models, jobs] = await Promise.all([
     api('GET', '/api/subjects'), api('GET', '/api/scans'), api('GET', '/api/models'), api('GET', '/api/jobs')]);
@@ -378,13 +438,14 @@ async function refreshCurator() {
   $('scans-table').tBodies[0].replaceChildren(...scans.map((s) => {
     const training = el('input', { type: 'checkbox', 'aria-label': `training set ${s.opaque_id}`, 'data-action': 'training' });
     training.checked = s.in_training_set;
-    training.disabled = s.retired;
+    training.disabled = s.retired || s.source === 'import';  // an import has no template-topology mesh yet
     training.addEventListener('change', async () => {
       try { await api('POST', `/api/scans/${s.id}/training`, { in: training.checked }); refresh(); } catch (e) { training.checked = !training.checked; notify(e.message); }
     });
     const retire = s.retired ? '' : el('button', { class: 'small danger', 'data-action': 'retire', onclick: () => openRetire(s) }, 'Retire');
     return el('tr', { 'data-scan': s.opaque_id, 'data-pseudonym': s.pseudonym, class: s.retired ? 'retired' : '' },
-      el('td', { class: 'mono' }, s.opaque_id), el('td', { class: 'mono' }, s.pseudonym), el('td', {}, utc(s.created_utc)),
+      el('td', { class: 'mono' }, s.opaque_id, s.source === 'import' ? el('span', { class: 'hint', 'data-source': 'import' }, ' imported') : ''),
+      el('td', { class: 'mono' }, s.pseudonym), el('td', {}, utc(s.created_utc)),
       el('td', { title: s.retired_reason }, s.retired ? badge('retired') : badge('active', 'done')),
       el('td', {}, el('label', { class: 'inline' }, training)), el('td', {}, retire));
   }));
@@ -402,6 +463,7 @@ async function refreshCurator() {
       el('td', {}, s.num_scans), el('td', {}, utc(s.created_utc)), el('td', {}, sel));
   }));
   $('subjects-empty').hidden = subjects.length > 0;
+  fillImportChoices(subjects);
 
   const q = jobs.queue;
   $('queue-state').textContent = `Queue: ${q.running} running, ${q.waiting} waiting (${q.workers} workers, room for ${q.capacity}).`;
@@ -489,6 +551,7 @@ document.addEventListener('DOMContentLoaded', async () => {
   $('quality-close').addEventListener('click', () => { $('quality-card').hidden = true; });
   $('viewer-close').addEventListener('click', closeResultViewer);
   $('compare-form').addEventListener('submit', compareModels);
+  $('import-form').addEventListener('submit', importScan);
   $('rebuild').addEventListener('click', async () => {
     try { const j = await api('POST', '/api/models/rebuild'); notify(`Model rebuild queued (job #${j.id}).`, 'ok'); refresh(); } catch (e) { notify(e.message); }
   });

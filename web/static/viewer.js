@@ -30,13 +30,22 @@ export function closeViewer() {
 }
 
 // Shows `url` (a PLY with vertex colours) in `container`; resolves with
-// {vertices, triangles} once the first frame is drawn.
+// {vertices, triangles, colors, bytes, originalTriangles} once the first frame is
+// drawn (originalTriangles: from a decimated response's X-Mesh-Original-Faces, else null).
 export async function openViewer(container, url) {
-  closeViewer();
   const { THREE, OrbitControls, PLYLoader } = await loadThree();
   const probe = document.createElement('canvas');
   if (!probe.getContext('webgl2') && !probe.getContext('webgl')) throw new Error('3D viewer unavailable: this browser has no WebGL');
-  const geometry = await new PLYLoader().loadAsync(url);
+  const res = await fetch(url, { credentials: 'same-origin' });
+  if (!res.ok) {
+    let why = `HTTP ${res.status}`;
+    try { why = (await res.json()).error; } catch (e) { /* not JSON */ }
+    throw new Error(`3D viewer: ${why}`);
+  }
+  const body = await res.arrayBuffer();
+  const original = res.headers.get('X-Mesh-Original-Faces');
+  const geometry = new PLYLoader().parse(body);
+  closeViewer();
   // The station writes coordinates as doubles, which WebGL cannot take: as floats.
   for (const [name, attr] of Object.entries(geometry.attributes))
     if (Array.isArray(attr.array) || attr.array instanceof Float64Array)
@@ -71,5 +80,5 @@ export async function openViewer(container, url) {
   render();
   const vertices = geometry.getAttribute('position').count;
   const triangles = geometry.index ? geometry.index.count / 3 : vertices / 3;
-  return { vertices, triangles, colors: hasColors };
+  return { vertices, triangles, colors: hasColors, bytes: body.byteLength, originalTriangles: original ? Number(original) : null };
 }

@@ -290,11 +290,19 @@ h.run(async () => {
         return;
       }
       assert((await tina.getAttribute('#viewer-status', 'data-state')) === 'ready', `viewer: ${status}`);
-      const vertices = Number((/([\d,]+) vertices/.exec(status) || ['', '0'])[1].replace(/,/g, ''));
-      assert(vertices > 10000, `viewer: ${status}`);
+      // The quick view is the fitted hand decimated on the station; the whole mesh on request.
+      const simplified = Number((/simplified from (\d+)/.exec(status) || ['', '0'])[1]);
+      assert(simplified > 20000, `the quick view is not a decimated fitted hand: ${status}`);
+      const quick = await h.viewerPixels(tina);
+      assert(quick.drawn > 0.05, `the decimated hand covers ${(100 * quick.drawn).toFixed(1)} % of the view`);
+      await tina.click('#viewer-full');
+      await tina.waitForSelector('#viewer-status[data-state="ready"][data-resolution="full"]', { timeout: 60000 });
+      const full = await tina.textContent('#viewer-status');
+      const vertices = Number((/([\d,]+) vertices/.exec(full) || ['', '0'])[1].replace(/,/g, ''));
+      assert(vertices > 10000, `viewer: ${full}`);
       const { drawn } = await h.viewerPixels(tina);
       assert(drawn > 0.05, `the hand covers ${(100 * drawn).toFixed(1)} % of the view`);
-      console.log(`# viewer: ${status}; the hand covers ${(100 * drawn).toFixed(0)} % of the view`);
+      console.log(`# viewer: ${status}; full: ${full}; the hand covers ${(100 * drawn).toFixed(0)} % of the view`);
     });
 
     await check('the splint designer\'s files are listed and download', async () => {

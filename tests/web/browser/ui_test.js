@@ -54,6 +54,38 @@ function writeDeviationPly(sessionId) {
     wrist_circumference_mm: 154.173 }));
 }
 
+// A finer deviation mesh, large enough that the viewer first shows it decimated: an
+// octahedron subdivided 6 times onto a sphere of radius 60 mm (32 768 triangles), red on
+// the +x side, blue on the -x side (the viewer looks along -z: both in view).
+const SPHERE_TRIANGLES = 32768;
+function writeDeviationSphere(sessionId) {
+  const v = [[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]];
+  let f = [[0, 2, 4], [2, 1, 4], [1, 3, 4], [3, 0, 4], [2, 0, 5], [1, 2, 5], [3, 1, 5], [0, 3, 5]];
+  for (let level = 0; level < 6; level++) {
+    const mid = new Map();
+    const midpoint = (a, b) => {
+      const key = a < b ? `${a},${b}` : `${b},${a}`;
+      if (!mid.has(key)) {
+        const p = v[a].map((x, k) => x + v[b][k]);
+        const n = Math.hypot(...p);
+        v.push(p.map((x) => x / n));
+        mid.set(key, v.length - 1);
+      }
+      return mid.get(key);
+    };
+    f = f.flatMap(([a, b, c]) => {
+      const ab = midpoint(a, b), bc = midpoint(b, c), ca = midpoint(c, a);
+      return [[a, ab, ca], [b, bc, ab], [c, ca, bc], [ab, bc, ca]];
+    });
+  }
+  const folder = path.join(data, 'captures', `session_${sessionId}`, 'export');
+  const red = (x) => Math.round(255 * (x + 1) / 2);
+  fs.writeFileSync(path.join(folder, 'deviation.ply'), ['ply', 'format ascii 1.0', `element vertex ${v.length}`,
+    'property double x', 'property double y', 'property double z', 'property uchar red', 'property uchar green', 'property uchar blue',
+    `element face ${f.length}`, 'property list uchar int vertex_indices', 'end_header',
+    ...v.map(([x, y, z]) => `${60 * x} ${60 * y} ${60 * z} ${red(x)} 0 ${255 - red(x)}`), ...f.map((t) => `3 ${t.join(' ')}`), ''].join('\n'));
+}
+
 async function httpStatus(url) {
   return new Promise((resolve) => {
     require('http').get(url, (res) => { res.resume(); resolve(res.statusCode); }).on('error', () => resolve(0));
@@ -177,6 +209,7 @@ h.run(async () => {
       }
       assert((await tina.getAttribute('#viewer-status', 'data-state')) === 'ready', `viewer: ${status}`);
       assert(status.includes('6 vertices, 8 triangles'), status);
+      assert(await tina.isHidden('#viewer-full'), 'a mesh this small is shown whole: no "Full resolution"');
       assert((await tina.textContent('.legend')).includes('1 mm'), 'legend');
       // Red and blue pixels on the canvas: the mesh is drawn with its vertex colours.
       const px = await h.viewerPixels(tina);
@@ -190,6 +223,36 @@ h.run(async () => {
       const after = await tina.evaluate(() => document.querySelector('#viewer-canvas canvas').toDataURL());
       assert(before !== after, 'dragging did not rotate the view');
       await tina.screenshot({ path: path.join(work, 'viewer.png'), fullPage: true });
+    });
+
+    await check('a large deviation mesh is shown decimated first, then at full resolution on request', async () => {
+      const id = await tina.getAttribute('tr[data-pseudonym="PW-0001"]', 'data-session');
+      if ((await httpStatus(`${url}/vendor/three/package.json`)) !== 200) {
+        console.log('# three.js not installed (build target web_vendor): the decimated view is not checked');
+        return;
+      }
+      writeDeviationSphere(id);
+      await tina.click('#viewer-close');
+      const t0 = Date.now();
+      await tina.click('tr[data-pseudonym="PW-0001"] button[data-action="viewer"]');
+      await tina.waitForSelector('#viewer-status[data-state="ready"][data-resolution="decimated"]', { timeout: 30000 });
+      const quick = await tina.textContent('#viewer-status');
+      const quickMs = Date.now() - t0;
+      const triangles = Number((/(\d+) triangles/.exec(quick) || ['', '0'])[1]);
+      assert(triangles > 15000 && triangles <= 16000, `decimated view: ${quick}`);
+      assert(quick.includes(`simplified from ${SPHERE_TRIANGLES}`), quick);
+      let px = await h.viewerPixels(tina);
+      assert(px.red > 50 && px.blue > 50 && px.drawn > 0.05, `decimated view: red ${px.red}, blue ${px.blue}, drawn ${px.drawn}`);
+      const t1 = Date.now();
+      await tina.click('#viewer-full');
+      await tina.waitForSelector('#viewer-status[data-state="ready"][data-resolution="full"]', { timeout: 30000 });
+      const full = await tina.textContent('#viewer-status');
+      assert(full.includes(`${SPHERE_TRIANGLES} triangles`), `full view: ${full}`);
+      assert(await tina.isHidden('#viewer-full'), 'the full view still offers "Full resolution"');
+      px = await h.viewerPixels(tina);
+      assert(px.red > 50 && px.blue > 50, `full view: red ${px.red}, blue ${px.blue}`);
+      console.log(`# viewer: decimated view ${quickMs} ms after the click (${quick.trim()}); full view ${Date.now() - t1} ms after "Full resolution"`);
+      await tina.click('#viewer-close');
     });
 
     const cora = await logIn(browser, url, 'cora', 'cora-password');
@@ -308,6 +371,28 @@ h.run(async () => {
       await page.click('#compare-go');
       await page.waitForSelector('#notice.error:has-text("two different model versions")', { timeout: 5000 });
       await page.screenshot({ path: path.join(work, 'compare.png'), fullPage: true });
+      await page.context().close();
+    });
+
+    await check('a curator imports an external scan mesh; a corrupt one is refused with the reason', async () => {
+      const page = await logIn(browser, station.url, 'cora', 'cora-password');
+      await page.waitForSelector('#import-subject option', { state: 'attached', timeout: 10000 });
+      const subject = await page.$eval('#import-subject', (sel, p) => [...sel.options].find((o) => o.textContent === p).value, 'PW-0002');
+      await page.selectOption('#import-subject', subject);
+      const tetrahedron = 'v 0 0 0\nv 40 0 0\nv 0 40 0\nv 0 0 40\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n';
+      await page.setInputFiles('#import-file', { name: '../outside.obj', mimeType: 'model/obj', buffer: Buffer.from(tetrahedron) });
+      await page.click('#import-go');
+      await page.waitForSelector('#notice.ok:has-text("Imported scan-")', { timeout: 10000 });
+      assert((await page.textContent('#notice')).includes('OBJ, 4 vertices, 4 triangles'), await page.textContent('#notice'));
+      await page.waitForSelector('#scans-table tr[data-pseudonym="PW-0002"] [data-source="import"]', { timeout: 10000 });
+      const imported = fs.readdirSync(path.join(data, 'imports'));
+      assert(imported.length === 1 && /^import_[0-9a-f]{16}$/.test(imported[0]), `imports/: ${imported.join(', ')}`);
+      await page.selectOption('#import-subject', subject);
+      await page.setInputFiles('#import-file', { name: 'broken.obj', mimeType: 'model/obj', buffer: Buffer.from('v 0 0 0\nf 1 2 3\n') });
+      await page.click('#import-go');
+      await page.waitForSelector('#notice.error:has-text("Import: mesh: not a readable OBJ mesh")', { timeout: 10000 });
+      assert(fs.readdirSync(path.join(data, 'imports')).length === 1, 'the refused file left something in imports/');
+      await page.screenshot({ path: path.join(work, 'import.png'), fullPage: true });
       await page.context().close();
     });
 

@@ -1,0 +1,64 @@
+#include "web/mesh_files.h"
+
+#include <algorithm>
+#include <cctype>
+#include <nlohmann/json.hpp>
+
+#include "core/error.h"
+#include "core/file_util.h"
+#include "core/mesh_decimate.h"
+#include "core/mesh_io.h"
+
+namespace hs::web {
+namespace fs = std::filesystem;
+
+DecimatedFile DecimateCached(const fs::path& original, const std::string& name, const fs::path& cache_dir, int faces) {
+  std::error_code size_error, time_error, ec;
+  const auto bytes = fs::file_size(original, size_error);
+  const auto mtime = fs::last_write_time(original, time_error).time_since_epoch().count();
+  if (size_error || time_error) throw InputError(Concat(name, ": cannot be read"));
+  const std::string prefix = name + ".f";
+  const std::string source = Concat(".s", bytes, ".t", mtime, ".");
+  const fs::path cached = cache_dir / Concat(prefix, faces, source, original.extension().string().substr(1));
+  const fs::path counts_file = cache_dir / Concat(prefix, faces, source, "json");
+  if (fs::is_regular_file(cached) && fs::is_regular_file(counts_file)) {
+    const nlohmann::json counts = ReadJson(counts_file);
+    return {cached, counts.at("faces").get<int>(), counts.at("original_faces").get<int>(), true};
+  }
+  TriangleMesh mesh;
+  try {
+    mesh = ReadMesh(original);
+  } catch (const InputError& e) {
+    throw InputError(Concat(name, ": not a readable mesh: ", e.what()));
+  }
+  const DecimateResult d = DecimateMesh(mesh, {.target_faces = faces});
+  if (!d.decimated) return {original, d.original_faces, d.original_faces, false};
+  EnsureDirectory(cache_dir);
+  for (const auto& e : fs::directory_iterator(cache_dir, ec)) {  // entries of an earlier original of `name`
+    const std::string entry = e.path().filename().string();
+    if (entry.rfind(prefix, 0) == 0 && entry.find(source) == std::string::npos) fs::remove(e.path(), ec);
+  }
+  WriteMesh(cached, d.mesh);
+  WriteJson(counts_file, {{"faces", d.mesh.NumFaces()}, {"original_faces", d.original_faces}});
+  return {cached, d.mesh.NumFaces(), d.original_faces, false};
+}
+
+MeshSummary CheckMeshUpload(std::string_view bytes, const std::string& extension, const std::string& source) {
+  std::string ext = extension;
+  std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return std::tolower(c); });
+  MeshFormat format;
+  if (ext == ".ply")
+    format = MeshFormat::kPlyBinary;  // reads either PLY encoding
+  else if (ext == ".obj")
+    format = MeshFormat::kObj;
+  else if (ext == ".stl")
+    format = MeshFormat::kStl;
+  else
+    throw InputError(Concat(source, ": the file name must end in .ply, .obj or .stl"));
+  if (bytes.empty()) throw InputError(Concat(source, ": the file is empty"));
+  const TriangleMesh mesh = ParseMesh(bytes, format, source);
+  if (mesh.NumFaces() == 0) throw InputError(Concat(source, ": no triangles (a point cloud is not a scan mesh)"));
+  return {ext.substr(1), mesh.NumVertices(), mesh.NumFaces(), mesh.HasColors()};
+}
+
+}  // namespace hs::web

@@ -1,0 +1,41 @@
+#pragma once
+// Mesh files for the web server: decimated copies of a session's exported meshes for
+// the 3D viewer (cached on disk), and the check of an uploaded scan mesh.
+//
+// Kept out of server.cpp on purpose: httplib.h includes <resolv.h>, whose `_res` macro
+// breaks Eigen's headers, so no translation unit includes both (in a unity build this
+// file must come before server.cpp). This header includes no Eigen.
+#include <filesystem>
+#include <string>
+#include <string_view>
+
+namespace hs::web {
+
+struct DecimatedFile {
+  std::filesystem::path path;  // the cached copy, or `original` itself when it has no more faces than asked
+  int faces = 0, original_faces = 0;
+  bool from_cache = false;
+};
+
+// `original` decimated to at most `faces` triangles (core/mesh_decimate.h: quadric edge
+// collapse, vertex colours carried over), in the original's format. Cached in `cache_dir`
+// as "<name>.f<faces>.s<bytes>.t<mtime>.<ext>" with the face counts in a .json beside it:
+// a new original (exports are written by rename) never matches an old entry, and the
+// entries of an earlier original of `name` are removed when a new one is written. Both
+// files are written atomically. Not thread-safe for one cache_dir: callers serialise.
+// InputError naming `name` when the original is not a readable mesh.
+DecimatedFile DecimateCached(const std::filesystem::path& original, const std::string& name,
+                             const std::filesystem::path& cache_dir, int faces);
+
+// What an uploaded mesh holds, once the project's reader has parsed it.
+struct MeshSummary {
+  std::string format;  // "ply", "obj" or "stl"
+  int vertices = 0, faces = 0;
+  bool colors = false;
+};
+// The format from `extension` (".ply", ".obj", ".stl", any case; InputError otherwise),
+// then the whole content parsed by core/mesh_io.h: InputError naming `source` and what is
+// wrong (truncated, bad counts, indices out of range, NaN, no faces, ...).
+MeshSummary CheckMeshUpload(std::string_view bytes, const std::string& extension, const std::string& source);
+
+}  // namespace hs::web
