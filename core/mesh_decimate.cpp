@@ -120,7 +120,7 @@ DecimateResult DecimateMesh(const TriangleMesh& input, const DecimateOptions& op
     return result;
   }
   const SurfaceQuery original(input);
-  ColourMap colours = mesh.add_property_map<cgal::SurfaceMesh::Vertex_index, Eigen::Vector3d>("v:hs_colour").first;
+  ColourMap colours = mesh.add_property_map<cgal::SurfaceMesh::Vertex_index, Eigen::Vector3d>("v:hs_colour", Eigen::Vector3d::Zero()).first;
   for (auto v : mesh.vertices()) {
     const auto& p = mesh.point(v);
     colours[v] = ColourAt(original, input, {p.x(), p.y(), p.z()});

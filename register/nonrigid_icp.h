@@ -31,8 +31,11 @@ struct NicpLandmark {
 };
 
 struct NicpOptions {
-  // Stiffness schedule (dimensionless, see above), from stiff to soft.
-  std::vector<double> stiffness = {50, 20, 10, 5, 2, 1};
+  // Stiffness schedule (dimensionless, see above), from stiff to soft. The softer stages
+  // 5, 2, 1 (Amberg's schedule went on to them) fit the surface no closer here (the fine
+  // stage does that) but let vertices slide along it: with the shape prior they cost 0.03 mm
+  // of correspondence on the 10-subject population (0.764 -> 0.734 mm, docs/REGISTRATION.md).
+  std::vector<double> stiffness = {50, 20, 10};
   int max_iterations_per_stiffness = 2;
   // Stop an alpha's iterations when no vertex moved more than this (mm).
   double convergence_mm = 0.05;

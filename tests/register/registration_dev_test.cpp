@@ -250,6 +250,17 @@ TEST(RegistrationDev, DISABLED_Seeds) {
     o.pose.joint_slack_mm = o.shape_prior_fit.first_pose.joint_slack_mm = o.shape_prior_fit.repose.joint_slack_mm = d;
   }
   if (std::getenv("NOSEARCH")) o.pose.search_finger_postures = o.shape_prior_fit.first_pose.search_finger_postures = false;
+  // NICPSTIFF="50,20,10": NICP's stiffness schedule; FINEIT: its fine iterations.
+  if (std::getenv("NICPSTIFF")) {
+    o.nicp.stiffness.clear();
+    const std::string list = std::getenv("NICPSTIFF");
+    for (size_t p = 0; p < list.size();) {
+      const size_t e = std::min(list.find(',', p), list.size());
+      o.nicp.stiffness.push_back(std::atof(list.substr(p, e - p).c_str()));
+      p = e + 1;
+    }
+  }
+  if (std::getenv("FINEIT")) o.nicp.fine_iterations = std::atoi(std::getenv("FINEIT"));
   const std::string seeds = std::getenv("SEEDS") ? std::getenv("SEEDS") : "11,12,13,14";
   double sum_mean = 0;
   int count = 0;
