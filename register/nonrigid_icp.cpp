@@ -214,7 +214,7 @@ Vertices FaceNormalsOfMesh(const Vertices& V, const Faces& F) {
 
 // The coarse stage's normal equations A(w, alpha) = C^T W C + alpha^2 S (C: vertex i's
 // position sum_k b_ik [v_i 1] X_k; S: the node graph's Laplacian (x) G^2), assembled
-// straight into the values of a fixed lower-triangular pattern. A vertex adds
+// straight into the values of a fixed pattern. A vertex adds
 // w_i b_ik b_il [v_i 1]^T [v_i 1] to the 4 x 4 block of each pair of its blend nodes, so
 // one pass over the vertices' node pairs replaces the sparse product C^T W C, which
 // rebuilt the pattern in every iteration.
