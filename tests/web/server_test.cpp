@@ -104,6 +104,21 @@ class Station {
   int port = 0;
 };
 
+// A TCP connection to the station on loopback, for requests httplib will not send as written
+// (raw request lines, malformed headers); -1 when it fails.
+int ConnectLoopback(int port) {
+  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in addr{};
+  addr.sin_family = AF_INET;
+  addr.sin_port = htons(static_cast<uint16_t>(port));
+  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  if (fd < 0 || ::connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr) != 0) {
+    if (fd >= 0) ::close(fd);
+    return -1;
+  }
+  return fd;
+}
+
 void ExpectJsonError(const httplib::Result& r, int status, const std::string& contains) {
   ASSERT_TRUE(r) << "no response";
   EXPECT_EQ(r->status, status) << r->body;
@@ -442,16 +457,9 @@ TEST(WebServer, StaticFilesStayInsideTheUiFolder) {
   }
   // A raw request line with an absolute path and a dot-dot path, unchanged by any client.
   for (const std::string line : {"GET /../catalogue.sqlite HTTP/1.1", "GET /etc/passwd HTTP/1.1", "GET %2e%2e/x HTTP/1.1"}) {
-    httplib::Client raw("127.0.0.1", s.port);
-    httplib::Request req;
-    (void)req;
     // httplib always sends a leading '/', so send the bytes ourselves.
-    const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
-    sockaddr_in addr{};
-    addr.sin_family = AF_INET;
-    addr.sin_port = htons(static_cast<uint16_t>(s.port));
-    addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-    ASSERT_EQ(::connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr), 0);
+    const int fd = ConnectLoopback(s.port);
+    ASSERT_GE(fd, 0);
     const std::string msg = line + "\r\nHost: x\r\nConnection: close\r\n\r\n";
     ASSERT_EQ(::send(fd, msg.data(), msg.size(), 0), static_cast<ssize_t>(msg.size()));
     std::string reply;
@@ -1174,12 +1182,8 @@ TEST(WebServer, RefusedUploadsSayWhyAndLeaveNothingBehind) {
                    400, "one file part named 'mesh'", "two meshes");
   }
   {  // A Content-Length that is not a number is the client's error, not the station's.
-    const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
-    sockaddr_in addr{};
-    addr.sin_family = AF_INET;
-    addr.sin_port = htons(static_cast<uint16_t>(s.port));
-    addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-    ASSERT_EQ(::connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr), 0);
+    const int fd = ConnectLoopback(s.port);
+    ASSERT_GE(fd, 0);
     const std::string msg = "POST /api/login HTTP/1.1\r\nHost: x\r\nConnection: close\r\nContent-Type: application/json\r\n"
                             "Content-Length: 12abc\r\n\r\n{}";
     ASSERT_EQ(::send(fd, msg.data(), msg.size(), 0), static_cast<ssize_t>(msg.size()));
