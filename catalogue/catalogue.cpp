@@ -737,15 +737,18 @@ Scan ReadScan(auto& s) {
   x.source = s.Text(12);
   return x;
 }
+
+// A scan's path in the catalogue: relative to the data folder and never above it.
+void RequireDataRelative(const std::string& path) {
+  const fs::path rel(path);
+  if (rel.is_absolute() || std::any_of(rel.begin(), rel.end(), [](const fs::path& c) { return c == ".."; }))
+    throw InputError(Concat("scan path '", path, "': must be relative to the data folder"));
+}
 }  // namespace
 
 Scan Catalogue::AddScan(int64_t session_id, const std::string& path, const std::string& checksum,
                         const std::string& mesh_path) {
-  for (const std::string* p : {&path, &mesh_path}) {
-    const fs::path rel(*p);
-    if (rel.is_absolute() || std::any_of(rel.begin(), rel.end(), [](const fs::path& c) { return c == ".."; }))
-      throw InputError(Concat("scan path '", *p, "': must be relative to the data folder"));
-  }
+  for (const std::string* p : {&path, &mesh_path}) RequireDataRelative(*p);
   std::lock_guard lock(mutex_);
   Transaction t(*this);
   int64_t subject_id = 0;
@@ -765,9 +768,8 @@ Scan Catalogue::AddScan(int64_t session_id, const std::string& path, const std::
 
 Scan Catalogue::ImportScan(int64_t subject_id, const std::string& path, const std::string& checksum,
                            const Account& curator, const std::string& details) {
-  const fs::path rel(path);
-  if (path.empty() || rel.is_absolute() || std::any_of(rel.begin(), rel.end(), [](const fs::path& c) { return c == ".."; }))
-    throw InputError(Concat("scan path '", path, "': must be relative to the data folder"));
+  if (path.empty()) throw InputError("scan path: empty");
+  RequireDataRelative(path);
   std::lock_guard lock(mutex_);
   Transaction t(*this);
   {

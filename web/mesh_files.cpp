@@ -1,7 +1,5 @@
 #include "web/mesh_files.h"
 
-#include <algorithm>
-#include <cctype>
 #include <nlohmann/json.hpp>
 
 #include "core/error.h"
@@ -44,21 +42,17 @@ DecimatedFile DecimateCached(const fs::path& original, const std::string& name, 
 }
 
 MeshSummary CheckMeshUpload(std::string_view bytes, const std::string& extension, const std::string& source) {
-  std::string ext = extension;
-  std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return std::tolower(c); });
   MeshFormat format;
-  if (ext == ".ply")
-    format = MeshFormat::kPlyBinary;  // reads either PLY encoding
-  else if (ext == ".obj")
-    format = MeshFormat::kObj;
-  else if (ext == ".stl")
-    format = MeshFormat::kStl;
-  else
+  try {
+    format = FormatFromPath(fs::path("upload" + extension));  // reads either PLY encoding
+  } catch (const InputError&) {
     throw InputError(Concat(source, ": the file name must end in .ply, .obj or .stl"));
+  }
   if (bytes.empty()) throw InputError(Concat(source, ": the file is empty"));
   const TriangleMesh mesh = ParseMesh(bytes, format, source);
   if (mesh.NumFaces() == 0) throw InputError(Concat(source, ": no triangles (a point cloud is not a scan mesh)"));
-  return {ext.substr(1), mesh.NumVertices(), mesh.NumFaces(), mesh.HasColors()};
+  const std::string name = format == MeshFormat::kObj ? "obj" : format == MeshFormat::kStl ? "stl" : "ply";
+  return {name, mesh.NumVertices(), mesh.NumFaces(), mesh.HasColors()};
 }
 
 }  // namespace hs::web
