@@ -13,6 +13,7 @@ hs_add_library(hs_register
   SOURCES
     initial_alignment.cpp
     articulated_pose.cpp
+    forearm_knee.cpp
     shape_prior.cpp
     nonrigid_icp.cpp
     registration.cpp

@@ -61,6 +61,25 @@ struct MatchState {
   }
 };
 
+// A hand's frame from its key vertex sets: the wrist ring's centroid, the axis to the palm
+// centre and the breadth direction (little -> index MCP) perpendicular to it.
+struct HandAxes {
+  Eigen::Vector3d wrist, axis, across;
+};
+HandAxes HandAxesOf(const model::HandTemplate& t, const Vertices& V) {
+  const auto centroid = [&](int joint) {
+    Eigen::Vector3d c = Eigen::Vector3d::Zero();
+    for (int v : t.joint_vertices[joint]) c += V.row(v).transpose();
+    return Eigen::Vector3d(c / std::max<size_t>(1, t.joint_vertices[joint].size()));
+  };
+  HandAxes h;
+  h.wrist = centroid(model::kWrist);
+  h.axis = (centroid(model::kPalmCentre) - h.wrist).normalized();
+  const Eigen::Vector3d radial = centroid(model::kIndexMcp) - centroid(model::kLittleMcp);
+  h.across = (radial - radial.dot(h.axis) * h.axis).normalized();
+  return h;
+}
+
 // Matches of the posed hand V (hand frame) with the scan.
 std::vector<Match> FindMatches(const model::HandTemplate& t, const Vertices& V, const TriangleTree& scan_query,
                                const Vertices& scan_face_normals, const TriangleMesh& scan,
@@ -100,12 +119,8 @@ std::vector<Match> FindMatches(const model::HandTemplate& t, const Vertices& V, 
   if (o.reverse_samples <= 0) return matches;
 
   // Scan -> template: scan vertices distal of the current wrist plane.
-  Eigen::Vector3d wrist = Eigen::Vector3d::Zero(), palm = Eigen::Vector3d::Zero();
-  for (int v : t.joint_vertices[model::kWrist]) wrist += V.row(v).transpose();
-  for (int v : t.joint_vertices[model::kPalmCentre]) palm += V.row(v).transpose();
-  wrist /= std::max<size_t>(1, t.joint_vertices[model::kWrist].size());
-  palm /= std::max<size_t>(1, t.joint_vertices[model::kPalmCentre].size());
-  const Eigen::Vector3d axis = (palm - wrist).normalized();
+  const HandAxes hand = HandAxesOf(t, V);
+  const Eigen::Vector3d &wrist = hand.wrist, &axis = hand.axis;
   if (state.template_tree) {
     state.template_tree->Refit(V);
   } else {
@@ -145,6 +160,37 @@ std::vector<Match> FindMatches(const model::HandTemplate& t, const Vertices& V, 
   return matches;
 }
 
+// The wrist ring's place along the hand axis: axis . (mean of the ring's posed vertices)
+// should be `target`, within sd_mm (forearm_knee.h).
+struct WristAnchor {
+  const std::vector<int>* ring = nullptr;  // null: no anchor
+  Eigen::Vector3d axis = Eigen::Vector3d::UnitY();
+  double target = 0, sd_mm = 1;
+};
+
+// The anchor for the posed hand V (hand frame): the scan's forearm knee along the hand's
+// current axis, the wrist ring distal of it by the offset for its forearm's breadth. No
+// anchor when the scan shows too little forearm or the wrist is turned too far.
+WristAnchor WristAnchorOf(const model::HandTemplate& t, const Vertices& V, const Vertices& scan, const Vertices& scan_normals,
+                          const ShapePriorOptions& o, std::optional<ForearmKnee>* knee) {
+  const HandAxes h = HandAxesOf(t, V);
+  // The template's straight wrist: its forearm is the rest frame's +y.
+  const HandAxes rest = HandAxesOf(t, t.mesh.V);
+  ForearmKneeOptions ko = o.forearm_knee;
+  const Eigen::Vector3d y = Eigen::Vector3d::UnitY();
+  ko.neutral_deviation_deg = std::atan2(y.dot(rest.across), y.dot(rest.axis)) * 180 / M_PI;
+  ko.neutral_flexion_deg = std::atan2(y.dot(rest.axis.cross(rest.across)), y.dot(rest.axis)) * 180 / M_PI;
+  *knee = FindForearmKnee(scan, scan_normals, h.wrist, h.axis, h.across, ko);
+  WristAnchor anchor;
+  if (!*knee) return anchor;
+  anchor.ring = &t.joint_vertices[model::kWrist];
+  anchor.axis = (*knee)->axis;
+  anchor.target = anchor.axis.dot(h.wrist) + (*knee)->position + o.wrist_knee_offset_mm +
+                  o.wrist_knee_offset_per_mm * ((*knee)->reference_breadth - 50.0);
+  anchor.sd_mm = o.wrist_anchor_sd_mm;
+  return anchor;
+}
+
 // Per vertex, the skinned map x = M v + c of the bone transforms.
 struct SkinnedMaps {
   std::vector<Eigen::Matrix3d> M;
@@ -165,9 +211,10 @@ SkinnedMaps Skin(const model::SkinningWeights& w, const std::vector<Eigen::Affin
 }
 
 // The shape step: coefficients b and a translation t minimising the matches' squared
-// misfit / noise^2 plus sum (b_k / sd_k)^2, with the bone transforms fixed.
+// misfit / noise^2 plus sum (b_k / sd_k)^2 (plus the wrist anchor's), with the bone
+// transforms fixed.
 Eigen::VectorXd SolveShape(const ShapePrior& prior, const SkinnedMaps& skin, const std::vector<Match>& matches,
-                           double noise_mm, Eigen::Vector3d* translation) {
+                           double noise_mm, const WristAnchor& anchor, Eigen::Vector3d* translation) {
   const int K = prior.NumComponents();
   const int n = K + 3;
   const int nm = static_cast<int>(matches.size());
@@ -217,6 +264,20 @@ Eigen::VectorXd SolveShape(const ShapePrior& prior, const SkinnedMaps& skin, con
   A *= inv_noise2;
   rhs *= inv_noise2;
   for (int k = 0; k < K; ++k) A(k, k) += 1.0 / (prior.sd(k) * prior.sd(k));
+  if (anchor.ring && !anchor.ring->empty()) {
+    Eigen::VectorXd j = Eigen::VectorXd::Zero(n);
+    double r = anchor.target;
+    const double share = 1.0 / anchor.ring->size();
+    for (int v : *anchor.ring) {
+      const Eigen::RowVector3d a = share * anchor.axis.transpose() * skin.M[v];
+      j.head(K).noalias() += (a * prior.components.middleRows(3 * v, 3)).transpose();
+      r -= a * prior.mean.segment<3>(3 * v) + share * anchor.axis.dot(skin.c[v]);
+    }
+    j.tail(3) = anchor.axis;
+    const double w = 1.0 / (anchor.sd_mm * anchor.sd_mm);
+    A.selfadjointView<Eigen::Lower>().rankUpdate(j, w);
+    rhs.noalias() += w * r * j;
+  }
   A.diagonal().tail(3).array() += 1e-9;
   const Eigen::VectorXd x = A.ldlt().solve(rhs);
   *translation = x.tail(3);
@@ -349,6 +410,10 @@ void ShapePriorOptions::Check() const {
   HS_CHECK(bridge_round >= 0, "bridge_round ", bridge_round);
   HS_CHECK(vertex_stride >= 1 && reverse_samples >= 0, "vertex_stride ", vertex_stride, " reverse_samples ",
            reverse_samples);
+  HS_CHECK(wrist_anchor_sd_mm >= 0 && std::isfinite(wrist_knee_offset_mm) && std::isfinite(wrist_knee_offset_per_mm),
+           "wrist_anchor_sd_mm ", wrist_anchor_sd_mm, " wrist_knee_offset_mm ", wrist_knee_offset_mm,
+           " wrist_knee_offset_per_mm ", wrist_knee_offset_per_mm);
+  if (wrist_anchor_sd_mm > 0) forearm_knee.Check();
   first_pose.Check();
   repose.Check();
 }
@@ -358,6 +423,12 @@ nlohmann::json ShapePriorFit::ToJson() const {
           {"coefficients", std::vector<double>(coefficients.data(), coefficients.data() + coefficients.size())},
           {"pose", pose.ToJson()},
           {"bridge_faces_cut", bridge_faces},
+          {"forearm_knee", forearm_knee ? nlohmann::json{{"position_mm", forearm_knee->position},
+                                                         {"forearm_breadth_mm", forearm_knee->reference_breadth},
+                                                         {"forearm_length_mm", forearm_knee->forearm_length},
+                                                         {"wrist_deviation_deg", forearm_knee->deviation_deg},
+                                                         {"wrist_flexion_deg", forearm_knee->flexion_deg}}
+                                        : nlohmann::json(nullptr)},
           {"shape_iterations", step_moves_mm.size()},
           {"first_pose_seconds", first_pose_seconds},
           {"finger_search_seconds", finger_search_seconds},
@@ -414,6 +485,7 @@ ShapePriorFit FitShapePrior(const model::HandTemplate& t, const model::SkinningW
     fit.coefficients = o.initial_coefficients;
   }
   fit.rest = RestVertices(prior, fit.coefficients);
+  WristAnchor anchor;  // each round's (none before the first)
   // One shape step: coefficients and a translation for the bone transforms T (updated),
   // fit.rest and the posed vertices.
   // Returns the posed vertices' mean displacement (mm), -1 when too few matches.
@@ -424,7 +496,7 @@ ShapePriorFit FitShapePrior(const model::HandTemplate& t, const model::SkinningW
     if (matches.size() < 100) return -1.0;
     const SkinnedMaps skin = Skin(weights, T);
     Eigen::Vector3d shift;
-    fit.coefficients = SolveShape(prior, skin, matches, o.noise_mm, &shift);
+    fit.coefficients = SolveShape(prior, skin, matches, o.noise_mm, anchor, &shift);
     for (Eigen::Affine3d& Tb : T) Tb.pretranslate(shift);
     fit.rest = RestVertices(prior, fit.coefficients);
     double moved = 0;
@@ -465,7 +537,7 @@ ShapePriorFit FitShapePrior(const model::HandTemplate& t, const model::SkinningW
       for (int i = 0; i < nv; ++i) moved_skin.c[i] = skin.c[i] + tau;
       Eigen::Vector3d shift;
       Eigen::VectorXd g(K + 3);
-      g.head(K) = SolveShape(prior, moved_skin, matches, o.noise_mm, &shift);
+      g.head(K) = SolveShape(prior, moved_skin, matches, o.noise_mm, anchor, &shift);
       g.tail<3>() = tau + shift;
       const Eigen::VectorXd f = g - x;
       const Vertices posed_g = PosedOf(g);
@@ -524,6 +596,7 @@ ShapePriorFit FitShapePrior(const model::HandTemplate& t, const model::SkinningW
     }
     std::vector<Eigen::Affine3d> T = fit.pose.bone_transforms;
     Vertices posed = fit.pose.V;
+    if (o.wrist_anchor_sd_mm > 0) anchor = WristAnchorOf(t, posed, view.mesh->V, *view.vertex_normals, o, &fit.forearm_knee);
     if (o.anderson_depth > 0) {
       AcceleratedShapeSteps(T, posed);
     } else {

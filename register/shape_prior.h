@@ -28,6 +28,7 @@
 #include "model/skinning.h"
 #include "model/ssm.h"
 #include "register/articulated_pose.h"
+#include "register/forearm_knee.h"
 
 namespace hs::reg {
 
@@ -83,6 +84,15 @@ struct ShapePriorOptions {
   double bridge_unexplained_mm = 2.0;
   double bridge_mm = 6.0;
   int reverse_samples = 6000;       // scan vertices matched to the template per shape step (0: none)
+  // The wrist anchor (forearm_knee.h): each round's shape steps hold the template's wrist
+  // ring distal of the scan's forearm knee, by wrist_knee_offset_mm + wrist_knee_offset_per_mm
+  // * (forearm breadth - 50 mm), within wrist_anchor_sd_mm (0: no anchor). The offset is
+  // the simulator's, fitted on 40 hands disjoint from the tests' (residual sd 0.32 mm; on
+  // the test subjects 0.25 mm); a real population's has to be measured the same way.
+  double wrist_anchor_sd_mm = 0.1;
+  double wrist_knee_offset_mm = 2.77;
+  double wrist_knee_offset_per_mm = -0.148;
+  ForearmKneeOptions forearm_knee;
   // The pose of the prior's mean: bone scales off (the shape space sizes the bones),
   // joint slack 3 mm, hinged interphalangeal joints (measured on seeds 11..14: 0.1 to
   // 0.4 mm less mean correspondence error than without either).
@@ -98,6 +108,7 @@ struct ShapePriorFit {
   ArticulatedPose pose;          // of `rest`; pose.V is the posed, fitted hand (hand frame)
   TriangleMesh scan;             // the scan the last round saw (hand frame): bridges cut out
   int bridge_faces = 0;          // scan faces cut out as bridges between fingers
+  std::optional<ForearmKnee> forearm_knee;  // the last round's (hand frame, from its wrist ring)
   std::vector<double> step_moves_mm;  // per shape iteration, the posed vertices' mean displacement
   double first_pose_seconds = 0.0;     // the first pose (of the prior's mean) ...
   double finger_search_seconds = 0.0;  // ... and its finger search

@@ -2,6 +2,7 @@ hs_add_test(register_test TEMPLATE
   SOURCES
     registration_test.cpp
     registration_dev_test.cpp
+    forearm_knee_test.cpp
     triangle_tree_test.cpp
   DEPS hs_register hs_sim hs_model hs_core
   TIMEOUT 900

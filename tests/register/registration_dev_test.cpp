@@ -10,6 +10,7 @@
 #include "core/surface_distance.h"
 #include "core/transform.h"
 #include "model/bbw.h"
+#include "register/forearm_knee.h"
 #include "register/registration.h"
 #include "sim/subject_generator.h"
 #include "tests/register/shape_prior_fixture.h"
@@ -27,6 +28,18 @@ const model::HandTemplate& DevTemplate() {
     return sim::BuildTemplate(o);
   }();
   return t;
+}
+
+// SEEDS="11,12,13,14" (the default): the subjects of the per-seed dev tests.
+std::vector<int> EnvSeeds() {
+  const std::string list = std::getenv("SEEDS") ? std::getenv("SEEDS") : "11,12,13,14";
+  std::vector<int> seeds;
+  for (size_t pos = 0; pos < list.size();) {
+    const size_t end = std::min(list.find(',', pos), list.size());
+    seeds.push_back(std::atoi(list.substr(pos, end - pos).c_str()));
+    pos = end + 1;
+  }
+  return seeds;
 }
 
 // The simulator's true rigid motion of every template bone, standard -> posed
@@ -84,6 +97,8 @@ TEST(RegistrationDev, DISABLED_Stages) {
   if (std::getenv("HINGE"))
     o.pose.hinge_interphalangeal = o.shape_prior_fit.first_pose.hinge_interphalangeal =
         o.shape_prior_fit.repose.hinge_interphalangeal = true;
+  if (std::getenv("ANCHOR")) o.shape_prior_fit.wrist_anchor_sd_mm = std::atof(std::getenv("ANCHOR"));
+  if (std::getenv("KNEEOFF")) o.shape_prior_fit.wrist_knee_offset_mm = std::atof(std::getenv("KNEEOFF"));
   if (std::getenv("NOBRIDGE")) o.shape_prior_fit.remove_bridges = false;
   if (std::getenv("FPSWEEPS")) o.shape_prior_fit.first_pose.sweeps = std::atoi(std::getenv("FPSWEEPS"));
   if (std::getenv("RPSWEEPS")) o.shape_prior_fit.repose.sweeps = std::atoi(std::getenv("RPSWEEPS"));
@@ -106,6 +121,29 @@ TEST(RegistrationDev, DISABLED_Stages) {
                 sum / p.NumVertices(), Summarize(VertexErrors(t.mesh.V, s.standard.V)).mean);
   }
   const RegistrationResult r = RegisterScan(t, w, std::getenv("TRUTHSCAN") ? s.posed : s.scan, o);
+  if (r.shape_fit.forearm_knee)
+    std::printf("forearm knee %.2f mm from the fitted wrist ring (forearm %.2f wide, %.1f long)\n",
+                r.shape_fit.forearm_knee->position, r.shape_fit.forearm_knee->reference_breadth,
+                r.shape_fit.forearm_knee->forearm_length);
+  {
+    // The knee seen from the final registration's and the truth's wrist rings (world frame).
+    const auto centroid = [&](const Vertices& V, int joint) {
+      Eigen::Vector3d c = Eigen::Vector3d::Zero();
+      for (int v : t.joint_vertices[joint]) c += V.row(v).transpose();
+      return Eigen::Vector3d(c / t.joint_vertices[joint].size());
+    };
+    for (const Vertices* V : {&r.registered.V, &s.posed.V}) {
+      const Eigen::Vector3d wrist = centroid(*V, model::kWrist);
+      const Eigen::Vector3d axis = (centroid(*V, model::kPalmCentre) - wrist).normalized();
+      const Eigen::Vector3d radial = centroid(*V, model::kIndexMcp) - centroid(*V, model::kLittleMcp);
+      const Eigen::Vector3d across = (radial - radial.dot(axis) * axis).normalized();
+      const auto k = FindForearmKnee(s.scan.V, VertexNormals(s.scan), wrist, axis, across);
+      const Eigen::Vector3d truth_wrist = centroid(s.posed.V, model::kWrist);
+      std::printf("  %s: knee %.2f from its wrist ring; ring - truth ring along its axis %.2f\n",
+                  V == &s.posed.V ? "truth" : "registered", k ? k->position : NAN,
+                  axis.dot(wrist - truth_wrist));
+    }
+  }
   std::printf("bridge faces cut %d\n", r.shape_fit.bridge_faces);
   std::printf("seconds: align %.2f pose %.2f nicp %.2f total %.2f\n", r.seconds.align, r.seconds.pose,
               r.seconds.nicp, r.seconds.total);
@@ -235,6 +273,8 @@ TEST(RegistrationDev, DISABLED_Seeds) {
   }
   if (std::getenv("SBAND")) o.shape_prior_fit.proximal_band_mm = std::atof(std::getenv("SBAND"));
   if (std::getenv("REVS")) o.shape_prior_fit.reverse_samples = std::atoi(std::getenv("REVS"));
+  if (std::getenv("ANCHOR")) o.shape_prior_fit.wrist_anchor_sd_mm = std::atof(std::getenv("ANCHOR"));
+  if (std::getenv("KNEEOFF")) o.shape_prior_fit.wrist_knee_offset_mm = std::atof(std::getenv("KNEEOFF"));
   if (std::getenv("NOISE")) o.shape_prior_fit.noise_mm = std::atof(std::getenv("NOISE"));
   if (std::getenv("NOBRIDGE")) o.shape_prior_fit.remove_bridges = false;
   if (std::getenv("FPSWEEPS")) o.shape_prior_fit.first_pose.sweeps = std::atoi(std::getenv("FPSWEEPS"));
@@ -261,6 +301,11 @@ TEST(RegistrationDev, DISABLED_Seeds) {
     }
   }
   if (std::getenv("FINEIT")) o.nicp.fine_iterations = std::atoi(std::getenv("FINEIT"));
+  // NREFINED: the alignment's refined candidates.
+  if (std::getenv("NREFINED")) o.alignment.num_refined = std::atoi(std::getenv("NREFINED"));
+  // ANCHOR: the wrist anchor's sd (0: off); KNEEOFF: the wrist ring's offset from the knee.
+  if (std::getenv("ANCHOR")) o.shape_prior_fit.wrist_anchor_sd_mm = std::atof(std::getenv("ANCHOR"));
+  if (std::getenv("KNEEOFF")) o.shape_prior_fit.wrist_knee_offset_mm = std::atof(std::getenv("KNEEOFF"));
   const std::string seeds = std::getenv("SEEDS") ? std::getenv("SEEDS") : "11,12,13,14";
   double sum_mean = 0;
   int count = 0;
@@ -299,11 +344,7 @@ TEST(RegistrationDev, DISABLED_SkinningFloor) {
   sim::SubjectOptions so;
   so.preset = std::getenv("WIDE") ? sim::PosturePreset::kWide : sim::PosturePreset::kStandard;
   so.write_scan = false;
-  const std::string seeds = std::getenv("SEEDS") ? std::getenv("SEEDS") : "11,12,13,14";
-  for (size_t pos = 0; pos < seeds.size();) {
-    const size_t end = std::min(seeds.find(',', pos), seeds.size());
-    const int seed = std::atoi(seeds.substr(pos, end - pos).c_str());
-    pos = end + 1;
+  for (const int seed : EnvSeeds()) {
     const sim::Subject s = sim::SubjectGenerator(t, so).Generate(seed, 0);
     const std::vector<Eigen::Affine3d> T = TrueBoneMotions(s);
     Vertices lbs(t.mesh.NumVertices(), 3);
@@ -386,6 +427,55 @@ TEST(RegistrationDev, DISABLED_PoseOfTheTrueShape) {
   for (int part = 0; part < 16; ++part) {
     const Eigen::Vector3d m = shift[part] / std::max(1, cnt[part]);
     std::printf("  part %2d: %.2f  mean shift %.2f %.2f %.2f\n", part, sum[part] / std::max(1, cnt[part]), m.x(), m.y(), m.z());
+  }
+}
+
+
+// The forearm knee on the simulator's scans (disabled; SEEDS as above, WIDE=1 the wide
+// preset): measured from each truth's own wrist ring and axis, as the shape fit measures it
+// from its fitted hand. The wrist ring's offset from the knee against the model in
+// ShapePriorOptions (wrist_knee_offset_mm, wrist_knee_offset_per_mm) and the wrist's turn;
+// the figures in docs/REGISTRATION.md "The wrist anchor" (seeds 2000..2039 fitted it).
+TEST(RegistrationDev, DISABLED_WidthProfile) {
+  const auto& t = DevTemplate();
+  sim::SubjectOptions so;
+  so.preset = std::getenv("WIDE") ? sim::PosturePreset::kWide : sim::PosturePreset::kStandard;
+  const ShapePriorOptions model;
+  const auto centroid = [&](const Vertices& V, int joint) {
+    Eigen::Vector3d c = Eigen::Vector3d::Zero();
+    for (int v : t.joint_vertices[joint]) c += V.row(v).transpose();
+    return Eigen::Vector3d(c / t.joint_vertices[joint].size());
+  };
+  const auto axes = [&](const Vertices& V) {
+    const Eigen::Vector3d wrist = centroid(V, model::kWrist);
+    const Eigen::Vector3d axis = (centroid(V, model::kPalmCentre) - wrist).normalized();
+    const Eigen::Vector3d radial = centroid(V, model::kIndexMcp) - centroid(V, model::kLittleMcp);
+    return std::array<Eigen::Vector3d, 3>{wrist, axis, (radial - radial.dot(axis) * axis).normalized()};
+  };
+  // Every turn measured (the limits apply below), counted from the template's straight wrist.
+  ForearmKneeOptions any_turn;
+  any_turn.max_deviation_deg = any_turn.max_flexion_deg = 90;
+  const auto rest = axes(t.mesh.V);
+  any_turn.neutral_deviation_deg = std::atan2(rest[2].y(), rest[1].y()) * 180 / M_PI;
+  any_turn.neutral_flexion_deg = std::atan2(rest[1].cross(rest[2]).y(), rest[1].y()) * 180 / M_PI;
+  for (const int seed : EnvSeeds()) {
+    const sim::Subject s = sim::SubjectGenerator(t, so).Generate(seed, 0);
+    const auto h = axes(s.posed.V);
+    const auto k = FindForearmKnee(s.scan.V, VertexNormals(s.scan), h[0], h[1], h[2], any_turn);
+    std::printf("seed %d stub %.1f wrist flex %.1f dev %.1f W %.1f", seed, s.artefacts.forearm_stub, s.posture.wrist_flexion,
+                s.posture.wrist_deviation, s.shape.wrist_breadth);
+    if (!k) {
+      std::printf(" | no knee\n");
+      continue;
+    }
+    const double offset = -k->position;  // the ring is at the origin
+    const double predicted = model.wrist_knee_offset_mm + model.wrist_knee_offset_per_mm * (k->reference_breadth - 50);
+    const bool kept = std::abs(k->deviation_deg) <= model.forearm_knee.max_deviation_deg &&
+                      std::abs(k->flexion_deg) <= model.forearm_knee.max_flexion_deg;
+    std::printf(" | forearm breadth %.2f, ring %.2f distal of the knee, model error %.2f | turn: deviation %.1f "
+                "flexion %.1f -> %s\n",
+                k->reference_breadth, offset, offset - predicted, k->deviation_deg, k->flexion_deg,
+                kept ? "anchored" : "no anchor");
   }
 }
 

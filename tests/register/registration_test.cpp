@@ -23,16 +23,15 @@ namespace {
 
 using sim::testing::SharedTemplate;
 
-// What the method reaches today (measured, docs/REGISTRATION.md), NOT the issue's
-// acceptance (correspondence mean 1.0 / p95 2.5 mm, joints 2 mm). Template digit joints
-// at the centres of rotation.
-// With the population shape prior (5 rounds of 10 Anderson-accelerated shape iterations),
-// standard seeds 11, 12, 13: 0.48 / 1.07 / 0.23, 0.44 / 1.04 / 0.23 and 1.04 / 3.16 / 0.50 mm
-// (mean / p95 / joints, with the closest-point tree of reg-speed; seed 13 has its index and
-// middle fingers fused).
-constexpr double kPriorCorrMean = 1.1;     // mm
-constexpr double kPriorCorrP95 = 3.3;      // mm
-constexpr double kPriorJoints = 0.6;       // mm
+// What the method reaches today (measured, docs/REGISTRATION.md), tighter than the issue's
+// acceptance (correspondence mean 1.0 / p95 2.5 mm, joints 2 mm, asserted below). Template
+// digit joints at the centres of rotation.
+// With the population shape prior and the wrist anchor (eighth session), standard seeds
+// 11, 12, 13: 0.396 / 0.848 / 0.174, 0.353 / 0.822 / 0.202 and 0.527 / 1.446 / 0.265 mm
+// (mean / p95 / joints; before the anchor 0.42 / 0.92, 0.43 / 1.09, 1.01 / 3.03 mm).
+constexpr double kPriorCorrMean = 0.7;     // mm
+constexpr double kPriorCorrP95 = 1.9;      // mm
+constexpr double kPriorJoints = 0.4;       // mm
 // Without the prior (free per-bone scales): standard seed 12 1.27 / 2.81 / 0.80, the
 // turned seed 31 1.64 / 4.36 / 1.30 (measured with the ring-centroid joints).
 constexpr double kFreeCorrMean = 1.8;      // mm
@@ -43,8 +42,9 @@ constexpr double kLeftCorrMean = 1.9;      // mm
 constexpr double kLeftCorrP95 = 3.9;       // mm
 constexpr double kLeftJoints = 1.8;        // mm
 // Wide preset (fingers flexed up to 60 degrees per joint), with the prior: seed 5 (index
-// and middle MCP flexed 45 and 49 degrees) 1.21 / 3.39 / 0.73 mm since the fingers' grid
-// search (4.49 / 29.2 / 7.52 mm without it: fingers on their neighbours).
+// and middle MCP flexed 45 and 49 degrees) 1.060 / 3.309 / 0.588 mm (its wrist deviated
+// 15 degrees: no wrist anchor); 1.21 / 3.39 / 0.73 mm when the fingers' grid search came
+// (4.49 / 29.2 / 7.52 mm without it: fingers on their neighbours).
 constexpr double kWideCorrMean = 1.5;      // mm
 constexpr double kWideCorrP95 = 4.2;       // mm
 constexpr double kWideJoints = 1.0;        // mm
@@ -121,11 +121,9 @@ const Registered& Standard(std::uint64_t seed, bool prior) {
   return cache.emplace(std::make_pair(seed, prior), std::move(c)).first->second;
 }
 
-// The acceptance figures on the standard preset. NOT MET yet (docs/REGISTRATION.md:
-// seeds 11, 12, 14 and the left 21 meet them with the shape prior, seed 13 does not: its
-// palm and thumb metacarpal end 1.5 mm distal along a short forearm stub), so disabled;
-// run with --gtest_also_run_disabled_tests.
-TEST(Registration, DISABLED_StandardPresetMeetsAcceptance) {
+// The acceptance figures on the standard preset, with the shape prior and the
+// wrist anchor (docs/REGISTRATION.md "The wrist anchor").
+TEST(Registration, StandardPresetMeetsAcceptance) {
   for (std::uint64_t seed : {11u, 12u, 13u}) {
     const Registered& c = Standard(seed, /*prior=*/true);
     EXPECT_EQ(c.result.chirality, Chirality::kRight);
@@ -148,6 +146,10 @@ TEST(Registration, StandardPresetWithShapePriorReachedLevel) {
     EXPECT_EQ(j.at("method"), "nicp");
     ASSERT_FALSE(j.at("shape_prior").is_null());
     EXPECT_EQ(j.at("shape_prior").at("num_components").get<int>(), testing::SharedShapePrior().NumComponents());
+    // The wrist anchor found the forearm's knee (the standard preset's wrists turn little).
+    const nlohmann::json& knee = j.at("shape_prior").at("forearm_knee");
+    ASSERT_FALSE(knee.is_null()) << "seed " << seed;
+    EXPECT_NEAR(knee.at("forearm_breadth_mm").get<double>(), 0.9 * c.subject.shape.wrist_breadth, 2.0) << "seed " << seed;
     EXPECT_GT(j.at("matched_vertices").get<int>(), SharedTemplate().mesh.NumVertices() / 2);
   }
 }
@@ -192,6 +194,8 @@ TEST(Registration, FlexedFingersWithShapePrior) {
   EXPECT_LT(f.surface_matched, kSurfaceMatched);
   EXPECT_LT(f.joints, kWideJoints);
   EXPECT_GT(r.ToJson().at("shape_prior").at("finger_search_seconds").get<double>(), 0.0);
+  // Its wrist is deviated 15 degrees: past the anchor's limit, so no anchor.
+  EXPECT_TRUE(r.ToJson().at("shape_prior").at("forearm_knee").is_null());
 }
 
 TEST(Registration, ArbitraryOrientationIsHandled) {
