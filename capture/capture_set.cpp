@@ -7,6 +7,7 @@
 #include <thread>
 #include <opencv2/imgcodecs.hpp>
 
+#include "core/durable.h"
 #include "core/error.h"
 #include "core/file_util.h"
 
@@ -169,10 +170,10 @@ CaptureSetWriteResult WriteCaptureSet(const RigCaptureResult& capture, const fs:
   }
   if (!result.reason.empty()) return result;
 
-  std::error_code ec;
-  fs::rename(partial, final_dir, ec);
-  if (ec) {
-    result.reason = Concat("cannot rename ", partial, " to ", final_dir, ": ", ec.message());
+  try {
+    RenameDurably(partial, final_dir);  // the images on disk before the set has its name
+  } catch (const InputError& e) {
+    result.reason = e.what();
     return result;
   }
   result.path = final_dir;

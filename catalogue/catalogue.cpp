@@ -7,6 +7,7 @@
 #include <fstream>
 #include <regex>
 
+#include "core/durable.h"
 #include "core/error.h"
 #include "core/file_util.h"
 
@@ -316,9 +317,11 @@ Catalogue::Catalogue(const fs::path& data_dir, CatalogueOptions options) : data_
   try {
     Exec("PRAGMA foreign_keys = ON");
     Exec("PRAGMA journal_mode = WAL");
-    // WAL + NORMAL: a killed process loses nothing committed; a power cut may lose
-    // the last commits but never corrupts the database.
-    Exec("PRAGMA synchronous = NORMAL");
+    // WAL + FULL: every commit is fsynced, so a row written after its files were synced
+    // (core/durable.h) survives a power cut with them. NORMAL would lose the last commits
+    // to a cut (never corrupt); a login or a job's progress could go, and so could the
+    // row of a model whose files are already in place. The cost: docs/BENCHMARKS.md.
+    Exec("PRAGMA synchronous = FULL");
     Migrate();
   } catch (const std::exception& e) {
     sqlite3_close(db_);
@@ -795,6 +798,23 @@ Scan Catalogue::ImportScan(int64_t subject_id, const std::string& path, const st
   return *FindScan(id);
 }
 
+Scan Catalogue::SetScanRegistered(int64_t scan_id, const std::string& mesh_path, const Account& actor) {
+  if (mesh_path.empty()) throw InputError("registered mesh path: empty");
+  RequireDataRelative(mesh_path);
+  std::lock_guard lock(mutex_);
+  Transaction t(*this);
+  const std::optional<Scan> scan = FindScan(scan_id);
+  if (!scan) throw InputError(Concat("scan ", scan_id, ": not found"));
+  if (!scan->mesh_path.empty() && scan->mesh_path != mesh_path)
+    throw InputError(Concat("scan ", scan_id, ": registered already (", scan->mesh_path, ")"));
+  Statement(db_, "UPDATE scans SET mesh_path = ? WHERE id = ?").Bind(1, mesh_path).Bind(2, scan_id).Run();
+  Statement(db_, "UPDATE scan_sessions SET reconstruct_state = 'done', register_state = 'done', updated_utc = ? WHERE id = ?")
+      .Bind(1, UtcNow()).Bind(2, scan->session_id).Run();
+  AuditLocked(actor, "scan.register", scan->subject_id, Concat(scan->opaque_id, " (session ", scan->session_id, "): ", mesh_path));
+  t.Commit();
+  return *FindScan(scan_id);
+}
+
 std::optional<Scan> Catalogue::FindScan(int64_t scan_id) {
   std::lock_guard lock(mutex_);
   Statement s(db_, std::string(kScanSelect) + "WHERE c.id = ?");
@@ -818,7 +838,7 @@ void Catalogue::SetInTrainingSet(int64_t scan_id, bool in, const Account& actor)
   if (!scan) throw InputError(Concat("scan ", scan_id, ": not found"));
   if (in) {
     if (scan->retired) throw InputError(Concat("scan ", scan_id, ": retired (", scan->retired_reason, ")"));
-    if (scan->source == "import")
+    if (scan->source == "import" && scan->mesh_path.empty())
       throw InputError(Concat("scan ", scan_id, ": imported, not registered to the template yet: it cannot enter the training set"));
     const Subject subject = *FindSubject(scan->subject_id);
     if (subject.consent != Consent::kGiven)
@@ -971,6 +991,14 @@ std::optional<Job> Catalogue::FindJob(int64_t job_id) {
   return ReadJob(s);
 }
 
+std::optional<Job> Catalogue::LatestJobOfSession(int64_t session_id, const std::string& kind) {
+  std::lock_guard lock(mutex_);
+  Statement s(db_, std::string(kJobSelect) + "WHERE j.session_id = ? AND j.kind = ? ORDER BY j.id DESC LIMIT 1");
+  s.Bind(1, session_id).Bind(2, kind);
+  if (!s.Step()) return std::nullopt;
+  return ReadJob(s);
+}
+
 std::vector<Job> Catalogue::ListJobs(int64_t owner_id, int limit) {
   std::lock_guard lock(mutex_);
   Statement s(db_, std::string(kJobSelect) + "WHERE (? = 0 OR j.owner_id = ?) ORDER BY j.id DESC LIMIT ?");
@@ -1076,7 +1104,7 @@ ExportResult Catalogue::ExportTrainingSet(const fs::path& out_dir, const Account
   }
   WriteJson(partial / "manifest.json",
             {{"format", "handstation.training_set/1"}, {"created_utc", UtcNow()}, {"scans", items}});
-  fs::rename(partial, out_dir);
+  RenameDurably(partial, out_dir);
   std::lock_guard lock(mutex_);
   Transaction t(*this);
   for (int64_t subject : subjects) AuditLocked(actor, "export.training_set", subject, out_dir.filename().string());

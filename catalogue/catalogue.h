@@ -225,9 +225,14 @@ class Catalogue {
   // that has withdrawn consent, or a path that is not relative to the data folder.
   Scan ImportScan(int64_t subject_id, const std::string& path, const std::string& checksum, const Account& curator,
                   const std::string& details);
+  // An imported scan registered to the template: its template-topology mesh (written first,
+  // atomically) and its session's reconstruct and register states done, in one transaction,
+  // audited as scan.register. InputError for an unknown scan, a path outside the data folder,
+  // or a scan registered to another mesh already.
+  Scan SetScanRegistered(int64_t scan_id, const std::string& mesh_path, const Account& actor);
   std::optional<Scan> FindScan(int64_t scan_id);
   std::vector<Scan> ListScans();
-  // InputError if the scan is retired, imported (not registered yet) or its subject has not given consent.
+  // InputError if the scan is retired, imported and not registered yet, or its subject has not given consent.
   void SetInTrainingSet(int64_t scan_id, bool in, const Account& actor);
   // Retires the scan (leaves the training set) and flags every model built from
   // it needs_rebuild; returns the model versions flagged.
@@ -245,6 +250,7 @@ class Catalogue {
   Job CreateJob(const std::string& kind, const nlohmann::json& params, const Account& owner, int64_t session_id);
   std::optional<Job> FindJob(int64_t job_id);
   std::vector<Job> ListJobs(int64_t owner_id = 0, int limit = 100);  // newest first; 0: everyone's
+  std::optional<Job> LatestJobOfSession(int64_t session_id, const std::string& kind);
   void UpdateJob(int64_t job_id, const std::string& state, double progress, const std::string& message,
                  const nlohmann::json& result = nullptr);
   // interrupted -> queued (attempts + 1); InputError if the job is not interrupted or failed.

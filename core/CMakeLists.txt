@@ -6,6 +6,7 @@ find_package(OpenMP REQUIRED)
 hs_add_library(hs_core
   SOURCES
     camera_model.cpp
+    durable.cpp
     error.cpp
     file_util.cpp
     mesh.cpp

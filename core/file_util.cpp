@@ -7,6 +7,7 @@
 #include <random>
 #include <sstream>
 
+#include "core/durable.h"
 #include "core/error.h"
 
 namespace hs {
@@ -31,9 +32,12 @@ void WriteFileAtomically(const fs::path& path, const std::function<void(std::ost
       out.flush();
       if (!out) throw InputError(Concat("writing ", path, " failed (disk full?)"));
     }
+    // Durable order (core/durable.h): the contents on disk before the new name, the name after.
+    SyncFile(tmp);
     std::error_code ec;
     fs::rename(tmp, path, ec);
     if (ec) throw InputError(Concat("cannot rename ", tmp, " to ", path, ": ", ec.message()));
+    SyncDirectory(path.has_parent_path() ? path.parent_path() : fs::path("."));
   } catch (...) {
     std::error_code ignored;
     fs::remove(tmp, ignored);

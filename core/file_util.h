@@ -7,9 +7,10 @@
 
 namespace hs {
 
-// Writes through `write` into "<path>.tmp-<random>" in the same folder, flushes,
-// then renames onto `path`. On any failure the temporary is removed and an
-// InputError names the path; the previous contents of `path` stay intact.
+// Writes through `write` into "<path>.tmp-<random>" in the same folder, flushes and
+// fsyncs it, renames it onto `path`, then fsyncs the folder (core/durable.h). On any
+// failure the temporary is removed and an InputError names the path; the previous
+// contents of `path` stay intact.
 void WriteFileAtomically(const std::filesystem::path& path, const std::function<void(std::ostream&)>& write,
                          bool binary = true);
 void WriteTextAtomically(const std::filesystem::path& path, const std::string& text);

@@ -29,6 +29,7 @@ struct ScanArgs {
   ScanSessionConfig config;
   SimCaptureSpec sim;
   std::vector<CLI::Option*> config_options;  // given with an existing session: an error
+  std::vector<CLI::Option*> sim_options;     // the simulated subject's: given with --scan-mesh, an error
 };
 
 // Stage lines on the terminal; on a TTY a running stage shows its elapsed time.
@@ -98,12 +99,18 @@ void RunScan(ScanArgs& a) {
     session.emplace(ScanSession::Open(folder));
     std::cout << "resuming session " << folder.string() << "\n";
   } else {
+    std::string sim_given;
+    for (const CLI::Option* o : a.sim_options)
+      if (o->count() > 0) sim_given += (sim_given.empty() ? "" : ", ") + o->get_name();
+    if (!a.config.scan_mesh.empty() && !sim_given.empty())
+      throw InputError(Concat("--scan-mesh and ", sim_given, " are exclusive: an existing scan mesh has no simulated capture"));
     // A rig of simulated cameras images a simulated subject; any other rig captures itself.
-    if (a.config.capture_set.empty() && IsSimulatedRig(capture::LoadRigConfig(a.config.rig))) a.config.sim = a.sim;
+    if (a.config.capture_set.empty() && a.config.scan_mesh.empty() && IsSimulatedRig(capture::LoadRigConfig(a.config.rig)))
+      a.config.sim = a.sim;
     session.emplace(ScanSession::Create(folder, a.config));
     std::cout << "new session " << folder.string() << " (patient " << a.config.patient << ")\n";
   }
-  if (session->config().capture_set.empty()) capture::RegisterAvailableBackends();
+  if (session->config().capture_set.empty() && session->config().scan_mesh.empty()) capture::RegisterAvailableBackends();
   std::optional<SessionStage> from;
   if (!a.rerun.empty()) from = ParseStage(a.rerun);
   ProgressPrinter printer;
@@ -129,6 +136,11 @@ void RegisterScanCommands(CLI::App& app) {
   o.push_back(cmd->add_option("--model", c.model, "shape model (.hsm, built with --template and --weights)"));
   o.push_back(cmd->add_option("--patient", c.patient, "pseudonymous patient id")->capture_default_str());
   o.push_back(cmd->add_option("--capture-set", c.capture_set, "import this capture set instead of capturing"));
+  o.push_back(cmd->add_option("--scan-mesh", c.scan_mesh,
+                              "start from this scan mesh (PLY, OBJ or STL, mm): no capture, quality gate or reconstruction"));
+  o.push_back(cmd->add_option("--scan-mesh-scale", c.scan_mesh_scale,
+                              "the scan mesh's coordinates times this are mm (10: a mesh in cm, 1000: in m)")
+                  ->capture_default_str());
   o.push_back(cmd->add_option("--rig", c.rig, "rig file")->capture_default_str());
   o.push_back(cmd->add_option("--calibration", c.calibration, "rig calibration (`capture calibrate`; default: nominal cameras)"));
   o.push_back(cmd->add_flag("--no-colmap", [&c](std::int64_t) { c.run_colmap = false; }, "skip COLMAP in the reconstruction"));
@@ -139,6 +151,7 @@ void RegisterScanCommands(CLI::App& app) {
   o.push_back(cmd->add_flag("--continue-after-retake", c.continue_after_retake, "go on when the quality gate says retake"));
   o.push_back(cmd->add_flag("--no-pdf", [&c](std::int64_t) { c.pdf = false; }, "no PDF report (HTML only)"));
   auto& s = a->sim;
+  const size_t first_sim_option = o.size();
   o.push_back(cmd->add_option("--sim-seed", s.seed, "simulated subject: generator seed")->capture_default_str());
   o.push_back(cmd->add_option("--sim-index", s.index, "simulated subject: index")->capture_default_str());
   o.push_back(cmd->add_option("--sim-preset", s.preset, "simulated subject: standard | wide")->capture_default_str());
@@ -149,6 +162,7 @@ void RegisterScanCommands(CLI::App& app) {
                               "simulated rig: samples per axis at edge pixels (1: faster, coarser edges)")
                   ->capture_default_str()
                   ->check(CLI::Range(1, 4)));
+  a->sim_options.assign(o.begin() + static_cast<std::ptrdiff_t>(first_sim_option), o.end());
   cmd->callback([a] {
     a->sim.rig = a->config.rig;
     RunScan(*a);

@@ -2,6 +2,7 @@
 // stage on the configured rig. `handstation account add`: accounts for it.
 #include <signal.h>
 
+#include <functional>
 #include <iostream>
 #include <opencv2/imgcodecs.hpp>
 #include <optional>
@@ -12,6 +13,7 @@
 #include "capture/rig.h"
 #include "capture/rig_preview.h"
 #include "catalogue/catalogue.h"
+#include "core/durable.h"
 #include "core/error.h"
 #include "core/file_util.h"
 #include "station/commands.h"
@@ -50,10 +52,32 @@ web::CaptureStage RigCaptureStage(const fs::path& rig_file) {
     ctx.progress(0.9, "quality gate");
     const capture::QualityReport q = capture::CheckCaptureSet(capture::ReadCaptureSet(out));
     WriteJson(out / "quality.json", q.ToJson());
+    SyncTree(out);  // on disk before the server records the scan's row
+    SyncDirectory(out.parent_path());
     return web::CaptureOutput{out_rel, "",
                               {{"stage", "capture"}, {"rig", config.id}, {"cameras", shot.cameras.size()},
                                {"sync_skew_ms", shot.sync_skew_ns * 1e-6}, {"seconds", shot.seconds},
                                {"quality", capture::ToString(q.verdict)}, {"quality_reasons", q.reasons}}};
+  };
+}
+
+// The session at `folder`: resumed where an interrupted job left it, else created afresh
+// (whatever a job killed before its session.json left there goes).
+ScanSession OpenOrCreateSession(const fs::path& folder, const std::function<ScanSessionConfig()>& config) {
+  if (fs::exists(folder / "session.json")) return ScanSession::Open(folder);
+  fs::remove_all(folder);
+  return ScanSession::Create(folder, config());
+}
+
+// A scan session's stages as a job's progress (the message names the stage); the cameras are
+// free once the capture stage is over.
+ProgressCallback JobProgress(const web::StageContext& ctx) {
+  return [&ctx](const StageProgress& p) {
+    if (ctx.cameras_done && (p.stage != SessionStage::kCapture || p.event != StageProgress::Event::kStart))
+      ctx.cameras_done();
+    const double done = (p.event == StageProgress::Event::kStart ? p.index - 1 : p.index) / double(p.count);
+    ctx.progress(done, p.event == StageProgress::Event::kStart ? Concat(StageName(p.stage), " ...")
+                                                                : Concat(StageName(p.stage), ": ", p.message));
   };
 }
 
@@ -69,11 +93,7 @@ web::CaptureStage ScanChainStage(const fs::path& rig_file, const fs::path& model
   sim.Check();
   return [=](const web::StageContext& ctx, const std::string& out_rel) {
     const fs::path folder = ctx.data_dir / out_rel;
-    std::optional<ScanSession> session;
-    if (fs::exists(folder / "session.json")) {
-      session.emplace(ScanSession::Open(folder));
-    } else {
-      fs::remove_all(folder);
+    ScanSession session = OpenOrCreateSession(folder, [&] {
       ScanSessionConfig c;
       c.patient = ctx.params.value("pseudonym", "anonymous");
       c.model = model_file.string();
@@ -83,23 +103,41 @@ web::CaptureStage ScanChainStage(const fs::path& rig_file, const fs::path& model
         c.sim = sim;
         c.sim->seed = 1000 + static_cast<std::uint64_t>(ctx.params.value("session_id", 0));
       }
-      session.emplace(ScanSession::Create(folder, c));
-    }
+      return c;
+    });
     std::optional<SessionStage> from;
     if (ctx.params.contains("rerun_from") && ctx.params["rerun_from"].is_string())
       from = ParseStage(ctx.params["rerun_from"].get<std::string>());  // InputError naming the stages
-    session->Run([&ctx](const StageProgress& p) {
-      if (ctx.cameras_done && (p.stage != SessionStage::kCapture || p.event != StageProgress::Event::kStart))
-        ctx.cameras_done();
-      const double done = (p.event == StageProgress::Event::kStart ? p.index - 1 : p.index) / double(p.count);
-      ctx.progress(done, p.event == StageProgress::Event::kStart ? Concat(StageName(p.stage), " ...")
-                                                                  : Concat(StageName(p.stage), ": ", p.message));
-    }, from);
-    const fs::path evaluation = session->StageFolder(SessionStage::kEvaluate) / "evaluation.json";
+    session.Run(JobProgress(ctx), from);
+    SyncTree(folder);  // every stage's files on disk before the server records the scan's row
+    SyncDirectory(folder.parent_path());
+    const fs::path evaluation = session.StageFolder(SessionStage::kEvaluate) / "evaluation.json";
     return web::CaptureOutput{out_rel, out_rel + "/register/registered.ply",
                               {{"stage", "scan"},
                                {"report", out_rel + "/export/report.html"},
                                {"evaluation", fs::exists(evaluation) ? ReadJson(evaluation)["summary"] : nlohmann::json()}}};
+  };
+}
+
+// A curator's imported scan mesh through the rest of the chain with a model: a scan session
+// from the mesh (ScanSessionConfig::scan_mesh: register, correct, fit, restore, measure, export)
+// at <data>/<out_rel>; a resumed job continues the session where the interrupted attempt stopped.
+web::ImportRegisterStage ImportChainStage(const fs::path& model_file) {
+  return [=](const web::StageContext& ctx, const std::string& mesh_rel, const std::string& out_rel) {
+    const fs::path folder = ctx.data_dir / out_rel;
+    ScanSession session = OpenOrCreateSession(folder, [&] {
+      ScanSessionConfig c;
+      c.patient = ctx.params.value("pseudonym", "anonymous");
+      c.model = model_file.string();
+      c.scan_mesh = (ctx.data_dir / mesh_rel).string();
+      c.scan_mesh_scale = ctx.params.value("scale_to_mm", 1.0);  // the upload's units (jobs before them: mm)
+      return c;
+    });
+    session.Run(JobProgress(ctx));
+    SyncTree(folder);  // on disk before the server records the registered mesh in the scan's row
+    SyncDirectory(folder.parent_path());
+    return web::CaptureOutput{out_rel, out_rel + "/register/registered.ply",
+                              {{"stage", "import"}, {"report", out_rel + "/export/report.html"}}};
   };
 }
 
@@ -212,6 +250,7 @@ void Serve(const ServeArgs& a) {
       auto base = std::make_shared<const ModelBundle>(LoadModelBundle(a.model));
       stages.preview = RigPreviewSource(a.rig, &base->hand_template, a.sim);
       stages.capture = ScanChainStage(a.rig, a.model, !a.no_colmap, a.sim);
+      stages.register_import = ImportChainStage(a.model);
       stages.rebuild = ModelRebuildStage(std::move(base));
     }
   }

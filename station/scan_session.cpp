@@ -1,6 +1,9 @@
 #include "station/scan_session.h"
 
+#include <algorithm>
+#include <cctype>
 #include <chrono>
+#include <cmath>
 #include <regex>
 #include <sstream>
 
@@ -8,6 +11,7 @@
 #include "capture/capture_set.h"
 #include "capture/quality_gate.h"
 #include "capture/rig.h"
+#include "core/durable.h"
 #include "core/error.h"
 #include "core/file_util.h"
 #include "core/mesh_io.h"
@@ -94,6 +98,14 @@ void ScanSessionConfig::Check() const {
   if (!std::regex_match(patient, std::regex("[A-Za-z0-9_-]{1,64}")))
     throw InputError(Concat("patient '", patient, "': a pseudonymous id of 1-64 letters, digits, '-' or '_'"));
   if (model.empty()) throw InputError("model: a shape model file (.hsm) is needed (see `model build`)");
+  if (!scan_mesh.empty() && (sim || !capture_set.empty()))
+    throw InputError(Concat("scan_mesh and ", sim ? "sim" : "", sim && !capture_set.empty() ? " and " : "",
+                            capture_set.empty() ? "" : "capture_set",
+                            " are exclusive: an existing scan mesh replaces the capture and the reconstruction"));
+  if (!std::isfinite(scan_mesh_scale) || scan_mesh_scale <= 0)
+    throw InputError(Concat("scan_mesh_scale ", scan_mesh_scale, ": a positive number (1 for a mesh in mm, 10 in cm, 1000 in m)"));
+  if (scan_mesh.empty() && scan_mesh_scale != 1.0)
+    throw InputError(Concat("scan_mesh_scale ", scan_mesh_scale, ": applies to a scan mesh only (no scan_mesh given)"));
   if (!capture_set.empty() && sim) throw InputError("capture: a capture set to import and a simulated subject are exclusive");
   if (sim) sim->Check();
   if (registration_preset != "standard" && registration_preset != "wide")
@@ -106,6 +118,8 @@ json ScanSessionConfig::ToJson() const {
           {"model", model},
           {"sim", sim ? sim->ToJson() : json(nullptr)},
           {"capture_set", capture_set},
+          {"scan_mesh", scan_mesh},
+          {"scan_mesh_scale", scan_mesh_scale},
           {"rig", rig},
           {"calibration", calibration},
           {"run_colmap", run_colmap},
@@ -123,6 +137,8 @@ ScanSessionConfig ScanSessionConfig::FromJson(const json& j, const std::string& 
     c.model = j.at("model").get<std::string>();
     if (!j.at("sim").is_null()) c.sim = SimCaptureSpec::FromJson(j.at("sim"), what);
     c.capture_set = j.at("capture_set").get<std::string>();
+    c.scan_mesh = j.value("scan_mesh", "");  // sessions before it: none
+    c.scan_mesh_scale = j.value("scan_mesh_scale", 1.0);
     c.rig = j.at("rig").get<std::string>();
     c.calibration = j.at("calibration").get<std::string>();
     c.run_colmap = j.at("run_colmap").get<bool>();
@@ -153,9 +169,11 @@ ScanSession ScanSession::Create(const fs::path& folder, const ScanSessionConfig&
   given.Check();
   // Absolute paths, so that the session resumes from any working directory.
   ScanSessionConfig config = given;
-  for (std::string* p : {&config.model, &config.capture_set, &config.rig, &config.calibration})
+  for (std::string* p : {&config.model, &config.capture_set, &config.scan_mesh, &config.rig, &config.calibration})
     if (!p->empty()) *p = fs::absolute(*p).lexically_normal().string();
   if (config.sim) config.sim->rig = fs::absolute(config.sim->rig).lexically_normal().string();
+  if (!config.scan_mesh.empty() && !fs::is_regular_file(config.scan_mesh))
+    throw InputError(Concat("scan_mesh '", config.scan_mesh, "': no such file"));
   if (fs::exists(folder / "session.json"))
     throw InputError(Concat(folder.string(), ": holds a session already; resume it (without a new configuration) ",
                             "or choose another folder"));
@@ -219,6 +237,12 @@ void ScanSession::Run(const ProgressCallback& progress, std::optional<SessionSta
       report(stage, StageProgress::Event::kSkip, 0, "no simulator truth");
       continue;
     }
+    if (stage == SessionStage::kQuality && !config_.scan_mesh.empty()) {
+      st = {{"state", "skipped"}, {"reason", "an existing scan mesh: no images to check"}};
+      Save();
+      report(stage, StageProgress::Event::kSkip, 0, "no images (an existing scan mesh)");
+      continue;
+    }
     if (!rerun && Done(stage)) {
       report(stage, StageProgress::Event::kSkip, st.value("seconds", 0.0), "done before");
       continue;
@@ -246,7 +270,7 @@ void ScanSession::Run(const ProgressCallback& progress, std::optional<SessionSta
     }
     fs::remove_all(StageFolder(stage));
     fs::remove_all(folder_ / (name + ".failed"));
-    fs::rename(partial, StageFolder(stage));
+    RenameDurably(partial, StageFolder(stage));  // its files on disk before the stage is recorded done
     const double seconds = SecondsSince(t0);
     st = {{"state", "done"}, {"seconds", seconds}, {"finished_utc", UtcTimestamp()}, {"summary", summary}};
     Save();
@@ -274,6 +298,18 @@ json ScanSession::RunStage(SessionStage stage, const fs::path& out) {
 
   switch (stage) {
     case SessionStage::kCapture: {
+      if (!config_.scan_mesh.empty()) {  // nothing to capture: the mesh is copied as it is
+        const TriangleMesh mesh = ReadMesh(config_.scan_mesh);  // InputError naming the file
+        std::string ext = fs::path(config_.scan_mesh).extension().string();
+        std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char ch) { return std::tolower(ch); });
+        fs::copy_file(config_.scan_mesh, out / ("scan" + ext));
+        const json r = {{"scan_mesh", config_.scan_mesh}, {"file", "scan" + ext}, {"vertices", mesh.NumVertices()},
+                        {"faces", mesh.NumFaces()}, {"note", "an existing scan mesh: nothing was captured"}};
+        WriteJson(out / "report.json", r);
+        return stage_summary({{"imported", "scan_mesh"}, {"vertices", mesh.NumVertices()}, {"faces", mesh.NumFaces()}},
+                             Concat("scan mesh imported from ", config_.scan_mesh, ": ", mesh.NumVertices(), " vertices, ",
+                                    mesh.NumFaces(), " faces (nothing captured)"));
+      }
       if (config_.sim) {
         const SimCaptureOutcome c = CaptureSimulatedHand(*config_.sim, cache.bundle.hand_template, out, "set");
         WriteJson(out / "report.json", c.report);
@@ -316,6 +352,22 @@ json ScanSession::RunStage(SessionStage stage, const fs::path& out) {
                            q.verdict == capture::Verdict::kAccept ? "accept" : "retake (continued): " + reasons);
     }
     case SessionStage::kReconstruct: {
+      if (!config_.scan_mesh.empty()) {  // the existing scan mesh is the scan
+        const std::string file = ReadJson(capture_dir / "report.json").at("file").get<std::string>();
+        TriangleMesh mesh = ReadMesh(capture_dir / file);
+        mesh.V *= config_.scan_mesh_scale;  // to millimetres, the unit of every file from here on
+        WriteMesh(out / "scan.ply", mesh);
+        const bool watertight = IsWatertight(mesh);
+        const json r = {{"imported", true}, {"from", "capture/" + file}, {"scale_to_mm", config_.scan_mesh_scale},
+                        {"meshing", {{"vertices", mesh.NumVertices()}, {"faces", mesh.NumFaces()}, {"watertight", watertight}}},
+                        {"cameras_used", 0}, {"note", "an existing scan mesh, converted to PLY in mm: not reconstructed"}};
+        WriteJson(out / "report.json", r);
+        return stage_summary({{"vertices", mesh.NumVertices()}, {"watertight", watertight}, {"imported", true},
+                              {"scale_to_mm", config_.scan_mesh_scale}},
+                             Concat(mesh.NumVertices(), " vertices from the imported scan mesh (not reconstructed",
+                                    config_.scan_mesh_scale == 1.0 ? "" : Concat(", scaled by ", config_.scan_mesh_scale, " to mm"),
+                                    "), watertight ", watertight ? "yes" : "no"));
+      }
       reconstruct::ReconstructionOptions options;
       options.run_colmap = config_.run_colmap;
       const capture::CaptureSet set = capture::ReadCaptureSet(capture_dir / "set");
@@ -345,7 +397,17 @@ json ScanSession::RunStage(SessionStage stage, const fs::path& out) {
           prior_off = Concat("registered without the shape prior: ", e.what());
         }
       }
-      reg::RegistrationResult r = reg::RegisterScan(cache.bundle.hand_template, cache.bundle.weights, scan, options);
+      reg::RegistrationResult r;
+      try {
+        r = reg::RegisterScan(cache.bundle.hand_template, cache.bundle.weights, scan, options);
+      } catch (const InputError& e) {
+        // register/ names its own --scale; an imported mesh's scale is the session's (or the upload's units).
+        const double d = BoundingBox(scan.V).diagonal().norm();
+        if (config_.scan_mesh.empty() || (d >= options.preparation.min_diagonal_mm && d <= options.preparation.max_diagonal_mm))
+          throw;
+        throw InputError(Concat(e.what(), "; the scan mesh's coordinates were taken times ", config_.scan_mesh_scale,
+                                " as mm: give its units (`scan --scan-mesh-scale`, or the units of the upload)"));
+      }
       if (!prior_off.empty()) r.warnings.push_back(prior_off);
       WriteRegistrationOutputs(out, r, {{"preset", config_.registration_preset}, {"shape_prior", prior.has_value()},
                                         {"template_id", cache.bundle.hand_template.id}});

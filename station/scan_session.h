@@ -6,9 +6,10 @@
 //
 //   <folder>/session.json      format, the effective configuration, each stage's state,
 //                              summary, error and seconds (rewritten atomically)
-//   <folder>/capture/          set/ (capture set), set.truth/ (simulated rig only), report.json
-//   <folder>/quality/          report.json: the quality gate's verdict and reasons
-//   <folder>/reconstruct/      scan.ply, dense_points.ply, report.json
+//   <folder>/capture/          set/ (capture set), set.truth/ (simulated rig only), report.json;
+//                              from an existing scan mesh: scan.<ply|obj|stl> (copied), report.json
+//   <folder>/quality/          report.json: the quality gate's verdict and reasons (skipped for a scan mesh)
+//   <folder>/reconstruct/      scan.ply, dense_points.ply, report.json (a scan mesh: only converted to scan.ply, in mm)
 //   <folder>/register/         registered.ply (template topology), residuals.csv, joints.json, report.json
 //   <folder>/correct/          corrected.ply (registered hand in the template posture), report.json
 //   <folder>/fit/              fitted_standard.ply, coefficients.json, report.json
@@ -45,6 +46,13 @@ struct ScanSessionConfig {
   // (imported: copied), or, with neither, the rig itself (capture::Rig on its backends).
   std::optional<SimCaptureSpec> sim;
   std::string capture_set;
+  // Or no images at all: an existing scan mesh (PLY, OBJ or STL, millimetres), copied into the
+  // session by the capture stage; the quality gate is skipped, the reconstruction only converts
+  // it to reconstruct/scan.ply, and the chain goes on from the registration.
+  std::string scan_mesh;
+  // The scan mesh's coordinates times this are millimetres (10 for cm, 1000 for m): applied when
+  // reconstruct/scan.ply is written, so every file from there on is in mm. Only with scan_mesh.
+  double scan_mesh_scale = 1.0;
   std::string rig = "config/rigs/sim-50.yaml";  // the rig's nominal cameras, unless `calibration`
   std::string calibration;            // `capture calibrate`'s file
   bool run_colmap = true;

@@ -114,6 +114,7 @@ std::string ReportHtml(const fs::path& session, const json& written) {
   const json measures = ReadIf(session / "measure" / "measurements.json");
   const json eval = ReadIf(session / "evaluate" / "evaluation.json");
   const json& config = s["config"];
+  const bool imported = !config.value("scan_mesh", "").empty();
   std::ostringstream h;
   h << "<!doctype html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>Hand scan report: "
     << Esc(config.value("patient", "")) << "</title>\n<style>"
@@ -127,12 +128,15 @@ std::string ReportHtml(const fs::path& session, const json& written) {
   h << "<h1>Hand scan report</h1>\n<table>\n"
     << Row("Patient (pseudonym)", Esc(config.value("patient", "")))
     << Row("Session", Esc(session.filename().string()) + ", started " + Esc(s.value("created_utc", "")))
-    << Row("Rig", Esc(config.value("rig", "")) +
-                      (config.value("calibration", "").empty() ? " (nominal cameras)" : ", calibration " + Esc(config["calibration"])))
+    << (imported ? Row("Source", "an existing scan mesh (imported, not captured on this rig)")
+                 : Row("Rig", Esc(config.value("rig", "")) + (config.value("calibration", "").empty()
+                                                                  ? " (nominal cameras)"
+                                                                  : ", calibration " + Esc(config["calibration"]))))
     << Row("Model", Esc(config.value("model", "")) + ", " + std::to_string(config.value("components", 0)) + " components")
     << "</table>\n";
 
   h << "<h2>Capture quality</h2>\n";
+  if (imported) h << "<p>No capture: the scan mesh was imported, so there were no images to check.</p>\n";
   if (!quality.is_null()) {
     const std::string verdict = quality.value("verdict", "");
     h << "<p>Verdict: <span class=\"" << Esc(verdict) << "\">" << Esc(verdict) << "</span></p>\n";
@@ -168,7 +172,10 @@ std::string ReportHtml(const fs::path& session, const json& written) {
   }
 
   h << "<h2>Reconstruction, registration, fit</h2>\n<table>\n";
-  if (!recon.is_null())
+  if (!recon.is_null() && recon.value("imported", false))
+    h << Row("Scan", std::to_string(recon["meshing"].value("vertices", 0)) + " vertices, watertight " +
+                         (recon["meshing"].value("watertight", false) ? "yes" : "no") + " (imported, not reconstructed)");
+  else if (!recon.is_null())
     h << Row("Scan", std::to_string(recon["meshing"].value("vertices", 0)) + " vertices, watertight " +
                          (recon["meshing"].value("watertight", false) ? "yes" : "no") + ", " +
                          std::to_string(recon.value("cameras_used", 0)) + " cameras used");

@@ -4,7 +4,7 @@ pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
 find_package(OpenSSL REQUIRED)  # the HTTPS server's context (Debian's httplib is built with OpenSSL)
 
 hs_add_library(hs_web
-  SOURCES job_queue.cpp login_throttle.cpp mesh_files.cpp server.cpp  # mesh_files.cpp before server.cpp: see mesh_files.h
+  SOURCES job_queue.cpp leftovers.cpp login_throttle.cpp mesh_files.cpp server.cpp  # mesh_files.cpp before server.cpp: see mesh_files.h
   PUBLIC_DEPS hs_catalogue hs_core Threads::Threads
   PRIVATE_DEPS PkgConfig::HTTPLIB OpenSSL::SSL OpenSSL::Crypto)
 # Where `handstation serve` finds the UI unless --ui says otherwise.

@@ -6,6 +6,7 @@
 #include "core/file_util.h"
 #include "core/mesh_decimate.h"
 #include "core/mesh_io.h"
+#include "core/mesh_measures.h"
 
 namespace hs::web {
 namespace fs = std::filesystem;
@@ -53,6 +54,18 @@ MeshSummary CheckMeshUpload(std::string_view bytes, const std::string& extension
   if (mesh.NumFaces() == 0) throw InputError(Concat(source, ": no triangles (a point cloud is not a scan mesh)"));
   const std::string name = format == MeshFormat::kObj ? "obj" : format == MeshFormat::kStl ? "stl" : "ply";
   return {name, mesh.NumVertices(), mesh.NumFaces(), mesh.HasColors()};
+}
+
+double MeshFileDiagonal(const fs::path& path) { return BoundingBox(ReadMesh(path).V).diagonal().norm(); }
+
+void CopyMeshScaled(const fs::path& from, const fs::path& to, double scale) {
+  if (scale == 1.0) {
+    fs::copy_file(from, to, fs::copy_options::overwrite_existing);
+    return;
+  }
+  TriangleMesh mesh = ReadMesh(from);
+  mesh.V *= scale;
+  WriteMesh(to, mesh);
 }
 
 }  // namespace hs::web

@@ -11,6 +11,12 @@
 
 namespace hs::web {
 
+// What the 3D viewer asks for first: the export's deviation.ply at this many triangles
+// (VIEWER_FACES in web/static/app.js: keep the two equal). The server makes that cache entry
+// when a session's chain has written its export, so the first view is served from the cache.
+inline constexpr int kViewerFaces = 16000;
+inline constexpr const char* kViewerMesh = "deviation.ply";
+
 struct DecimatedFile {
   std::filesystem::path path;  // the cached copy, or `original` itself when it has no more faces than asked
   int faces = 0, original_faces = 0;
@@ -37,5 +43,13 @@ struct MeshSummary {
 // then the whole content parsed by core/mesh_io.h: InputError naming `source` and what is
 // wrong (truncated, bad counts, indices out of range, NaN, no faces, ...).
 MeshSummary CheckMeshUpload(std::string_view bytes, const std::string& extension, const std::string& source);
+
+// The bounding-box diagonal of a mesh file in its units (the stand-in registration's scale
+// check); InputError naming the file when it is not a readable mesh.
+double MeshFileDiagonal(const std::filesystem::path& path);
+
+// `from` with every coordinate times `scale` written to `to` (atomically, the format from its
+// extension); with scale 1 the file is copied byte for byte.
+void CopyMeshScaled(const std::filesystem::path& from, const std::filesystem::path& to, double scale);
 
 }  // namespace hs::web

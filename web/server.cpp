@@ -6,6 +6,7 @@
 #include <sodium.h>
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <fstream>
 #include <optional>
@@ -13,8 +14,10 @@
 #include <regex>
 #include <set>
 
+#include "core/durable.h"
 #include "core/error.h"
 #include "core/file_util.h"
+#include "web/leftovers.h"
 #include "web/mesh_files.h"
 
 namespace hs::web {
@@ -35,7 +38,8 @@ struct ApiError : std::runtime_error {
 
 void SendJson(httplib::Response& res, int status, const json& body) {
   res.status = status;
-  res.set_content(body.dump(), "application/json");
+  // Client text echoed in a message may be invalid UTF-8: replaced, never a throw.
+  res.set_content(body.dump(-1, ' ', false, json::error_handler_t::replace), "application/json");
 }
 
 void SendError(httplib::Response& res, int status, const std::string& message) {
@@ -130,6 +134,29 @@ std::string MimeType(const fs::path& p) {
 
 // Where a scan session's files live, relative to the data folder.
 std::string SessionFolder(int64_t session_id) { return Concat("captures/session_", session_id); }
+// Where the viewer's decimated copies of a session's exports are cached (web/mesh_files.h).
+fs::path ViewerCacheFolder(const fs::path& data_dir, int64_t session_id) {
+  return data_dir / "cache" / Concat("session_", session_id);
+}
+
+// The catalogue's stage state that a job kind's work moves ("" for none).
+std::string JobStage(const std::string& kind) {
+  if (kind == "capture") return "capture";
+  if (kind == "register") return "register";
+  return "";
+}
+
+// Where an imported scan is on its way to the template: "registered", the state of its
+// registration job (queued, running, failed, interrupted) with its progress and message,
+// or "unavailable" when the station registers no imports.
+json ImportRegistration(const catalogue::Scan& scan, const std::optional<catalogue::Job>& job) {
+  if (!scan.mesh_path.empty()) return {{"state", "registered"}, {"job_id", job ? job->id : 0}};
+  if (!job) return {{"state", "unavailable"}, {"message", "this station does not register imported scans (no model)"}};
+  json r = {{"state", job->state}, {"job_id", job->id}, {"progress", job->progress}, {"message", job->message}};
+  if (job->state == "done") r = {{"state", "failed"}, {"job_id", job->id}, {"message", "ended without a registered mesh"}};
+  if (r["state"] == "failed") r["error"] = r["message"];
+  return r;
+}
 
 // A file of `root` (canonical) named by a relative URL path; 400 for anything that
 // could leave the folder (.., ., backslashes, NUL, absolute, a symlink out), 404 when absent.
@@ -161,6 +188,16 @@ std::string UploadExtension(const std::string& file_name) {
   const size_t dot = file_name.rfind('.');
   if (dot == std::string::npos || file_name.find_first_of("/\\", dot) != std::string::npos) return "";
   return file_name.substr(dot, 8);
+}
+
+// An upload's `units` field: the factor that takes its coordinates to millimetres.
+double ImportScaleToMm(const std::string& units) {
+  if (units == "mm") return 1.0;
+  if (units == "cm") return 10.0;
+  if (units == "m") return 1000.0;
+  static const std::regex kPrintable("[A-Za-z0-9 ._-]{0,16}");  // echoed only when harmless
+  throw ApiError(400, Concat("units: ", std::regex_match(units, kPrintable) ? "'" + units + "'" : std::string("the value given"),
+                             " is not one of mm, cm, m (the unit of the mesh's coordinates)"));
 }
 
 constexpr int kMinDecimatedFaces = 100, kMaxDecimatedFaces = 2'000'000;
@@ -314,6 +351,24 @@ Stages TestStages(std::chrono::milliseconds step, int steps) {
                              {"generalization_sd_mm", sd}, {"specificity_mean_mm", spec}, {"specificity_sd_mm", sd}}}}});
     return json{{"method", "test"}, {"num_scans", scans.size()}, {"files", {"model.json", "evaluation.json"}}};
   };
+  s.register_import = [step, steps](const StageContext& ctx, const std::string& mesh_rel, const std::string& out_rel) {
+    const fs::path out = ctx.data_dir / out_rel, mesh = ctx.data_dir / mesh_rel;
+    fs::remove_all(out);
+    EnsureDirectory(out);
+    for (int i = 0; i < steps; ++i) {
+      std::this_thread::sleep_for(step);
+      ctx.progress(double(i + 1) / (steps + 1), Concat("test registration step ", i + 1, "/", steps));
+    }
+    // The upload's units as the real stage takes them: the coordinates times scale_to_mm are mm.
+    const double scale = ctx.params.value("scale_to_mm", 1.0);
+    const double d = MeshFileDiagonal(mesh) * scale;
+    if (!(d >= 80 && d <= 700))
+      throw InputError(Concat("scan size ", d, " (bounding-box diagonal", scale == 1.0 ? "" : Concat(", scaled by ", scale),
+                              ") is outside the 80..700 mm expected for a hand in millimetres (test registration)"));
+    const std::string name = "registered" + mesh.extension().string();
+    CopyMeshScaled(mesh, out / name, scale);
+    return CaptureOutput{out_rel, out_rel + "/" + name, {{"stage", "test"}, {"diagonal_mm", d}, {"scale_to_mm", scale}}};
+  };
   return s;
 }
 
@@ -342,6 +397,7 @@ Server::Server(ServerOptions options, Stages stages) : options_(std::move(option
     vendor_root_ = fs::canonical(options_.vendor_dir);
   catalogue_ = std::make_unique<catalogue::Catalogue>(options_.data_dir, options_.catalogue);
   recovery_ = catalogue_->MarkInterruptedWork();
+  RemoveLeftovers(*catalogue_, std::cerr);  // after the marking: it tells what a resume can still use
   login_throttle_ = std::make_unique<LoginThrottle>(*catalogue_, options_.login_throttle);
   queue_ = std::make_unique<JobQueue>(options_.jobs);
   Routes();
@@ -394,7 +450,8 @@ void Server::SubmitJob(int64_t job_id) {
   if (!queued) {
     catalogue_->UpdateJob(job_id, "interrupted", 0, "job queue full when submitted; resume it later");
     const auto job = catalogue_->FindJob(job_id);
-    if (job && job->session_id > 0) catalogue_->SetStageState(job->session_id, "capture", "interrupted");
+    if (job && job->session_id > 0 && !JobStage(job->kind).empty())
+      catalogue_->SetStageState(job->session_id, JobStage(job->kind), "interrupted");
     throw ApiError(503, Concat("job queue full (", options_.jobs.capacity, " waiting); try again shortly"));
   }
 }
@@ -442,6 +499,7 @@ void Server::RunJob(int64_t job_id) {
         catalogue_->SetStageState(job->session_id, "reconstruct", "done");
         catalogue_->SetStageState(job->session_id, "register", "done");
       }
+      PrebuildViewerMesh(ctx, job->session_id);
       catalogue_->UpdateJob(job_id, "done", 1, "scan " + scan.opaque_id,
                             {{"scan_id", scan.id}, {"opaque_id", scan.opaque_id}, {"report", out.report}});
     } else if (job->kind == "rebuild") {
@@ -464,16 +522,37 @@ void Server::RunJob(int64_t job_id) {
       const int version = catalogue_->NextModelVersion();
       const std::string rel = Concat("models/v", version);
       fs::remove_all(options_.data_dir / rel);  // an orphan of a kill between rename and commit
-      fs::rename(tmp, options_.data_dir / rel);
+      RenameDurably(tmp, options_.data_dir / rel);  // the files on disk before the row that points at them
       catalogue_->AddModel(version, rel, params, ids);
       catalogue_->UpdateJob(job_id, "done", 1, Concat("model v", version), {{"version", version}});
+    } else if (job->kind == "register") {
+      const auto scan = catalogue_->FindScan(job->params.value("scan_id", int64_t{0}));
+      if (!scan) throw InputError(Concat("scan ", job->params.value("scan_id", int64_t{0}), ": not found"));
+      auto registered = [&](const catalogue::Scan& s, const json& report) {
+        catalogue_->UpdateJob(job_id, "done", 1, "registered " + s.opaque_id,
+                              {{"scan_id", s.id}, {"opaque_id", s.opaque_id}, {"mesh_path", s.mesh_path}, {"report", report}});
+      };
+      // Killed after the scan's registration, before this job's end: the registration is done.
+      if (!scan->mesh_path.empty()) {
+        catalogue_->SetStageState(scan->session_id, "register", "done");
+        registered(*scan, nullptr);
+        return;
+      }
+      if (!stages_.register_import) throw InputError("this station does not register imported scans (started without a model)");
+      catalogue_->SetStageState(scan->session_id, "register", "running");
+      const CaptureOutput out =
+          stages_.register_import(ctx, job->params.at("mesh").get<std::string>(), SessionFolder(scan->session_id));
+      const Account owner{job->owner_id, job->owner};
+      const catalogue::Scan done = catalogue_->SetScanRegistered(scan->id, out.mesh_path, owner);
+      PrebuildViewerMesh(ctx, scan->session_id);
+      registered(done, out.report);
     } else {
       throw InputError(Concat("unknown job kind '", job->kind, "'"));
     }
   } catch (const std::exception& e) {
-    if (job->kind == "capture" && job->session_id > 0) {
+    if (!JobStage(job->kind).empty() && job->session_id > 0) {
       try {
-        catalogue_->SetStageState(job->session_id, "capture", "failed");
+        catalogue_->SetStageState(job->session_id, JobStage(job->kind), "failed");
       } catch (...) {
       }
     }
@@ -486,15 +565,32 @@ void Server::RunJob(int64_t job_id) {
 DecimatedFile Server::DecimatedExport(int64_t session_id, const std::string& name, const fs::path& original, int faces) {
   std::lock_guard lock(decimate_mutex_);  // one decimation at a time: the station has two cores
   try {
-    return DecimateCached(original, name, options_.data_dir / "cache" / Concat("session_", session_id), faces);
+    return DecimateCached(original, name, ViewerCacheFolder(options_.data_dir, session_id), faces);
   } catch (const InputError& e) {
     std::cerr << "handstation serve: session " << session_id << ": " << e.what() << "\n";
     throw ApiError(500, Concat(name, " cannot be read as a mesh (logged on the station)"));
   }
 }
 
+void Server::PrebuildViewerMesh(const StageContext& ctx, int64_t session_id) {
+  const fs::path file = options_.data_dir / SessionFolder(session_id) / "export" / kViewerMesh;
+  if (!fs::is_regular_file(file)) return;  // no 3D result (a capture without the chain)
+  try {
+    ctx.progress(1, "preparing the 3D view");
+    const auto t0 = std::chrono::steady_clock::now();
+    std::lock_guard lock(decimate_mutex_);  // a view asked meanwhile waits, then finds it cached
+    const DecimatedFile d = DecimateCached(file, kViewerMesh, ViewerCacheFolder(options_.data_dir, session_id), kViewerFaces);
+    std::cerr << "handstation serve: session " << session_id << ": " << kViewerMesh << " for the viewer, " << d.faces
+              << " of " << d.original_faces << " faces, in "
+              << std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() << " s\n";
+  } catch (const std::exception& e) {
+    std::cerr << "handstation serve: session " << session_id << ": the viewer's mesh is not prepared ahead (" << e.what()
+              << "); the job goes on\n";
+  }
+}
+
 catalogue::Scan Server::StoreImport(int64_t subject_id, const std::string& bytes, const MeshSummary& mesh,
-                                    const Account& curator) {
+                                    const std::string& units, const Account& curator) {
   // A name of the server's choosing; the client's file name is neither a path nor stored.
   const std::string rel = Concat("imports/import_", catalogue::RandomHex(8));
   const fs::path folder = options_.data_dir / rel;
@@ -506,13 +602,14 @@ catalogue::Scan Server::StoreImport(int64_t subject_id, const std::string& bytes
     WriteFileAtomically(partial / name, [&](std::ostream& out) { out.write(bytes.data(), static_cast<std::streamsize>(bytes.size())); });
     WriteJson(partial / "import.json", {{"format", "handstation.import/1"}, {"mesh", name}, {"mesh_format", mesh.format},
                                         {"bytes", bytes.size()}, {"vertices", mesh.vertices}, {"faces", mesh.faces},
-                                        {"colors", mesh.colors}, {"imported_by", curator.username},
+                                        {"colors", mesh.colors}, {"units", units}, {"scale_to_mm", ImportScaleToMm(units)},
+                                        {"imported_by", curator.username},
                                         {"imported_utc", catalogue::UtcNow()}});
-    fs::rename(partial, folder);
+    RenameDurably(partial, folder);
     // The files first, their row second: a kill in between leaves an orphan folder, never a row without files.
     return catalogue_->ImportScan(subject_id, rel, catalogue::ChecksumPath(folder), curator,
                                   Concat(mesh.format, ", ", mesh.vertices, " vertices, ", mesh.faces, " faces, ", bytes.size(),
-                                         " bytes"));
+                                         " bytes, units ", units));
   } catch (...) {
     std::error_code ec;
     fs::remove_all(partial, ec);
@@ -843,6 +940,7 @@ void Server::Routes() {
       const DecimatedFile d = DecimatedExport(s->id, name, file, FacesParameter(r.http.get_param_value("faces"), name));
       r.res.set_header("X-Mesh-Faces", std::to_string(d.faces));
       r.res.set_header("X-Mesh-Original-Faces", std::to_string(d.original_faces));
+      r.res.set_header("X-Mesh-Cache", d.from_cache ? "hit" : "miss");
       decimated = Concat(" (", d.faces, " of ", d.original_faces, " faces", d.from_cache ? ", cached" : "", ")");
       file = d.path;
     }
@@ -967,7 +1065,7 @@ void Server::Routes() {
       patch["rerun_from"] = r.body["rerun_from"];
     }
     catalogue_->RequeueJob(id, patch);
-    if (j->session_id > 0) catalogue_->SetStageState(j->session_id, "capture", "queued");
+    if (j->session_id > 0 && !JobStage(j->kind).empty()) catalogue_->SetStageState(j->session_id, JobStage(j->kind), "queued");
     SubmitJob(id);
     catalogue_->Audit(r.who(), "job.resume", 0,
                       Concat("job ", id, " (", j->kind, ")", patch["rerun_from"].is_string()
@@ -1009,20 +1107,47 @@ void Server::Routes() {
     if (subject->consent == catalogue::Consent::kWithdrawn)
       throw ApiError(409, Concat("subject ", subject->pseudonym, " has withdrawn consent: no new scans"));
     for (const auto& part : r.http.files)
-      if (part.first != "mesh")
-        throw ApiError(400, Concat("unexpected part '", part.first.substr(0, 64), "': send the file as the one part named 'mesh'"));
+      if (part.first != "mesh" && part.first != "units")
+        throw ApiError(400, Concat("unexpected part '", part.first.substr(0, 64),
+                                   "': send the file as the one part named 'mesh' (and its unit as 'units')"));
     if (r.http.files.count("mesh") != 1) throw ApiError(400, "mesh: expected one file part named 'mesh'");
+    if (r.http.files.count("units") > 1) throw ApiError(400, "units: given more than once");
+    const std::string units = r.http.files.count("units") ? r.http.files.find("units")->second.content : "mm";
+    const double scale_to_mm = ImportScaleToMm(units);  // 400 naming the field and the units allowed
     const httplib::MultipartFormData& file = r.http.files.find("mesh")->second;
     const MeshSummary mesh = CheckMeshUpload(file.content, UploadExtension(file.filename), "mesh");
-    const catalogue::Scan scan = StoreImport(subject->id, file.content, mesh, r.who());
+    const catalogue::Scan scan = StoreImport(subject->id, file.content, mesh, units, r.who());
+    // The rest of the chain (registration to the template) as a job; a full queue leaves it
+    // interrupted, to be resumed, and the import stands.
+    std::optional<catalogue::Job> job;
+    if (stages_.register_import) {
+      job = catalogue_->CreateJob("register",
+                                  {{"session_id", scan.session_id}, {"scan_id", scan.id}, {"pseudonym", scan.pseudonym},
+                                   {"mesh", Concat(scan.path, "/scan.", mesh.format)}, {"units", units},
+                                   {"scale_to_mm", scale_to_mm}},
+                                  r.who(), scan.session_id);
+      catalogue_->SetStageState(scan.session_id, "register", "queued");
+      try {
+        SubmitJob(job->id);
+      } catch (const ApiError&) {
+      }
+      job = catalogue_->FindJob(job->id);
+    }
     r.res.status = 201;
-    return json{{"scan", ToJson(scan)},
+    json scan_json = ToJson(scan);
+    scan_json["registration"] = ImportRegistration(scan, job);
+    return json{{"scan", scan_json}, {"job", job ? ToJson(*job) : json()},
                 {"mesh", {{"format", mesh.format}, {"vertices", mesh.vertices}, {"faces", mesh.faces},
-                          {"colors", mesh.colors}, {"bytes", file.content.size()}}}};
+                          {"colors", mesh.colors}, {"bytes", file.content.size()}, {"units", units}}}};
   }, kMultipartBody));
   http.Get("/api/scans", wrap(kCurator, false, [this](Request& r) {
     json out = json::array();
-    for (const auto& s : catalogue_->ListScans()) out.push_back(ToJson(s));
+    for (const auto& s : catalogue_->ListScans()) {
+      json j = ToJson(s);
+      j["registration"] = s.source == "import" ? ImportRegistration(s, catalogue_->LatestJobOfSession(s.session_id, "register"))
+                                               : json();
+      out.push_back(j);
+    }
     catalogue_->Audit(r.who(), "view.scans", 0, Concat(out.size(), " scans"));
     return out;
   }));

@@ -75,6 +75,15 @@ struct CaptureOutput {
 };
 using CaptureStage = std::function<CaptureOutput(const StageContext&, const std::string& out_rel)>;
 
+// The rest of the chain for a curator's imported scan mesh: registration to the template (and
+// what follows it) of the mesh at data_dir/mesh_rel, written into data_dir/out_rel (the import's
+// scan session folder; a leftover of an interrupted attempt may be there: resume or replace it).
+// The mesh's coordinates times ctx.params["scale_to_mm"] (the upload's units; absent: 1) are mm.
+// Returns the folder and the template-topology mesh relative to the data folder; throws (an
+// InputError naming the cause) when the mesh cannot be registered (not a hand, wrong scale).
+using ImportRegisterStage =
+    std::function<CaptureOutput(const StageContext&, const std::string& mesh_rel, const std::string& out_rel)>;
+
 // A model rebuild from the training set into out_dir (a fresh folder); returns
 // the model's parameters/report (stored with the model version).
 using RebuildStage = std::function<nlohmann::json(const StageContext&, const std::vector<catalogue::Scan>& scans,
@@ -98,6 +107,7 @@ struct PreviewSource {
 struct Stages {
   CaptureStage capture;
   RebuildStage rebuild;
+  ImportRegisterStage register_import;  // may be empty: imported scans are then kept unregistered
   PreviewSource preview;
   // A small JPEG of one capture-set image (at most max_px wide and high); empty:
   // the image file is served as it is.
@@ -106,8 +116,10 @@ struct Stages {
 
 // Stand-ins that need no rig and no model code: the capture writes a small
 // capture.json and a one-triangle mesh.obj in `steps` steps of `step` each; the
-// rebuild writes model.json listing the opaque scan ids. For tests and for
-// running the UI without the chain.
+// rebuild writes model.json listing the opaque scan ids; the import registration
+// copies the mesh as registered.<ext> after refusing, like the real one, a mesh whose
+// bounding-box diagonal is outside 80 to 700 mm (not a hand in millimetres). For
+// tests and for running the UI without the chain.
 Stages TestStages(std::chrono::milliseconds step = std::chrono::milliseconds(100), int steps = 5);
 
 class Server {
@@ -133,8 +145,9 @@ class Server {
   void SubmitJob(int64_t job_id);  // throws 503 when the queue is full
   // Writes an uploaded mesh (already parsed) and its import.json into imports/import_<random>/
   // (built in a .partial folder, then renamed) and records it; removes what it wrote on failure.
+  // units: the unit of its coordinates (mm, cm or m: checked already), kept in import.json.
   catalogue::Scan StoreImport(int64_t subject_id, const std::string& bytes, const MeshSummary& mesh,
-                              const catalogue::Account& curator);
+                              const std::string& units, const catalogue::Account& curator);
   void RunJob(int64_t job_id);
   // The session as JSON with "report" (export/report.html exists), "deviation"
   // (export/deviation.ply exists) and "quality" (the quality gate's verdict or null).
@@ -144,6 +157,10 @@ class Server {
   // <data>/cache/session_<id>/ (web/mesh_files.h); 500 when the export is not a readable mesh.
   DecimatedFile DecimatedExport(int64_t session_id, const std::string& name, const std::filesystem::path& original,
                                 int faces);
+  // The viewer's first mesh of a session whose chain has just written its export (kViewerMesh
+  // at kViewerFaces, web/mesh_files.h) made now; a failure is logged, never thrown (the viewer's
+  // request then decimates it, or says why it cannot).
+  void PrebuildViewerMesh(const StageContext& ctx, int64_t session_id);
 
   struct PreviewCache {
     std::string jpeg, jpeg_small;

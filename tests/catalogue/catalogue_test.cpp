@@ -248,6 +248,28 @@ TEST(Catalogue, AnImportedScanGetsASessionOfItsOwnAndNeedsAConsentingSubject) {
     EXPECT_NE(std::string(e.what()).find("imported, not registered"), std::string::npos) << e.what();
   }
   EXPECT_TRUE(c.TrainingSet().empty());
+
+  // Registered to the template (the server's register job), it may enter; its upload stays as it was.
+  const std::string mesh = Concat("captures/session_", scan.session_id, "/register/registered.ply");
+  EXPECT_THROW(c.SetScanRegistered(scan.id, "../registered.ply", cora), InputError);
+  EXPECT_THROW(c.SetScanRegistered(scan.id, "", cora), InputError);
+  EXPECT_THROW(c.SetScanRegistered(999, mesh, cora), InputError);
+  EXPECT_TRUE(c.FindScan(scan.id)->mesh_path.empty()) << "a refused registration changed the row";
+  const Job job = c.CreateJob("register", {{"scan_id", scan.id}}, cora, scan.session_id);
+  c.CreateJob("capture", nlohmann::json::object(), cora, scan.session_id);
+  EXPECT_EQ(c.LatestJobOfSession(scan.session_id, "register")->id, job.id);
+  EXPECT_FALSE(c.LatestJobOfSession(scan.session_id, "rebuild").has_value());
+  const Scan registered = c.SetScanRegistered(scan.id, mesh, cora);
+  EXPECT_EQ(registered.mesh_path, mesh);
+  EXPECT_EQ(registered.source, "import");
+  EXPECT_EQ(registered.path, "imports/import_00ff");
+  EXPECT_EQ(registered.checksum, "abcd");
+  EXPECT_EQ(c.FindScanSession(scan.session_id)->register_state, "done");
+  EXPECT_EQ(c.ListAudit(1).at(0).action, "scan.register");
+  EXPECT_NO_THROW(c.SetScanRegistered(scan.id, mesh, cora)) << "the same mesh again (a resumed job)";
+  EXPECT_THROW(c.SetScanRegistered(scan.id, "captures/other.ply", cora), InputError);
+  c.SetInTrainingSet(scan.id, true, cora);
+  EXPECT_EQ(c.TrainingSet().size(), 1u);
   const size_t sessions = c.ListScanSessions().size(), scans = c.ListScans().size();
   EXPECT_THROW(c.ImportScan(s.id, "../outside", "abcd", cora, ""), InputError);
   EXPECT_THROW(c.ImportScan(s.id, "/abs/path", "abcd", cora, ""), InputError);

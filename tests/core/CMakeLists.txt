@@ -2,6 +2,7 @@ hs_add_test(core_test
   SOURCES
     transform_test.cpp
     file_util_test.cpp
+    durable_test.cpp
     mesh_io_test.cpp
     mesh_decimate_test.cpp
     mesh_measures_test.cpp

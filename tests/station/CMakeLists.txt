@@ -11,8 +11,9 @@ target_compile_definitions(station_test PRIVATE HS_HANDSTATION_EXE="$<TARGET_FIL
 add_dependencies(station_test handstation)
 
 # `handstation serve` SIGKILLed at seven points of the real model rebuild and at three of the
-# capture stage, restarted and resumed over HTTP (tests/station/serve_kill_test.cpp). Measured:
-# 7 to 29 s (rebuild) and 6 to 10 s (capture) at load 2 to 5, 86 s and 50 s at load 6 to 8;
+# capture stage, and once during an imported scan's registration, restarted and resumed over HTTP
+# (tests/station/serve_kill_test.cpp). Measured: 7 to 29 s (rebuild), 6 to 10 s (capture) and 21 s
+# (import) at load 2 to 5, 86 s and 50 s (rebuild, capture) at load 6 to 8;
 # TIMEOUT for a heavily loaded machine.
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)

@@ -9,6 +9,7 @@
 #include <unistd.h>
 
 #include <chrono>
+#include <cmath>
 #include <cstdlib>
 #include <fstream>
 #include <optional>
@@ -66,6 +67,46 @@ TEST(ScanSession, ConfigurationErrorsNameTheField) {
   c.capture_set = "/some/set";
   EXPECT_THROW(c.Check(), InputError);  // two capture sources
   c.capture_set.clear();
+  // An existing scan mesh replaces the capture: with a simulated subject or a capture set it is refused, naming both.
+  c.scan_mesh = "/some/scan.ply";
+  for (const bool with_set : {false, true}) {
+    c.capture_set = with_set ? "/some/set" : "";
+    try {
+      c.Check();
+      ADD_FAILURE() << "scan_mesh with " << (with_set ? "sim and capture_set" : "sim") << " accepted";
+    } catch (const InputError& e) {
+      const std::string what = e.what();
+      EXPECT_NE(what.find("scan_mesh and sim"), std::string::npos) << what;
+      EXPECT_EQ(what.find("capture_set") != std::string::npos, with_set) << what;
+    }
+  }
+  c.sim.reset();
+  c.capture_set = "/some/set";
+  EXPECT_THROW(c.Check(), InputError);
+  c.capture_set.clear();
+  EXPECT_NO_THROW(c.Check());
+  EXPECT_EQ(ScanSessionConfig::FromJson(c.ToJson(), "test").scan_mesh, "/some/scan.ply");
+  json before_scan_mesh = c.ToJson();
+  before_scan_mesh.erase("scan_mesh");  // a session written before the option
+  EXPECT_EQ(ScanSessionConfig::FromJson(before_scan_mesh, "test").scan_mesh, "");
+  // Its scale to mm: positive and finite, named when not; 1 for sessions written before it.
+  for (const double bad : {0.0, -1000.0, std::nan(""), HUGE_VAL}) {
+    c.scan_mesh_scale = bad;
+    try {
+      c.Check();
+      ADD_FAILURE() << "scan_mesh_scale " << bad << " accepted";
+    } catch (const InputError& e) {
+      EXPECT_NE(std::string(e.what()).find("scan_mesh_scale"), std::string::npos) << e.what();
+    }
+  }
+  c.scan_mesh_scale = 1000;
+  EXPECT_EQ(ScanSessionConfig::FromJson(c.ToJson(), "test").scan_mesh_scale, 1000);
+  before_scan_mesh.erase("scan_mesh_scale");
+  EXPECT_EQ(ScanSessionConfig::FromJson(before_scan_mesh, "test").scan_mesh_scale, 1);
+  c.scan_mesh.clear();
+  EXPECT_THROW(c.Check(), InputError) << "a scale without a scan mesh";
+  c.scan_mesh_scale = 1;
+  c.sim = SimCaptureSpec{};
   c.registration_preset = "flexed";
   EXPECT_THROW(c.Check(), InputError);
   c.registration_preset = "standard";
@@ -251,6 +292,101 @@ TEST(ScanSession, KilledScanResumesToAFittedModelAndRecovers) {
   resumed.Run(third.callback(), SessionStage::kCorrect);
   EXPECT_EQ(third.With(Event::kDone), Stages(static_cast<int>(SessionStage::kCorrect), kNumSessionStages - 1));
   EXPECT_FALSE(fs::exists(folder / "fit.failed"));
+}
+
+// A session from an existing scan mesh (the simulator's scan-like mesh of a new hand, with its
+// holes, spikes, forearm stub and fused fingers): no capture, quality gate or reconstruction,
+// registered and fitted like a captured scan; checked against the simulator's truth. Then a
+// mesh that is no hand: the registration fails naming why and the stages before it stay.
+TEST(ScanSession, AnExistingScanMeshIsRegisteredAndFitted) {
+  TempDir dir("scan_session_mesh");
+  const fs::path model = BuildModel(dir.path);
+  station::Run(Concat("sim population --count 1 --seed 1001 --template ", (dir.path / "pop" / "template").string(), " --out ",
+             (dir.path / "new").string()));
+  const fs::path subject = dir.path / "new" / "subject_000";
+  ScanSessionConfig c;
+  c.patient = "IMP-0001";
+  c.model = model.string();
+  c.scan_mesh = (subject / "scan.ply").string();
+  c.components = 8;  // of the 11 a 12-subject model has
+  c.pdf = false;
+  const fs::path folder = dir.path / "session";
+  ScanSession session = ScanSession::Create(folder, c);
+  Recorder events;
+  const auto t0 = std::chrono::steady_clock::now();
+  session.Run(events.callback());
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  EXPECT_EQ(events.With(Event::kSkip), (std::vector<std::string>{"quality", "evaluate"}));
+  EXPECT_EQ(events.With(Event::kDone), (std::vector<std::string>{"capture", "reconstruct", "register", "correct", "fit",
+                                                                  "restore", "measure", "export"}));
+  const json state = ReadJson(folder / "session.json");
+  EXPECT_NE(state["stages"]["capture"]["summary"]["line"].get<std::string>().find("nothing captured"), std::string::npos);
+  EXPECT_EQ(state["stages"]["quality"]["state"], "skipped");
+  EXPECT_NE(state["stages"]["quality"]["reason"].get<std::string>().find("scan mesh"), std::string::npos);
+  EXPECT_EQ(state["stages"]["evaluate"]["state"], "skipped");
+  EXPECT_EQ(ReadTextFile(folder / "capture" / "scan.ply"), ReadTextFile(subject / "scan.ply")) << "copied as it is";
+  const TriangleMesh original = ReadMesh(subject / "scan.ply");
+  EXPECT_EQ(ReadMesh(folder / "reconstruct" / "scan.ply").NumVertices(), original.NumVertices());
+
+  // Against the simulator's truth: the registration per vertex, the fitted model in the scan posture.
+  const TriangleMesh truth = ReadMesh(subject / "posed.ply");
+  const TriangleMesh registered = ReadMesh(folder / "register" / "registered.ply");
+  ASSERT_EQ(registered.NumVertices(), truth.NumVertices()) << "not of the template's topology";
+  const double registration_mm = (registered.V - truth.V).rowwise().norm().mean();
+  const double fit_mm = (ReadMesh(folder / "restore" / "fitted_restored.ply").V - truth.V).rowwise().norm().mean();
+  const double length_mm = ReadJson(folder / "measure" / "measurements.json")["hand_length_mm"].get<double>();
+  std::printf("[ figures  ] existing scan mesh (%d vertices) to a fitted model in %.1f s: registration %.3f mm mean per "
+              "vertex, fit in the scan posture %.3f mm, hand length %.1f mm\n",
+              original.NumVertices(), seconds, registration_mm, fit_mm, length_mm);
+  for (int i = 0; i < kNumSessionStages; ++i) {
+    const json& st = state["stages"][StageName(static_cast<SessionStage>(i))];
+    std::printf("  %-12s %-8s %6.2f s\n", StageName(static_cast<SessionStage>(i)), st.value("state", "").c_str(),
+                st.value("seconds", 0.0));
+  }
+  EXPECT_LT(registration_mm, 1.0);  // 0.46 mm measured (issue 4's goal: under 1 mm)
+  EXPECT_LT(fit_mm, 1.5);           // 0.60 mm measured
+  EXPECT_GT(length_mm, 150);
+  EXPECT_LT(length_mm, 230);
+  EXPECT_TRUE(fs::is_regular_file(folder / "export" / "fitted_restored.stl"));
+  EXPECT_NE(ReadTextFile(folder / "export" / "report.html").find("an existing scan mesh"), std::string::npos);
+
+  // A scan mesh that is not there: refused before the session folder is made.
+  c.scan_mesh = (dir.path / "missing.ply").string();
+  EXPECT_THROW(ScanSession::Create(dir.path / "missing", c), InputError);
+  EXPECT_FALSE(fs::exists(dir.path / "missing"));
+
+  // A mesh that is no hand at this scale (a 10 mm tetrahedron): register fails and says why.
+  WriteTextAtomically(dir.path / "tiny.obj", "v 0 0 0\nv 10 0 0\nv 0 10 0\nv 0 0 10\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n");
+  c.scan_mesh = (dir.path / "tiny.obj").string();
+  ScanSession tiny = ScanSession::Create(dir.path / "tiny", c);
+  try {
+    tiny.Run();
+    ADD_FAILURE() << "a tetrahedron was registered";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("stage register failed"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("expected for a hand in millimetres"), std::string::npos) << e.what();
+  }
+  const json failed = ReadJson(dir.path / "tiny" / "session.json");
+  EXPECT_EQ(failed["stages"]["register"]["state"], "failed");
+  EXPECT_EQ(failed["stages"]["reconstruct"]["state"], "done");
+  EXPECT_TRUE(fs::is_regular_file(dir.path / "tiny" / "reconstruct" / "scan.ply"));
+  EXPECT_FALSE(fs::exists(dir.path / "tiny" / "register"));
+
+  // The same tetrahedron in metres with its scale: converted to mm in reconstruct/scan.ply (the
+  // copy in capture/ as given), and the registration sees the same 10 mm tetrahedron.
+  WriteTextAtomically(dir.path / "tiny_m.obj", "v 0 0 0\nv 0.01 0 0\nv 0 0.01 0\nv 0 0 0.01\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n");
+  c.scan_mesh = (dir.path / "tiny_m.obj").string();
+  c.scan_mesh_scale = 1000;
+  ScanSession metres = ScanSession::Create(dir.path / "tiny_m", c);
+  try {
+    metres.Run();
+    ADD_FAILURE() << "a tetrahedron was registered";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("17.3"), std::string::npos) << "its size in mm: " << e.what();
+  }
+  EXPECT_EQ(ReadTextFile(dir.path / "tiny_m" / "capture" / "scan.obj"), ReadTextFile(dir.path / "tiny_m.obj"));
+  EXPECT_NEAR(ReadMesh(dir.path / "tiny_m" / "reconstruct" / "scan.ply").V.maxCoeff(), 10.0, 1e-9);
+  EXPECT_EQ(ReadJson(dir.path / "tiny_m" / "reconstruct" / "report.json")["scale_to_mm"], 1000);
 }
 
 }  // namespace

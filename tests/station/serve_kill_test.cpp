@@ -1,9 +1,10 @@
 // `handstation serve` killed (SIGKILL: no cleanup, no stop handler) while it runs the real
 // model rebuild (station/model_rebuild.h: posture correction, Algorithm 1, PCA, evaluation,
 // the model's files) at seven points, and while its capture stage shoots and writes a capture
-// set at three; after every kill the station is restarted and must find a sound catalogue (no
-// model version or scan recorded unless all its files are complete, no half file under a final
-// name, the training set unchanged), the job interrupted, and resume it; the resumed rebuild
+// set at three, and as an imported scan mesh's registration starts; after every kill the
+// station is restarted and must find a sound catalogue (no model version or scan recorded
+// unless all its files are complete, no half file under a final name, the training set
+// unchanged), the job interrupted, and resume it; the resumed rebuild
 // must end in the figures of an uninterrupted one. The station is driven over HTTP as the
 // browser would. The kills land on file events (inotify: a file begun under its temporary
 // name, a rename done, a scan's mesh opened), so they hit the same step on a slow machine.
@@ -158,6 +159,13 @@ class ApiUser {
                  expected);
   }
   json Job(int64_t id) const { return Get(Concat("/api/jobs/", id)); }
+  // A curator's scan-mesh import: one multipart part named "mesh", and its units when given.
+  json Upload(const std::string& path, const std::string& file_name, const std::string& bytes, int expected,
+              const std::string& units = "") const {
+    httplib::MultipartFormDataItems items{{"mesh", bytes, file_name, "application/octet-stream"}};
+    if (!units.empty()) items.push_back({"units", units, "", ""});
+    return Check("POST " + path, Client().Post(path.c_str(), {{"Cookie", cookie_}, {"X-CSRF-Token", csrf_}}, items), expected);
+  }
   // A file route's status and bytes.
   std::pair<int, std::string> GetFile(const std::string& path) const {
     const auto r = Client().Get(path.c_str(), {{"Cookie", cookie_}});
@@ -857,6 +865,85 @@ TEST(ServeKill, CaptureKilledWhileShootingAndWritingResumesToACompleteSet) {
   EXPECT_EQ(after.back().checksum, scan.checksum);
   EXPECT_EQ(catalogue::ChecksumPath(data / scan.path), set_checksum) << "the set under the row was taken again";
   std::printf("test %.1f s\n", SecondsSince(t_test));
+}
+
+// A curator's imported scan mesh through the real chain (`serve --model`, ScanSessionConfig::
+// scan_mesh): a simulated hand's scan-like mesh, its registration job SIGKILLed as the register
+// stage starts, the station restarted and the job resumed: the session goes on from the
+// registration (what came before it is not done again), the scan gets its template-topology mesh
+// (checked against the simulator's truth) and joins the training set.
+TEST(ServeKill, AnImportedScanMeshIsRegisteredByTheRealChainAfterAKill) {
+  const auto t_test = Clock::now();
+  TempDir dir("serve_kill_import");
+  const RebuildStation station = MakeRebuildStation(dir.path);
+  const sim::Subject hand = sim::SubjectGenerator(station.hand_template, sim::SubjectOptions{}).Generate(1001, 0);
+  TriangleMesh in_metres = hand.scan;  // as another scanner may write it: the upload says so
+  in_metres.V /= 1000;
+  WriteMesh(dir.path / "scan.ply", in_metres);
+  const std::string bytes = ReadTextFile(dir.path / "scan.ply");
+  const std::vector<std::string> args = {"--data", station.data.string(), "--rig", station.rig.string(), "--model",
+                                         station.model.string(), "--workers", "1"};
+  int starts = 0;
+  auto start = [&] { return std::make_unique<ServeProcess>(args, dir.path / Concat("serve_", ++starts, ".log")); };
+  auto serve = start();
+  ApiUser curator(serve->port(), "curator", kCuratorPassword);
+  const int64_t subject = curator.Get("/api/subjects").at(0)["id"];
+  const json imported = curator.Upload(Concat("/api/subjects/", subject, "/scans"), "scan.ply", bytes, 201, "m");
+  const int64_t job_id = imported["job"]["id"], scan_id = imported["scan"]["id"], session_id = imported["scan"]["session_id"];
+  const auto t0 = Clock::now();
+  KillWhen(*serve, curator, job_id, [](const json& j) { return j.value("message", "") == "register ..."; },
+           "as the registration starts");
+  const double t_to_register = SecondsSince(t0);
+  const fs::path session = station.data / Concat("captures/session_", session_id);
+  {
+    catalogue::Catalogue c(station.data);
+    EXPECT_TRUE(c.FindScan(scan_id)->mesh_path.empty());
+    const json state = ReadJson(session / "session.json");
+    EXPECT_EQ(state["stages"]["capture"]["state"], "done");
+    EXPECT_EQ(state["stages"]["quality"]["state"], "skipped");
+    EXPECT_EQ(state["stages"]["reconstruct"]["state"], "done");
+  }
+  const std::string captured = ReadTextFile(session / "capture" / "report.json");
+  const auto converted = fs::last_write_time(session / "reconstruct" / "scan.ply");
+
+  serve = start();
+  curator.Reconnect(serve->port());
+  EXPECT_EQ(curator.Job(job_id)["state"], "interrupted");
+  curator.Post(Concat("/api/jobs/", job_id, "/resume"), json::object());
+  const auto t1 = Clock::now();
+  json job;
+  while (!Finished(job = curator.Job(job_id)) && SecondsSince(t1) < 600) std::this_thread::sleep_for(20ms);
+  ASSERT_EQ(job["state"], "done") << job.dump() << "\n" << serve->Log();
+  const double t_resumed = SecondsSince(t1);
+  EXPECT_EQ(ReadTextFile(session / "capture" / "report.json"), captured) << "the capture stage ran again";
+  EXPECT_EQ(fs::last_write_time(session / "reconstruct" / "scan.ply"), converted) << "the conversion ran again";
+  json row;
+  for (const json& s : curator.Get("/api/scans"))
+    if (s["id"] == scan_id) row = s;
+  EXPECT_EQ(row["registration"]["state"], "registered") << row.dump();
+  EXPECT_EQ(row["has_mesh"], true);
+  const TriangleMesh registered = ReadMesh(session / "register" / "registered.ply");
+  ASSERT_EQ(registered.NumVertices(), hand.posed.NumVertices());
+  const double error_mm = (registered.V - hand.posed.V).rowwise().norm().mean();
+  EXPECT_LT(error_mm, 2.5);  // 1.70 mm measured: the coarse template with the 3-subject model as its prior
+  EXPECT_TRUE(fs::is_regular_file(session / "export" / "fitted_restored.stl"));
+  EXPECT_NEAR(ReadMesh(session / "reconstruct" / "scan.ply").V.maxCoeff(), hand.scan.V.maxCoeff(), 1e-6) << "not in mm";
+  // The viewer's first mesh was made as the job ended (its cache entry and face counts).
+  int cached = 0;
+  for (const auto& e : fs::directory_iterator(station.data / "cache" / Concat("session_", session_id)))
+    cached += e.path().filename().string().rfind("deviation.ply.f16000.", 0) == 0;
+  EXPECT_EQ(cached, 2);
+  curator.Post(Concat("/api/scans/", scan_id, "/training"), {{"in", true}});
+  {
+    catalogue::Catalogue c(station.data);
+    EXPECT_EQ(c.FindScan(scan_id)->mesh_path, Concat("captures/session_", session_id, "/register/registered.ply"));
+    EXPECT_TRUE(c.FindScan(scan_id)->in_training_set);
+    EXPECT_EQ(c.FindScanSession(session_id)->register_state, "done");
+    EXPECT_EQ(c.IntegrityCheck(), "ok");
+  }
+  std::printf("import of a %d-vertex scan mesh: %.1f s to the register stage, killed; resumed to the end in %.1f s; "
+              "registration %.3f mm mean per vertex from the truth (%d-vertex template); test %.1f s\n",
+              hand.scan.NumVertices(), t_to_register, t_resumed, error_mm, registered.NumVertices(), SecondsSince(t_test));
 }
 
 }  // namespace

@@ -2,7 +2,8 @@ find_package(PkgConfig REQUIRED)
 pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
 find_package(OpenSSL REQUIRED)
 hs_add_test(web_test
-  SOURCES job_queue_test.cpp server_test.cpp
+  # leftovers_test.cpp after server_test.cpp: in a unity build Eigen must come before httplib.h (server_test.cpp).
+  SOURCES job_queue_test.cpp server_test.cpp leftovers_test.cpp
   DEPS hs_web PkgConfig::HTTPLIB OpenSSL::SSL OpenSSL::Crypto
   TIMEOUT 120)
 

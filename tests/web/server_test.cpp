@@ -3,6 +3,7 @@
 
 // Eigen before httplib.h: httplib includes <resolv.h>, whose `_res` macro breaks Eigen's headers.
 #include "core/mesh_io.h"
+#include "core/mesh_measures.h"
 #include "core/surface_distance.h"
 #include "tests/core/test_meshes.h"
 
@@ -14,6 +15,7 @@
 #include <algorithm>
 #include <atomic>
 #include <mutex>
+#include <optional>
 #include <regex>
 #include <chrono>
 #include <thread>
@@ -1029,13 +1031,14 @@ TEST(WebServer, TheViewerGetsADecimatedMeshCachedUntilTheOriginalChanges) {
   EXPECT_TRUE(has(Concat("tech1: session ", session, ": deviation.ply (5120 of 5120 faces)")));
 }
 
-// A curator's upload: one multipart part named "mesh".
+// A curator's upload: one multipart part named "mesh" (and "units" unless empty).
 httplib::Result Upload(Station& s, const Login& l, int64_t subject, const std::string& file_name, const std::string& bytes,
-                       bool with_csrf = true) {
+                       bool with_csrf = true, const std::optional<std::string>& units = {}) {
   auto c = s.Client();
   httplib::Headers h{{"Cookie", l.cookie}};
   if (with_csrf) h.emplace("X-CSRF-Token", l.csrf);
-  const httplib::MultipartFormDataItems items{{"mesh", bytes, file_name, "application/octet-stream"}};
+  httplib::MultipartFormDataItems items{{"mesh", bytes, file_name, "application/octet-stream"}};
+  if (units) items.push_back({"units", *units, "", ""});
   return c.Post(Concat("/api/subjects/", subject, "/scans").c_str(), h, items);
 }
 
@@ -1057,7 +1060,9 @@ std::string MeshBytes(const TriangleMesh& mesh, const std::string& ext) {
 }
 
 TEST(WebServer, ACuratorUploadsAScanMeshStoredUnderANameOfTheServersChoosing) {
-  Station s("web_upload");
+  Stages no_registration = TestStages(20ms, 3);  // the import alone (its registration: the tests below)
+  no_registration.register_import = nullptr;
+  Station s("web_upload", {}, no_registration);
   const Login cur = s.LogIn("cur"), admin = s.LogIn("admin");
   auto& cat = s.server->catalogue();
   const catalogue::Subject subject = cat.GetOrCreateSubject("UP-1", catalogue::Consent::kGiven, cat.ListAccounts()[0]);
@@ -1068,6 +1073,8 @@ TEST(WebServer, ACuratorUploadsAScanMeshStoredUnderANameOfTheServersChoosing) {
   EXPECT_EQ(j["scan"]["source"], "import");
   EXPECT_EQ(j["scan"]["subject_id"], subject.id);
   EXPECT_EQ(j["scan"]["has_mesh"], false) << "not of the template's topology";
+  EXPECT_EQ(j["scan"]["registration"]["state"], "unavailable") << "a station without a registration stage queues none";
+  EXPECT_TRUE(j["job"].is_null());
   EXPECT_EQ(j["mesh"]["format"], "ply");
   EXPECT_EQ(j["mesh"]["faces"], 1280);
   EXPECT_EQ(j["mesh"]["colors"], true);
@@ -1178,8 +1185,24 @@ TEST(WebServer, RefusedUploadsSayWhyAndLeaveNothingBehind) {
                    400, "unexpected part 'note'", "a second part");
     expect_refused(c.Post(path.c_str(), h, httplib::MultipartFormDataItems{{"file", ply, "a.ply", ""}}), 400,
                    "unexpected part 'file'", "a part of another name");
+    // A part name that is not UTF-8 is echoed with replacement characters, still as JSON.
+    expect_refused(c.Post(path.c_str(), h, httplib::MultipartFormDataItems{{"mesh", ply, "a.ply", ""}, {"n\xff\xfe", "x", "", ""}}),
+                   400, "unexpected part 'n\xef\xbf\xbd\xef\xbf\xbd'", "a part name not in UTF-8");
     expect_refused(c.Post(path.c_str(), h, httplib::MultipartFormDataItems{{"mesh", ply, "a.ply", ""}, {"mesh", ply, "b.ply", ""}}),
                    400, "one file part named 'mesh'", "two meshes");
+  }
+  // The unit of the coordinates: mm, cm or m, nothing else, once.
+  for (const std::string units : {"inch", "", "MM", "mm ", "metres"})
+    expect_refused(Upload(s, cur, subject.id, "scan.ply", ply, true, units), 400,
+                   Concat("units: '", units, "' is not one of mm, cm, m"), "units '" + units + "'");
+  expect_refused(Upload(s, cur, subject.id, "scan.ply", ply, true, std::string("\xff\xfe<script>")), 400,
+                 "units: the value given is not one of mm, cm, m", "units not printable");
+  {
+    auto c = s.Client();
+    const httplib::Headers h{{"Cookie", cur.cookie}, {"X-CSRF-Token", cur.csrf}};
+    expect_refused(c.Post(Concat("/api/subjects/", subject.id, "/scans").c_str(), h,
+                          httplib::MultipartFormDataItems{{"mesh", ply, "a.ply", ""}, {"units", "m", "", ""}, {"units", "mm", "", ""}}),
+                   400, "units: given more than once", "two units");
   }
   {  // A Content-Length that is not a number is the client's error, not the station's.
     const int fd = ConnectLoopback(s.port);
@@ -1197,6 +1220,290 @@ TEST(WebServer, RefusedUploadsSayWhyAndLeaveNothingBehind) {
   ExpectJsonError(s.Post(cur, Concat("/api/subjects/", subject.id, "/consent"), {{"consent", "given"}, {"note", std::string(70000, 'n')}}),
                   413, "request body too large: the limit is 64 KiB (65536 bytes)");
   EXPECT_EQ(Upload(s, cur, subject.id, "scan.ply", ply)->status, 201) << "the same station takes a good one";
+}
+
+// A mesh the size of a hand (the stand-in registration's check: 80 to 700 mm bounding-box
+// diagonal) and one that is not: a 10 mm tetrahedron, a well-formed file.
+const std::string kTinyTetrahedron = "v 0 0 0\nv 10 0 0\nv 0 10 0\nv 0 0 10\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n";
+
+json ScanRow(Station& s, const Login& l, int64_t scan_id) {
+  for (const json& scan : json::parse(s.Get(l, "/api/scans")->body))
+    if (scan["id"] == scan_id) return scan;
+  ADD_FAILURE() << "scan " << scan_id << " not listed";
+  return {};
+}
+
+TEST(WebServer, AnImportedScanIsRegisteredByAJobAndThenJoinsTheTrainingSet) {
+  Station s("web_import_register", {}, TestStages(150ms, 3));
+  const Login cur = s.LogIn("cur"), tech = s.LogIn("tech1");
+  auto& cat = s.server->catalogue();
+  const catalogue::Subject subject = cat.GetOrCreateSubject("IR-1", catalogue::Consent::kGiven, cat.ListAccounts()[0]);
+  const auto r = Upload(s, cur, subject.id, "hand.ply", MeshBytes(HeatSphere(3), ".ply"));  // 173 mm diagonal
+  ASSERT_EQ(r->status, 201) << r->body;
+  const json imported = json::parse(r->body);
+  const int64_t scan_id = imported["scan"]["id"], session_id = imported["scan"]["session_id"];
+  ASSERT_TRUE(imported["job"].is_object()) << r->body;
+  EXPECT_EQ(imported["job"]["kind"], "register");
+  EXPECT_EQ(imported["job"]["session_id"], session_id);
+  const int64_t job_id = imported["job"]["id"];
+  EXPECT_TRUE(imported["scan"]["registration"]["state"] == "queued" || imported["scan"]["registration"]["state"] == "running")
+      << imported["scan"]["registration"];
+
+  // Its progress through the job API and the scan list while it runs; not in the training set yet.
+  bool seen_running = false;
+  for (int i = 0; i < 200 && !seen_running; ++i) {
+    const json j = json::parse(s.Get(cur, Concat("/api/jobs/", job_id))->body);
+    const json row = ScanRow(s, cur, scan_id);
+    if (j["state"] == "running" && j["progress"].get<double>() > 0 && row["registration"]["state"] == "running") {
+      seen_running = true;
+      EXPECT_NE(row["registration"]["message"].get<std::string>().find("test registration step"), std::string::npos) << row;
+      ExpectJsonError(s.Post(cur, Concat("/api/scans/", scan_id, "/training"), {{"in", true}}), 400, "not registered");
+    }
+    std::this_thread::sleep_for(10ms);
+  }
+  EXPECT_TRUE(seen_running);
+  ExpectJsonError(s.Get(tech, Concat("/api/jobs/", job_id)), 404, "no such job");  // the curator's job
+  const json done = s.WaitJob(cur, job_id);
+  ASSERT_EQ(done["state"], "done") << done;
+  EXPECT_EQ(done["result"]["scan_id"], scan_id);
+
+  const json row = ScanRow(s, cur, scan_id);
+  EXPECT_EQ(row["registration"]["state"], "registered") << row;
+  EXPECT_EQ(row["has_mesh"], true);
+  EXPECT_EQ(row["source"], "import");
+  const auto scan = cat.FindScan(scan_id);
+  EXPECT_EQ(scan->mesh_path, Concat("captures/session_", session_id, "/registered.ply"));
+  EXPECT_TRUE(fs::is_regular_file(s.dir.path / "data" / scan->mesh_path));
+  EXPECT_EQ(scan->checksum, catalogue::ChecksumPath(s.dir.path / "data" / scan->path)) << "the upload is unchanged";
+  const auto session = cat.FindScanSession(session_id);
+  EXPECT_EQ(session->register_state, "done");
+  EXPECT_EQ(session->reconstruct_state, "done");
+
+  // Now it joins the training set like a captured scan, and a model is built from it.
+  const auto in = s.Post(cur, Concat("/api/scans/", scan_id, "/training"), {{"in", true}});
+  ASSERT_EQ(in->status, 200) << in->body;
+  EXPECT_EQ(json::parse(in->body)["in_training_set"], true);
+  ASSERT_EQ(cat.TrainingSet().size(), 1u);
+  const json rebuild = json::parse(s.Post(cur, "/api/models/rebuild", json::object())->body);
+  EXPECT_EQ(s.WaitJob(cur, rebuild["id"])["state"], "done");
+  EXPECT_EQ(cat.ListModels().at(0).scan_ids, std::vector<int64_t>{scan_id});
+  bool audited = false;
+  for (const auto& a : json::parse(s.Get(s.LogIn("admin"), "/api/audit")->body))
+    audited |= a["action"] == "scan.register" && a["subject_id"] == subject.id && a["actor"] == "cur";
+  EXPECT_TRUE(audited);
+}
+
+// A hand-sized mesh in metres (or centimetres), said so by its units: converted to mm for the
+// registration, which then succeeds; without the units the same file is no hand in mm.
+TEST(WebServer, AnImportInMetresIsRegisteredWhenItsUnitsSaySo) {
+  Station s("web_import_units", {}, TestStages(10ms, 1));
+  const Login cur = s.LogIn("cur"), admin = s.LogIn("admin");
+  auto& cat = s.server->catalogue();
+  const catalogue::Subject subject = cat.GetOrCreateSubject("IU-1", catalogue::Consent::kGiven, cat.ListAccounts()[0]);
+  const TriangleMesh hand = HeatSphere(3);  // 173 mm across
+  const double diagonal_mm = BoundingBox(hand.V).diagonal().norm();
+  const auto in_units = [&](double mm_per_unit) {
+    TriangleMesh m = hand;
+    m.V /= mm_per_unit;
+    return MeshBytes(m, ".ply");
+  };
+  struct Case {
+    std::optional<std::string> units;
+    double mm_per_unit;
+    bool registers;
+  };
+  for (const Case& c : {Case{"m", 1000, true}, Case{"cm", 10, true}, Case{"mm", 1, true}, Case{{}, 1000, false}}) {
+    const std::string label = c.units.value_or("(none)");
+    SCOPED_TRACE(label);
+    const std::string bytes = in_units(c.mm_per_unit);
+    const auto r = Upload(s, cur, subject.id, "hand.ply", bytes, true, c.units);
+    ASSERT_EQ(r->status, 201) << r->body;
+    const json imported = json::parse(r->body);
+    const std::string units = c.units.value_or("mm");  // the default
+    EXPECT_EQ(imported["mesh"]["units"], units);
+    const fs::path folder = s.dir.path / "data" / imported["scan"]["path"].get<std::string>();
+    EXPECT_EQ(ReadTextFile(folder / "scan.ply"), bytes) << "stored as uploaded, in its own units";
+    const json meta = ReadJson(folder / "import.json");
+    EXPECT_EQ(meta["units"], units);
+    EXPECT_EQ(meta["scale_to_mm"], units == "m" ? 1000.0 : units == "cm" ? 10.0 : 1.0);
+    const json job = s.WaitJob(cur, imported["job"]["id"]);
+    const int64_t scan_id = imported["scan"]["id"];
+    if (c.registers) {
+      ASSERT_EQ(job["state"], "done") << job;
+      const auto scan = cat.FindScan(scan_id);
+      const TriangleMesh registered = ReadMesh(s.dir.path / "data" / scan->mesh_path);
+      EXPECT_NEAR(BoundingBox(registered.V).diagonal().norm(), diagonal_mm, 1e-6 * diagonal_mm) << "registered in mm";
+      EXPECT_EQ(ScanRow(s, cur, scan_id)["registration"]["state"], "registered");
+    } else {
+      EXPECT_EQ(job["state"], "failed");
+      EXPECT_NE(job["message"].get<std::string>().find("expected for a hand in millimetres"), std::string::npos) << job;
+    }
+  }
+  std::multiset<std::string> audited;  // each import's audit row ends with its units
+  for (const auto& a : json::parse(s.Get(admin, "/api/audit")->body))
+    if (a["action"] == "scan.import") {
+      const std::string d = a["details"];
+      audited.insert(d.substr(d.rfind(", units ") + 2));
+    }
+  EXPECT_EQ(audited, (std::multiset<std::string>{"units m", "units cm", "units mm", "units mm"}));
+}
+
+TEST(WebServer, AnImportThatIsNoHandFailsItsRegistrationAndStaysOutOfTheTrainingSet) {
+  Station s("web_import_no_hand", {}, TestStages(10ms, 2));
+  const Login cur = s.LogIn("cur");
+  auto& cat = s.server->catalogue();
+  const catalogue::Subject subject = cat.GetOrCreateSubject("IR-2", catalogue::Consent::kGiven, cat.ListAccounts()[0]);
+  const auto r = Upload(s, cur, subject.id, "tiny.obj", kTinyTetrahedron);
+  ASSERT_EQ(r->status, 201) << r->body;  // a well-formed mesh: stored; the registration says what is wrong
+  const json imported = json::parse(r->body);
+  const int64_t scan_id = imported["scan"]["id"], job_id = imported["job"]["id"];
+  const json failed = s.WaitJob(cur, job_id);
+  EXPECT_EQ(failed["state"], "failed");
+  EXPECT_NE(failed["message"].get<std::string>().find("outside the 80..700 mm"), std::string::npos) << failed;
+
+  const json row = ScanRow(s, cur, scan_id);
+  EXPECT_EQ(row["registration"]["state"], "failed");
+  EXPECT_NE(row["registration"]["error"].get<std::string>().find("expected for a hand in millimetres"), std::string::npos) << row;
+  EXPECT_EQ(row["has_mesh"], false);
+  EXPECT_EQ(cat.FindScanSession(row["session_id"])->register_state, "failed");
+  ExpectJsonError(s.Post(cur, Concat("/api/scans/", scan_id, "/training"), {{"in", true}}), 400,
+                  "imported, not registered to the template yet");
+  EXPECT_TRUE(cat.TrainingSet().empty());
+  // Nothing else changed: the upload, one scan, one session.
+  EXPECT_EQ(ReadTextFile(s.dir.path / "data" / row["path"].get<std::string>() / "scan.obj"), kTinyTetrahedron);
+  EXPECT_EQ(row["checksum"], catalogue::ChecksumPath(s.dir.path / "data" / row["path"].get<std::string>()));
+  EXPECT_EQ(cat.ListScans().size(), 1u);
+  EXPECT_EQ(cat.ListScanSessions().size(), 1u);
+  // A resume tries again (the same answer), and the scan is still there, unregistered.
+  ASSERT_EQ(s.Post(cur, Concat("/api/jobs/", job_id, "/resume"), json::object())->status, 200);
+  EXPECT_EQ(s.WaitJob(cur, job_id)["state"], "failed");
+  EXPECT_EQ(ScanRow(s, cur, scan_id)["registration"]["state"], "failed");
+  EXPECT_EQ(cat.FindJob(job_id)->attempts, 2);
+}
+
+// What a kill leaves: a registration job running (resumed from the start of the stage), or one
+// whose scan was registered just before the kill (resumed, it ends without registering again).
+TEST(WebServer, AnInterruptedImportRegistrationIsResumed) {
+  Stages none = TestStages(10ms, 1);
+  none.register_import = nullptr;  // the jobs are set up by hand below, as a kill leaves them
+  Station s("web_import_resume", {}, none);
+  const Login cur = s.LogIn("cur");
+  auto& cat = s.server->catalogue();
+  const catalogue::Account curator = *cat.Authenticate("cur", "cur-password");
+  const catalogue::Subject subject = cat.GetOrCreateSubject("IR-3", catalogue::Consent::kGiven, curator);
+  std::vector<json> scans;
+  for (const std::string name : {"a.ply", "b.ply"}) {
+    const auto r = Upload(s, cur, subject.id, name, MeshBytes(HeatSphere(2), ".ply"));
+    ASSERT_EQ(r->status, 201) << r->body;
+    scans.push_back(json::parse(r->body)["scan"]);
+  }
+  std::vector<int64_t> jobs;
+  for (const json& scan : scans) {
+    const int64_t session = scan["session_id"];
+    jobs.push_back(cat.CreateJob("register", {{"session_id", session}, {"scan_id", scan["id"]}, {"pseudonym", "IR-3"},
+                                              {"mesh", scan["path"].get<std::string>() + "/scan.ply"}},
+                                 curator, session).id);
+    cat.UpdateJob(jobs.back(), "running", 0.5, "register ...");
+    cat.SetStageState(session, "register", "running");
+  }
+  EnsureDirectory(s.dir.path / "data" / Concat("captures/session_", scans[0]["session_id"].get<int64_t>()));  // half written
+  const std::string second_mesh = Concat("captures/session_", scans[1]["session_id"].get<int64_t>(), "/registered.ply");
+  EnsureDirectory((s.dir.path / "data" / second_mesh).parent_path());  // the files first, then the row; then the kill
+  WriteTextAtomically(s.dir.path / "data" / second_mesh, MeshBytes(HeatSphere(2), ".ply"));
+  cat.SetScanRegistered(scans[1]["id"], second_mesh, curator);
+
+  auto calls = std::make_shared<std::atomic<int>>(0);
+  Stages counted = TestStages(10ms, 1);
+  counted.register_import = [calls, inner = counted.register_import](const StageContext& ctx, const std::string& mesh,
+                                                                     const std::string& out) {
+    ++*calls;
+    return inner(ctx, mesh, out);
+  };
+  s.Restart(counted);
+  EXPECT_EQ(s.server->recovery().interrupted_jobs, 2);
+  auto& c2 = s.server->catalogue();
+  const Login again = s.LogIn("cur");
+  EXPECT_EQ(ScanRow(s, again, scans[0]["id"])["registration"]["state"], "interrupted");
+  EXPECT_EQ(c2.FindScanSession(scans[0]["session_id"])->register_state, "interrupted");
+  for (int64_t job : jobs) {
+    const auto resumed = s.Post(again, Concat("/api/jobs/", job, "/resume"), json::object());
+    ASSERT_EQ(resumed->status, 200) << resumed->body;
+    EXPECT_EQ(s.WaitJob(again, job)["state"], "done");
+  }
+  EXPECT_EQ(*calls, 1) << "the scan registered before the kill was registered again";
+  for (const json& scan : scans) EXPECT_EQ(c2.FindScanSession(scan["session_id"])->register_state, "done");
+  EXPECT_EQ(c2.FindScan(scans[0]["id"])->mesh_path, Concat("captures/session_", scans[0]["session_id"].get<int64_t>(), "/registered.ply"));
+  EXPECT_EQ(c2.FindScan(scans[1]["id"])->mesh_path, second_mesh);
+  for (const json& scan : scans) EXPECT_EQ(ScanRow(s, again, scan["id"])["registration"]["state"], "registered");
+  EXPECT_EQ(c2.ListScans().size(), 2u);
+  EXPECT_EQ(c2.IntegrityCheck(), "ok");
+}
+
+// The chain's export holds the viewer's deviation.ply: the server decimates it for the viewer's
+// first request when the job ends (capture job and import registration alike), so that request is
+// served from the cache. A deviation.ply that cannot be read fails no job: the view says why.
+TEST(WebServer, TheViewersMeshIsPreparedWhenTheChainHasWrittenItsExport) {
+  Stages stages = TestStages(10ms, 1);
+  const auto write_export = [](const StageContext& ctx, const CaptureOutput& out) {
+    const fs::path file = ctx.data_dir / out.path / "export" / kViewerMesh;
+    EnsureDirectory(file.parent_path());
+    if (ctx.params.value("pseudonym", "") == "PV-BROKEN")
+      WriteTextAtomically(file, "ply\nformat ascii 1.0\nelement vertex 3\nend_header\n");
+    else
+      WriteMesh(file, HeatSphere(5));  // 20 480 faces
+    return out;
+  };
+  stages.capture = [write_export, inner = stages.capture](const StageContext& ctx, const std::string& out) {
+    return write_export(ctx, inner(ctx, out));
+  };
+  stages.register_import = [write_export, inner = stages.register_import](const StageContext& ctx, const std::string& mesh,
+                                                                         const std::string& out) {
+    return write_export(ctx, inner(ctx, mesh, out));
+  };
+  Station s("web_viewer_prebuilt", {}, stages);
+  const Login tech = s.LogIn("tech1"), cur = s.LogIn("cur");
+  const fs::path data = s.dir.path / "data";
+  const auto cache_entries = [&](int64_t session) {
+    std::vector<std::string> names;
+    std::error_code ec;
+    for (const auto& e : fs::directory_iterator(data / "cache" / Concat("session_", session), ec))
+      names.push_back(e.path().filename().string());
+    std::sort(names.begin(), names.end());
+    return names;
+  };
+  const auto first_view = [&](const Login& l, int64_t session) {
+    return s.Get(l, Concat("/api/sessions/", session, "/files/", kViewerMesh, "?faces=", kViewerFaces));
+  };
+
+  const auto started = json::parse(s.Post(tech, "/api/sessions", {{"pseudonym", "PV-1"}})->body);
+  ASSERT_EQ(s.WaitJob(tech, started["job"]["id"])["state"], "done");
+  const int64_t session = started["session"]["id"];
+  const std::vector<std::string> made = cache_entries(session);
+  ASSERT_EQ(made.size(), 2u) << "the decimated mesh and its face counts, before any view";
+  EXPECT_EQ(made[1].rfind(Concat(kViewerMesh, ".f", kViewerFaces, "."), 0), 0u) << made[1];
+  const auto view = first_view(tech, session);
+  ASSERT_EQ(view->status, 200) << view->body;
+  EXPECT_EQ(view->get_header_value("X-Mesh-Cache"), "hit");
+  EXPECT_EQ(view->get_header_value("X-Mesh-Original-Faces"), "20480");
+  EXPECT_LE(std::stoi(view->get_header_value("X-Mesh-Faces")), kViewerFaces);
+  EXPECT_EQ(cache_entries(session), made) << "the view made nothing new";
+
+  // An import's registration writes the session's export too.
+  auto& cat = s.server->catalogue();
+  const catalogue::Subject subject = cat.GetOrCreateSubject("PV-2", catalogue::Consent::kGiven, cat.ListAccounts()[0]);
+  const json imported = json::parse(Upload(s, cur, subject.id, "hand.ply", MeshBytes(HeatSphere(3), ".ply"))->body);
+  ASSERT_EQ(s.WaitJob(cur, imported["job"]["id"])["state"], "done");
+  const int64_t import_session = imported["scan"]["session_id"];
+  EXPECT_EQ(cache_entries(import_session).size(), 2u);
+  EXPECT_EQ(first_view(cur, import_session)->get_header_value("X-Mesh-Cache"), "hit");
+
+  // Broken: the job is done all the same, nothing is cached, and the view says the file is no mesh.
+  const auto broken = json::parse(s.Post(tech, "/api/sessions", {{"pseudonym", "PV-BROKEN"}})->body);
+  const json job = s.WaitJob(tech, broken["job"]["id"]);
+  EXPECT_EQ(job["state"], "done") << job;
+  const int64_t broken_session = broken["session"]["id"];
+  EXPECT_TRUE(cache_entries(broken_session).empty());
+  ExpectJsonError(first_view(tech, broken_session), 500, "cannot be read as a mesh");
 }
 
 TEST(WebServer, CuratorsCompareTwoModelVersions) {

@@ -261,7 +261,7 @@ async function showFiles(session) {
 
 // The viewer first loads the deviation mesh decimated to this many triangles (the
 // server's ?faces=, cached on the station); "Full resolution" loads the whole file.
-const VIEWER_FACES = 16000;
+const VIEWER_FACES = 16000;  // kViewerFaces in web/mesh_files.h: the station makes this one when the export is written
 async function showResultMesh(session, full) {
   const status = $('viewer-status');
   const button = $('viewer-full');
@@ -409,6 +409,7 @@ async function importScan(ev) {
   }
   const form = new FormData();
   form.append('mesh', file);
+  form.append('units', $('import-units').value);
   $('import-go').disabled = true;
   try {
     let res;
@@ -420,10 +421,26 @@ async function importScan(ev) {
     try { data = await res.json(); } catch (e) { /* not JSON */ }
     if (!res.ok) throw new Error((data && data.error) || `import failed (${res.status})`);
     notify(`Imported ${data.scan.opaque_id} for ${data.scan.pseudonym}: ${data.mesh.format.toUpperCase()}, ` +
-      `${data.mesh.vertices} vertices, ${data.mesh.faces} triangles.`, 'ok');
+      `${data.mesh.vertices} vertices, ${data.mesh.faces} triangles, in ${data.mesh.units}` +
+      (data.job ? `; registration to the template ${data.job.state} (job #${data.job.id}).` : '.'), 'ok');
     $('import-form').reset();
     refresh();
   } catch (e) { notify(`Import: ${e.message}`); } finally { $('import-go').disabled = false; }
+}
+
+// Where an imported scan is on its way to the template (its registration job); null for captured scans.
+const registrationLabels = { queued: 'queued', running: 'registering', registered: 'registered', failed: 'registration failed',
+  interrupted: 'interrupted', unavailable: 'not registered' };
+function registrationState(scan) {
+  const r = scan.registration;
+  if (!r) return '';
+  const cls = { registered: 'done', unavailable: 'pending' }[r.state] || r.state;
+  const out = el('div', { class: 'registration', 'data-registration': r.state }, badge(registrationLabels[r.state] || r.state, cls));
+  if (r.state === 'running' || r.state === 'queued')
+    out.append(el('span', { class: 'progress-text' }, `${Math.round((r.progress || 0) * 100)}% ${r.message || ''}`));
+  else if (r.state === 'failed') out.append(el('div', { class: 'error-text', 'data-role': 'registration-error' }, r.error || r.message));
+  else if (r.state !== 'registered') out.append(el('div', { class: 'hint' }, r.message || ''));
+  return out;
 }
 
 async function refreshCurator() {
@@ -438,7 +455,7 @@ async function refreshCurator() {
   $('scans-table').tBodies[0].replaceChildren(...scans.map((s) => {
     const training = el('input', { type: 'checkbox', 'aria-label': `training set ${s.opaque_id}`, 'data-action': 'training' });
     training.checked = s.in_training_set;
-    training.disabled = s.retired || s.source === 'import';  // an import has no template-topology mesh yet
+    training.disabled = s.retired || (s.source === 'import' && !s.has_mesh);  // an import joins once registered
     training.addEventListener('change', async () => {
       try { await api('POST', `/api/scans/${s.id}/training`, { in: training.checked }); refresh(); } catch (e) { training.checked = !training.checked; notify(e.message); }
     });
@@ -446,7 +463,7 @@ async function refreshCurator() {
     return el('tr', { 'data-scan': s.opaque_id, 'data-pseudonym': s.pseudonym, class: s.retired ? 'retired' : '' },
       el('td', { class: 'mono' }, s.opaque_id, s.source === 'import' ? el('span', { class: 'hint', 'data-source': 'import' }, ' imported') : ''),
       el('td', { class: 'mono' }, s.pseudonym), el('td', {}, utc(s.created_utc)),
-      el('td', { title: s.retired_reason }, s.retired ? badge('retired') : badge('active', 'done')),
+      el('td', { title: s.retired_reason }, s.retired ? badge('retired') : badge('active', 'done'), registrationState(s)),
       el('td', {}, el('label', { class: 'inline' }, training)), el('td', {}, retire));
   }));
   $('scans-empty').hidden = scans.length > 0;

@@ -374,7 +374,7 @@ h.run(async () => {
       await page.context().close();
     });
 
-    await check('a curator imports an external scan mesh; a corrupt one is refused with the reason', async () => {
+    await check('a curator imports an external scan mesh; a corrupt one is refused with the reason; a hand-sized one is registered and joins the training set', async () => {
       const page = await logIn(browser, station.url, 'cora', 'cora-password');
       await page.waitForSelector('#import-subject option', { state: 'attached', timeout: 10000 });
       const subject = await page.$eval('#import-subject', (sel, p) => [...sel.options].find((o) => o.textContent === p).value, 'PW-0002');
@@ -383,8 +383,15 @@ h.run(async () => {
       await page.setInputFiles('#import-file', { name: '../outside.obj', mimeType: 'model/obj', buffer: Buffer.from(tetrahedron) });
       await page.click('#import-go');
       await page.waitForSelector('#notice.ok:has-text("Imported scan-")', { timeout: 10000 });
-      assert((await page.textContent('#notice')).includes('OBJ, 4 vertices, 4 triangles'), await page.textContent('#notice'));
+      assert((await page.textContent('#notice')).includes('OBJ, 4 vertices, 4 triangles, in mm'), await page.textContent('#notice'));
       await page.waitForSelector('#scans-table tr[data-pseudonym="PW-0002"] [data-source="import"]', { timeout: 10000 });
+      // 69 mm across: no hand in millimetres, so its registration (the station's stand-in, like the real one) fails and says why.
+      const small = (await page.textContent('#notice')).match(/Imported (scan-[0-9a-f]{16})/)[1];
+      const smallRow = `#scans-table tr[data-scan="${small}"]`;
+      await page.waitForSelector(`${smallRow} [data-registration="failed"]`, { timeout: 20000 });
+      const why = await page.textContent(`${smallRow} [data-role="registration-error"]`);
+      assert(why.includes('expected for a hand in millimetres'), `registration error: ${why}`);
+      assert(await page.$eval(`${smallRow} [data-action="training"]`, (b) => b.disabled), 'an unregistered import can be ticked');
       const imported = fs.readdirSync(path.join(data, 'imports'));
       assert(imported.length === 1 && /^import_[0-9a-f]{16}$/.test(imported[0]), `imports/: ${imported.join(', ')}`);
       await page.selectOption('#import-subject', subject);
@@ -392,6 +399,26 @@ h.run(async () => {
       await page.click('#import-go');
       await page.waitForSelector('#notice.error:has-text("Import: mesh: not a readable OBJ mesh")', { timeout: 10000 });
       assert(fs.readdirSync(path.join(data, 'imports')).length === 1, 'the refused file left something in imports/');
+      // A hand-sized one in metres (0.1 m: 173 mm across once converted): queued, registered, then it
+      // joins the training set like a captured scan.
+      const hand = 'v 0 0 0\nv 0.1 0 0\nv 0 0.1 0\nv 0 0 0.1\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n';
+      await page.selectOption('#import-subject', subject);
+      await page.setInputFiles('#import-file', { name: 'hand.obj', mimeType: 'model/obj', buffer: Buffer.from(hand) });
+      await page.selectOption('#import-units', 'm');
+      await page.click('#import-go');
+      await page.waitForSelector('#notice.ok:has-text("registration to the template")', { timeout: 10000 });
+      assert((await page.textContent('#notice')).includes('in m;'), await page.textContent('#notice'));
+      assert(await page.$eval('#import-units', (s) => s.value) === 'mm', 'the form kept the units of the last import');
+      const registered = (await page.textContent('#notice')).match(/Imported (scan-[0-9a-f]{16})/)[1];
+      const row = `#scans-table tr[data-scan="${registered}"]`;
+      await page.waitForSelector(`${row} [data-registration="registered"]`, { timeout: 20000 });
+      await page.waitForSelector(`${row} [data-action="training"]:not([disabled])`, { timeout: 5000 });
+      await page.check(`${row} [data-action="training"]`);
+      const inSet = async () => (await page.evaluate(() => fetch('/api/scans').then((r) => r.json())))
+        .find((x) => x.opaque_id === registered).in_training_set;
+      for (let i = 0; i < 50 && !(await inSet()); ++i) await page.waitForTimeout(100);
+      assert(await inSet(), 'the registered import did not join the training set');
+      assert(fs.readdirSync(path.join(data, 'imports')).length === 2, `imports/: ${fs.readdirSync(path.join(data, 'imports'))}`);
       await page.screenshot({ path: path.join(work, 'import.png'), fullPage: true });
       await page.context().close();
     });
