@@ -358,8 +358,12 @@ InitialAlignment AlignTemplateToScan(const model::HandTemplate& hand_template, c
     if (refined_results[k].score < refined_results[best_k].score) best_k = k;
   }
   // A chirality none of whose candidates was refined: its best coarse score (an upper bound).
+  std::array<double, 2> best_coarse = {std::numeric_limits<double>::infinity(),
+                                       std::numeric_limits<double>::infinity()};
   for (size_t j = 0; j < jobs.size(); ++j)
-    if (!std::isfinite(best_score[jobs[j].chirality])) best_score[jobs[j].chirality] = results[j].score;
+    best_coarse[jobs[j].chirality] = std::min(best_coarse[jobs[j].chirality], results[j].score);
+  for (int c = 0; c < 2; ++c)
+    if (!std::isfinite(best_score[c])) best_score[c] = best_coarse[c];
   const int ch = jobs[order[best_k]].chirality;
   const Candidate refined = refined_results[best_k];
 

@@ -63,7 +63,9 @@ struct InitialAlignmentOptions {
   int num_samples = 1500;               // ... and to refine the best
   int candidate_iterations = 12;        // trimmed ICP iterations per candidate
   int refine_iterations = 30;           // for the best candidates, with all samples
-  int num_refined = 4;                  // how many of the best candidates are refined
+  // How many of the best candidates are refined. 2 since the eighth session: the 10-subject
+  // standard, wide and left-hand benchmarks came out identical with 4, 1.0 s per scan faster.
+  int num_refined = 2;
   // Scan -> template matches in the refinement (scan vertices distal of the template's
   // wrist plane, about this many; 0: none): a template shorter or longer than the hand is
   // then pulled to its middle instead of sliding along the forearm.
