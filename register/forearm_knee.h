@@ -21,9 +21,9 @@ struct ForearmKneeOptions {
   double rise_mm = 1.0;  // the knee: where the breadth, coming from the palm, falls to the reference + rise_mm
   double search_distal_mm = 20.0;  // the palm side of the search, distal of `origin`
   double forearm_axis_end_mm = 6.0;  // the forearm's axis from the scan up to this far proximal of `origin`
-  // No knee when the forearm turns more than this against the hand's axis (measured on 30 wide
-  // hands: within 8 degrees of deviation and 20 of flexion the knee is where 40 standard hands
-  // put it, to 0.5 mm; at 10 to 15 degrees of deviation up to 9 mm off).
+  // No knee when the forearm turns more than this against the hand's axis (measured on 70 wide
+  // hands: within 8 degrees of deviation and 20 of flexion the wrist ring's offset from the knee
+  // is what 40 standard hands give, to 0.19 to 0.35 mm sd, 1.3 mm at most; beyond, up to 17 mm off).
   double max_deviation_deg = 8.0, max_flexion_deg = 20.0;
   // The forearm's angles against `axis` when the wrist is straight (a template's palm axis
   // need not be its forearm's): deviation and flexion are counted from these.

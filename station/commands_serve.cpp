@@ -52,7 +52,8 @@ web::CaptureStage RigCaptureStage(const fs::path& rig_file) {
     ctx.progress(0.9, "quality gate");
     const capture::QualityReport q = capture::CheckCaptureSet(capture::ReadCaptureSet(out));
     WriteJson(out / "quality.json", q.ToJson());
-    SyncTree(out);  // on disk before the server records the scan's row
+    // The set was renamed durably and quality.json written atomically (both fsynced): only
+    // the folder's entry is left to reach the disk before the server records the scan's row.
     SyncDirectory(out.parent_path());
     return web::CaptureOutput{out_rel, "",
                               {{"stage", "capture"}, {"rig", config.id}, {"cameras", shot.cameras.size()},
@@ -109,7 +110,8 @@ web::CaptureStage ScanChainStage(const fs::path& rig_file, const fs::path& model
     if (ctx.params.contains("rerun_from") && ctx.params["rerun_from"].is_string())
       from = ParseStage(ctx.params["rerun_from"].get<std::string>());  // InputError naming the stages
     session.Run(JobProgress(ctx), from);
-    SyncTree(folder);  // every stage's files on disk before the server records the scan's row
+    // Every stage folder was renamed durably and session.json written atomically: only the
+    // session folder's own entry is left to reach the disk before the scan's row.
     SyncDirectory(folder.parent_path());
     const fs::path evaluation = session.StageFolder(SessionStage::kEvaluate) / "evaluation.json";
     return web::CaptureOutput{out_rel, out_rel + "/register/registered.ply",
@@ -134,8 +136,7 @@ web::ImportRegisterStage ImportChainStage(const fs::path& model_file) {
       return c;
     });
     session.Run(JobProgress(ctx));
-    SyncTree(folder);  // on disk before the server records the registered mesh in the scan's row
-    SyncDirectory(folder.parent_path());
+    SyncDirectory(folder.parent_path());  // as above, before the registered mesh's row
     return web::CaptureOutput{out_rel, out_rel + "/register/registered.ply",
                               {{"stage", "import"}, {"report", out_rel + "/export/report.html"}}};
   };
