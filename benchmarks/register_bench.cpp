@@ -79,9 +79,10 @@ void BM_Register(benchmark::State& state) {
     const double j = (r.joints - s.joints).rowwise().norm().mean();
     std::fprintf(stderr,
                  "  subject %d: corr mean %.3f p95 %.3f joints %.3f surface %.3f | %.2f s (align %.2f pose %.2f nicp %.2f "
-                 "report %.2f), cpu %.2f s\n",
+                 "report %.2f; prior fit: first pose %.2f match %.2f solve %.2f repose %.2f), cpu %.2f s\n",
                  1000 + n, c.mean, c.p95, j, r.residual_matched.mean, r.seconds.total, r.seconds.align, r.seconds.pose,
-                 r.seconds.nicp, r.seconds.report, cpu_scan);
+                 r.seconds.nicp, r.seconds.report, r.shape_fit.first_pose_seconds, r.shape_fit.match_seconds,
+                 r.shape_fit.solve_seconds, r.shape_fit.repose_seconds, cpu_scan);
     cpu += cpu_scan;
     wall += r.seconds.total;
     corr += c.mean;

@@ -19,6 +19,7 @@ hs_add_library(hs_register
     registration.cpp
     spherical_parameterization.cpp
     spherical_correspondence.cpp
+    spherical_flow.cpp
     triangle_tree.cpp
   PUBLIC_DEPS hs_model hs_core
   PRIVATE_DEPS ${CHOLMOD_LIBRARY} ${SUITESPARSE_CONFIG_LIBRARY} OpenMP::OpenMP_CXX)

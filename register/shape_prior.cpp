@@ -45,6 +45,7 @@ struct Match {
   std::array<int, 3> vertex{-1, -1, -1};
   Eigen::Vector3d weight = Eigen::Vector3d::Zero();
   Eigen::Vector3d target;
+  Eigen::Vector3d normal = Eigen::Vector3d::Zero();  // the scan's unit normal at the target
 };
 
 // What the matching keeps from one iteration to the next: the posed template's tree
@@ -111,6 +112,7 @@ std::vector<Match> FindMatches(const model::HandTemplate& t, const Vertices& V, 
     forward[k].vertex = {i, i, i};
     forward[k].weight = Eigen::Vector3d(1, 0, 0);
     forward[k].target = h.point;
+    forward[k].normal = scan_face_normals.row(h.face).transpose();
     ok[k] = 1;
   }
   std::vector<Match> matches;
@@ -153,6 +155,7 @@ std::vector<Match> FindMatches(const model::HandTemplate& t, const Vertices& V, 
     for (int c = 0; c < 3; ++c) reverse[k].vertex[c] = t.mesh.F(h.face, c);
     reverse[k].weight = h.barycentric;
     reverse[k].target = p;
+    reverse[k].normal = scan_vertex_normals.row(s).transpose().normalized();
     ok[k] = 1;
   }
   for (int k = 0; k < nr; ++k)
@@ -214,7 +217,8 @@ SkinnedMaps Skin(const model::SkinningWeights& w, const std::vector<Eigen::Affin
 // misfit / noise^2 plus sum (b_k / sd_k)^2 (plus the wrist anchor's), with the bone
 // transforms fixed.
 Eigen::VectorXd SolveShape(const ShapePrior& prior, const SkinnedMaps& skin, const std::vector<Match>& matches,
-                           double noise_mm, const WristAnchor& anchor, Eigen::Vector3d* translation) {
+                           double noise_mm, double tangential_weight, const WristAnchor& anchor,
+                           Eigen::Vector3d* translation) {
   const int K = prior.NumComponents();
   const int n = K + 3;
   const int nm = static_cast<int>(matches.size());
@@ -237,6 +241,13 @@ Eigen::VectorXd SolveShape(const ShapePrior& prior, const SkinnedMaps& skin, con
       r -= w * (skin.M[v] * prior.mean.segment<3>(3 * v) + skin.c[v]);
     }
     Jk.bottomRows(3).setIdentity();
+    if (tangential_weight < 1) {
+      // The misfit's metric n n^T + w (I - n n^T): its square root scales the three rows.
+      const double s = std::sqrt(tangential_weight);
+      const Eigen::Matrix3d root = s * Eigen::Matrix3d::Identity() + (1 - s) * m.normal * m.normal.transpose();
+      Jk = Jk * root;
+      r = root * r;
+    }
     y.segment<3>(3 * k) = r;
   }
   const double inv_noise2 = 1.0 / (noise_mm * noise_mm);
@@ -405,6 +416,7 @@ void ShapePriorOptions::Check() const {
   HS_CHECK(shape_tolerance_mm >= 0 && anderson_depth >= 0, "shape_tolerance_mm ", shape_tolerance_mm,
            " anderson_depth ", anderson_depth);
   HS_CHECK(noise_mm > 0 && max_distance_mm > 0, "noise_mm ", noise_mm, " max_distance_mm ", max_distance_mm);
+  HS_CHECK(tangential_weight > 0 && tangential_weight <= 1, "tangential_weight ", tangential_weight);
   HS_CHECK(max_normal_angle_deg > 0 && max_normal_angle_deg <= 180, "max_normal_angle_deg ", max_normal_angle_deg);
   HS_CHECK(bridge_unexplained_mm > 0 && bridge_mm > 0, "bridge distances ", bridge_unexplained_mm, " ", bridge_mm);
   HS_CHECK(bridge_round >= 0, "bridge_round ", bridge_round);
@@ -432,6 +444,9 @@ nlohmann::json ShapePriorFit::ToJson() const {
           {"shape_iterations", step_moves_mm.size()},
           {"first_pose_seconds", first_pose_seconds},
           {"finger_search_seconds", finger_search_seconds},
+          {"match_seconds", match_seconds},
+          {"solve_seconds", solve_seconds},
+          {"repose_seconds", repose_seconds},
           {"seconds", seconds}};
 }
 
@@ -496,7 +511,7 @@ ShapePriorFit FitShapePrior(const model::HandTemplate& t, const model::SkinningW
     if (matches.size() < 100) return -1.0;
     const SkinnedMaps skin = Skin(weights, T);
     Eigen::Vector3d shift;
-    fit.coefficients = SolveShape(prior, skin, matches, o.noise_mm, anchor, &shift);
+    fit.coefficients = SolveShape(prior, skin, matches, o.noise_mm, o.tangential_weight, anchor, &shift);
     for (Eigen::Affine3d& Tb : T) Tb.pretranslate(shift);
     fit.rest = RestVertices(prior, fit.coefficients);
     double moved = 0;
@@ -529,18 +544,22 @@ ShapePriorFit FitShapePrior(const model::HandTemplate& t, const model::SkinningW
     Eigen::VectorXd last_f;
     SkinnedMaps moved_skin = skin;
     for (int it = 0; it < o.shape_iterations; ++it) {
+      auto t0 = std::chrono::steady_clock::now();
       const std::vector<Match> matches = FindMatches(t, posed, *view.query, *view.face_normals, *view.mesh,
                                                      *view.vertex_normals, *boundary, wrist_cap, o.max_distance_mm, o,
-                                                   match_state);
+                                                     match_state);
+      fit.match_seconds += SecondsSince(t0);
       if (matches.size() < 100) break;
+      t0 = std::chrono::steady_clock::now();
       const Eigen::Vector3d tau = x.tail<3>();
       for (int i = 0; i < nv; ++i) moved_skin.c[i] = skin.c[i] + tau;
       Eigen::Vector3d shift;
       Eigen::VectorXd g(K + 3);
-      g.head(K) = SolveShape(prior, moved_skin, matches, o.noise_mm, anchor, &shift);
+      g.head(K) = SolveShape(prior, moved_skin, matches, o.noise_mm, o.tangential_weight, anchor, &shift);
       g.tail<3>() = tau + shift;
       const Eigen::VectorXd f = g - x;
       const Vertices posed_g = PosedOf(g);
+      fit.solve_seconds += SecondsSince(t0);
       const double moved = (posed_g - posed).rowwise().norm().mean();
       fit.step_moves_mm.push_back(moved);
       if (last_f.size() > 0 && f.norm() > last_f.norm()) {
@@ -609,8 +628,10 @@ ShapePriorFit FitShapePrior(const model::HandTemplate& t, const model::SkinningW
     }
     rest = WithRestShape(t, fit.rest);
     const std::vector<Eigen::Affine3d> start_pose = Repivot(T, rest);
+    const auto repose_start = std::chrono::steady_clock::now();
     fit.pose = FitArticulatedPose(rest, weights, *view.query, *view.face_normals, view.mesh->V, *view.vertex_normals,
                                   wrist_cap, o.repose, &start_pose);
+    fit.repose_seconds += SecondsSince(repose_start);
   }
   fit.seconds = SecondsSince(start);
   return fit;

@@ -54,13 +54,14 @@ struct ShapePriorOptions {
   // place along the long axis (mean error seed 11 / 14: 3 rounds 1.445 / 3.177 mm, 5 rounds
   // 1.269 / 2.245 mm).
   int rounds = 5;
-  // Match-and-solve iterations per shape step (at most). Closest-point matches barely
-  // constrain sliding along the near-cylindrical digits, so the hand creeps to its place
-  // along the long axis by hundredths of a mm per iteration: 10 Anderson-accelerated
+  // Match-and-solve iterations per shape step (at most). Point-to-point closest-point
+  // matches barely constrain sliding along the near-cylindrical digits, so the hand crept to
+  // its place along the long axis by hundredths of a mm per iteration: 10 Anderson-accelerated
   // iterations instead of 2 plain ones took the mean correspondence error of seeds
   // 11 / 12 / 13 / 14 / left 21 from 1.269 / 0.574 / 2.267 / 2.245 / 2.064 mm to
-  // 0.503 / 0.424 / 1.041 / 0.916 / 0.640 mm (docs/REGISTRATION.md).
-  int shape_iterations = 10;
+  // 0.503 / 0.424 / 1.041 / 0.916 / 0.640 mm. With the tangential weight below 6 are enough
+  // (benchmark population 0.523 mm against 0.513 mm with 10; docs/REGISTRATION.md).
+  int shape_iterations = 6;
   // > 0: a shape step stops early once an iteration moves the posed hand's vertices by less
   // than this on average (mm); 0: always shape_iterations.
   double shape_tolerance_mm = 0.0;
@@ -69,6 +70,12 @@ struct ShapePriorOptions {
   // 15 accelerated 0.469 mm, 30 plain 0.421 mm.
   int anderson_depth = 5;
   double noise_mm = 1.0;            // expected misfit of a match; smaller trusts the data more
+  // Weight of a match's misfit along the scan's surface relative to across it (1: point to
+  // point; towards 0: point to plane). A small weight lets the hand slide along its digits
+  // and forearm to where the fingertips, webs and wrist hold it, instead of creeping there:
+  // benchmark population 0.580 -> 0.513 mm mean with 10 iterations (0.523 with 6), wide
+  // preset 1.90 -> 1.30 mm (6); weight 0.03 gave 0.510, 0.3 0.558 mm (docs/REGISTRATION.md).
+  double tangential_weight = 0.1;
   double max_distance_mm = 5.0;     // matches farther than this are left out
   double max_reverse_distance_mm = 5.0;  // ... scan -> template matches
   // Template vertices closer than this to the wrist plane (rest y), and scan vertices
@@ -112,6 +119,9 @@ struct ShapePriorFit {
   std::vector<double> step_moves_mm;  // per shape iteration, the posed vertices' mean displacement
   double first_pose_seconds = 0.0;     // the first pose (of the prior's mean) ...
   double finger_search_seconds = 0.0;  // ... and its finger search
+  double match_seconds = 0.0;          // the rounds' closest-point matching (FindMatches) ...
+  double solve_seconds = 0.0;          // ... their shape solves ...
+  double repose_seconds = 0.0;         // ... and their pose refits
   double seconds = 0.0;
   nlohmann::json ToJson() const;
 };

@@ -8,7 +8,9 @@
 //     the scan's: a super-Fibonacci grid of rotations (Alexa 2022) scored on a few hundred
 //     sphere samples, the best local maxima refined by a pattern search on the full sample
 //     set (no spherical harmonics, so no FFTW);
-//  3. every template vertex's sphere point, rotated, located in the scan's sphere mesh
+//  3. an optical flow on the sphere (register/spherical_flow.h) moves the rotated template
+//     points to align the signals, coarse to fine;
+//  4. every template vertex's sphere point, rotated and moved, located in the scan's sphere mesh
 //     (closest point on the polyhedral sphere, AABB tree) and carried to the scan's surface
 //     with the barycentric coordinates of the face it lies in.
 // The scan must be cut where the template is (the wrist plane) and closed there: a forearm
@@ -18,6 +20,7 @@
 #include <vector>
 
 #include "core/mesh.h"
+#include "register/spherical_flow.h"
 #include "register/spherical_parameterization.h"
 
 namespace hs::registration {
@@ -30,6 +33,13 @@ struct SphericalCorrespondenceOptions {
   int refine_candidates = 6;        // distinct grid maxima refined
   double refine_final_step_degrees = 0.05;
   int raster_height = 128;          // latitude rows of the scan's signal raster (longitude: twice that)
+  bool refine_by_flow = true;       // optical-flow refinement on the sphere after the rotation
+  SphericalFlowOptions flow;        // first pass: heat kernel signatures
+  // Second pass (unless coordinate_weight is 0): the signatures plus the surface coordinates,
+  // the template's rigidly fitted to the first pass's map; each coordinate channel standardised
+  // with the template's sd and weighted by coordinate_weight.
+  double coordinate_weight = 0.0;
+  SphericalFlowOptions coordinate_flow = {{0.003, 0.001, 0.0003}, {}, 6, 0.02, 0.1, {}};
   void Check() const;
 };
 
@@ -44,7 +54,9 @@ struct SphericalCorrespondenceResult {
   int template_flipped_faces = 0;
   double template_seconds = 0;  // parameterising the template (0 when it was given)
   double scan_seconds = 0;      // parameterising the scan (stages in scan_parameterization)
-  double rotation_seconds = 0, mapping_seconds = 0, total_seconds = 0;
+  SphericalFlowResult flow;             // empty sphere when refine_by_flow is off
+  SphericalFlowResult coordinate_flow;  // the second pass; empty sphere when not run
+  double rotation_seconds = 0, flow_seconds = 0, mapping_seconds = 0, total_seconds = 0;
   std::vector<std::string> warnings;
 };
 

@@ -20,6 +20,7 @@ namespace {
 
 using SparseMatrix = Eigen::SparseMatrix<double>;
 using Solver = Eigen::CholmodSupernodalLLT<SparseMatrix>;
+using Quad = __float128;  // GCC's software quadruple precision (113-bit mantissa)
 constexpr double kFourPi = 4.0 * std::numbers::pi;
 
 Eigen::VectorXd TriangleAreas(const Vertices& V, const Faces& F) {
@@ -29,29 +30,6 @@ Eigen::VectorXd TriangleAreas(const Vertices& V, const Faces& F) {
     a(f) = 0.5 * (p1 - p0).cross(p2 - p0).norm();
   }
   return a;
-}
-
-// Cotangent stiffness with a degeneracy test relative to the edge lengths: on the sphere the
-// conformal map shrinks fingertip triangles to areas far below model::CotangentStiffness's
-// absolute threshold, and cotangents do not depend on scale.
-SparseMatrix ScaleFreeStiffness(const Vertices& V, const Faces& F) {
-  std::vector<Eigen::Triplet<double>> t;
-  t.reserve(static_cast<size_t>(F.rows()) * 12);
-  for (Eigen::Index f = 0; f < F.rows(); ++f)
-    for (int k = 0; k < 3; ++k) {
-      const int c = F(f, k), i = F(f, (k + 1) % 3), j = F(f, (k + 2) % 3);
-      const Eigen::Vector3d a = V.row(i) - V.row(c), b = V.row(j) - V.row(c);
-      const double sin_area = a.cross(b).norm();
-      if (sin_area <= 1e-14 * a.norm() * b.norm()) continue;
-      const double w = 0.5 * a.dot(b) / sin_area;
-      t.emplace_back(i, j, -w);
-      t.emplace_back(j, i, -w);
-      t.emplace_back(i, i, w);
-      t.emplace_back(j, j, w);
-    }
-  SparseMatrix K(V.rows(), V.rows());
-  K.setFromTriplets(t.begin(), t.end());
-  return K;
 }
 
 // Centre at the area-weighted centroid and scale to area 4 pi.
@@ -116,7 +94,7 @@ Eigen::MatrixXd HeatKernelSignatures(const Vertices& X, const Faces& F, const Sp
                                      const std::string& name, std::vector<std::string>& warnings) {
   const int n = static_cast<int>(X.rows());
   const int nev = std::min(o.hks_eigenpairs, n - 2);
-  const SparseMatrix K = ScaleFreeStiffness(X, F);
+  const SparseMatrix K = ScaleFreeCotangentStiffness(X, F);
   const Eigen::VectorXd m = model::LumpedMass(X, F, model::MassType::kBarycentric);
   const Eigen::VectorXd d = m.cwiseSqrt().cwiseInverse();
   const SparseMatrix A = d.asDiagonal() * K * d.asDiagonal();
@@ -146,104 +124,153 @@ Eigen::MatrixXd HeatKernelSignatures(const Vertices& X, const Faces& F, const Sp
   return S;
 }
 
-// One authalic run: a density-equalising flow on the sphere (Moser's construction). The
-// surface's area share per vertex is a density rho on the sphere; the potential of
-// Delta phi = rho - 1 moves points with velocity grad(phi) / rho, which spreads dense
-// regions (shrunken fingers) and gathers sparse ones. The step of each vertex is capped
-// relative to its shortest edge, and halved while it would fold more triangles.
-int AuthalicEvolution(Vertices& X, const Faces& F, const Eigen::VectorXd& surface_share,
-                      const Vertices& V, const SphericalParameterizationOptions& o) {
+// Per face: log(sphere area share / surface area share) and the sphere areas.
+double LogAreaRatios(const Vertices& X, const Faces& F, const Eigen::VectorXd& surface_face_share,
+                     Eigen::VectorXd& sphere_area, Eigen::VectorXd& log_ratio) {
+  sphere_area = TriangleAreas(X, F);
+  const double total = sphere_area.sum();
+  log_ratio.resize(F.rows());
+  double mean_abs = 0;
+  for (Eigen::Index f = 0; f < F.rows(); ++f) {
+    log_ratio(f) = std::log(std::max(sphere_area(f) / total, 1e-300) / surface_face_share(f));
+    mean_abs += surface_face_share(f) * std::abs(log_ratio(f));
+  }
+  return mean_abs / std::numbers::ln2;  // area-weighted mean |log2 ratio|
+}
+
+bool FaceInverted(const Vertices& X, const Faces& F, Eigen::Index f) {
+  const Eigen::Vector3d p0 = X.row(F(f, 0)), p1 = X.row(F(f, 1)), p2 = X.row(F(f, 2));
+  return (p1 - p0).cross(p2 - p0).dot(p0 + p1 + p2) <= 0;
+}
+
+// Authalic evolution: a density-equalising flow on the sphere in log-density space. With
+// d = log(sphere area share / surface area share) per face, the velocity v = grad(psi) with
+// Delta psi = -(d - mean d) changes log areas at the rate div v = -(d - mean d): every region
+// relaxes towards its share at a rate independent of its size, so a fingertip shrunk by 2^25
+// grows as fast, relative to its own size, as the palm shrinks (the velocity of a small region
+// scales with the region). Explicit steps X + tau v, re-projected; tau adapts (grows after a
+// clean step, halved while triangles would fold). It runs for a fixed flow time (the sum of the
+// taus), so that the template and a scan stop at comparable maps. Returns the iterations taken;
+// keeps the best map.
+int AuthalicEvolution(Vertices& X, const Faces& F, const Eigen::VectorXd& surface_face_share,
+                      const SphericalParameterizationOptions& o) {
   const int n = static_cast<int>(X.rows());
-  const Eigen::VectorXd target = kFourPi * surface_share;
   Solver solver;
   bool analysed = false;
-  double best = MeasureAreaDistortion(V, X, F).mean_abs_log2;
+  Eigen::VectorXd sphere_area, d;
+  double best = LogAreaRatios(X, F, surface_face_share, sphere_area, d);
   Vertices best_X = X;
+  double tau = o.authalic_step;
   int stalled = 0, it = 0;
-  for (; it < o.authalic_iterations; ++it) {
-    Eigen::VectorXd a = model::LumpedMass(X, F, model::MassType::kBarycentric);
-    a *= kFourPi / a.sum();
+  double elapsed = 0;  // flow time integrated so far
+  std::vector<std::vector<int>> neighbours(n);
+  for (Eigen::Index f = 0; f < F.rows(); ++f)
+    for (int k = 0; k < 3; ++k) neighbours[F(f, k)].push_back(F(f, (k + 1) % 3));
+  for (; it < o.authalic_iterations && best > o.authalic_tolerance && elapsed < o.authalic_time; ++it) {
     std::vector<char> was_flipped(F.rows());
-    for (Eigen::Index f = 0; f < F.rows(); ++f) {
-      const Eigen::Vector3d p0 = X.row(F(f, 0)), p1 = X.row(F(f, 1)), p2 = X.row(F(f, 2));
-      was_flipped[f] = (p1 - p0).cross(p2 - p0).dot(p0 + p1 + p2) <= 0;
-    }
-    SparseMatrix K = ScaleFreeStiffness(X, F);
-    for (int i = 0; i < n; ++i) K.coeffRef(i, i) += 1e-9;
+    for (Eigen::Index f = 0; f < F.rows(); ++f) was_flipped[f] = FaceInverted(X, F, f);
+    const double total = sphere_area.sum();
+    double mean_d = 0;
+    for (Eigen::Index f = 0; f < F.rows(); ++f) mean_d += sphere_area(f) * d(f);
+    mean_d /= total;
+    // On fingertip triangles (edges of 1e-9 on the sphere after the conformal map) psi varies
+    // by 1e-16 against values of order 1: below double precision. Mixed-precision iterative
+    // refinement: psi and the residuals in quadruple precision (residuals in difference form,
+    // sum_j w_ij (psi_i - psi_j)), corrections from the double Cholesky factor of K plus a
+    // small diagonal (K alone is singular).
+    const SparseMatrix K = ScaleFreeCotangentStiffness(X, F);
+    SparseMatrix A = K;
+    for (int i = 0; i < n; ++i) A.coeffRef(i, i) += 1e-8;
     if (!analysed) {
-      solver.analyzePattern(K);
+      solver.analyzePattern(A);
       analysed = true;
     }
-    solver.factorize(K);
+    solver.factorize(A);
     if (solver.info() != Eigen::Success) break;
-    const Eigen::VectorXd phi = solver.solve(Eigen::VectorXd(a - target));
+    // Weak form of Delta psi = -(d - mean d), i.e. div(grad psi) = -(d - mean d):
+    // K psi = int (d - mean d) phi_i (K = -Delta, scale-free cotangents).
+    std::vector<Quad> psi_q(n, 0), rhs_q(n, 0);
+    {
+      Quad sum = 0, weight_sum = 0;
+      std::vector<Quad> vertex_area(n, 0);
+      for (Eigen::Index f = 0; f < F.rows(); ++f)
+        for (int k = 0; k < 3; ++k) {
+          rhs_q[F(f, k)] += Quad(sphere_area(f)) * Quad(d(f) - mean_d) / 3;
+          vertex_area[F(f, k)] += Quad(sphere_area(f)) / 3;
+        }
+      for (int i = 0; i < n; ++i) sum += rhs_q[i], weight_sum += vertex_area[i];
+      for (int i = 0; i < n; ++i) rhs_q[i] -= sum * vertex_area[i] / weight_sum;  // exactly consistent
+    }
+    Eigen::VectorXd residual(n);
+    for (int i = 0; i < n; ++i) residual(i) = static_cast<double>(rhs_q[i]);
+    for (int refine = 0; refine <= o.authalic_refinements; ++refine) {
+      const Eigen::VectorXd delta = solver.solve(residual);
+      for (int i = 0; i < n; ++i) psi_q[i] += delta(i);
+#pragma omp parallel for schedule(static)
+      for (int i = 0; i < n; ++i) {
+        Quad sum = 0;
+        for (SparseMatrix::InnerIterator e(K, i); e; ++e)
+          if (e.row() != i) sum -= Quad(e.value()) * (psi_q[i] - psi_q[e.row()]);
+        residual(i) = static_cast<double>(rhs_q[i] - sum);
+      }
+    }
+    // Differences of psi to vertex 0 of each face, exact in double after the subtraction.
+    auto psi_difference = [&](int i, int j) { return static_cast<double>(psi_q[i] - psi_q[j]); };
 
-    Vertices grad = Vertices::Zero(n, 3);
+    Vertices velocity = Vertices::Zero(n, 3);
     Eigen::VectorXd weight = Eigen::VectorXd::Zero(n);
-    Eigen::VectorXd shortest = Eigen::VectorXd::Constant(n, std::numeric_limits<double>::infinity());
     for (Eigen::Index f = 0; f < F.rows(); ++f) {
       const int idx[3] = {F(f, 0), F(f, 1), F(f, 2)};
       const Eigen::Vector3d p[3] = {X.row(idx[0]), X.row(idx[1]), X.row(idx[2])};
       const Eigen::Vector3d normal = (p[1] - p[0]).cross(p[2] - p[0]);
       const double double_area = normal.norm();
-      for (int k = 0; k < 3; ++k) {
-        const double len = (p[(k + 1) % 3] - p[k]).norm();
-        shortest(idx[k]) = std::min(shortest(idx[k]), len);
-        shortest(idx[(k + 1) % 3]) = std::min(shortest(idx[(k + 1) % 3]), len);
-      }
-      if (double_area <= 0) continue;
+      if (!(double_area > 0)) continue;
       const Eigen::Vector3d unit = normal / double_area;
-      Eigen::Vector3d g = Eigen::Vector3d::Zero();
-      for (int k = 0; k < 3; ++k) g += phi(idx[k]) * unit.cross(p[(k + 2) % 3] - p[(k + 1) % 3]);
-      g /= double_area;  // gradient of the linear interpolant, times area / area
+      // Differences of psi, not psi itself, times the edge normals (they sum to zero).
+      const Eigen::Vector3d g = (psi_difference(idx[1], idx[0]) * unit.cross(p[0] - p[2]) +
+                                 psi_difference(idx[2], idx[0]) * unit.cross(p[1] - p[0])) /
+                                double_area;
       for (int k = 0; k < 3; ++k) {
-        grad.row(idx[k]) += 0.5 * double_area * g.transpose();
+        velocity.row(idx[k]) += 0.5 * double_area * g.transpose();
         weight(idx[k]) += 0.5 * double_area;
       }
     }
-    Vertices step(n, 3);
     for (int i = 0; i < n; ++i) {
-      Eigen::Vector3d g = grad.row(i).transpose() / std::max(weight(i), 1e-300);
+      Eigen::Vector3d v = velocity.row(i).transpose() / std::max(weight(i), 1e-300);
       const Eigen::Vector3d x = X.row(i).transpose();
-      g -= g.dot(x) * x;
-      const double rho = target(i) / std::max(a(i), 1e-300);
-      Eigen::Vector3d v = g / rho;
-      const double cap = o.authalic_max_step * shortest(i);
+      v -= v.dot(x) * x;
       if (!v.allFinite()) v.setZero();
-      if (v.norm() > cap) v *= cap / v.norm();
-      step.row(i) = v.transpose();
+      velocity.row(i) = v.transpose();
     }
-    // Vertices of triangles the step would fold have their steps halved, locally, until no new
-    // triangle folds; the rest of the sphere moves on.
+    // Backtracking: tau is halved until the step, followed by a local untangling of the few
+    // triangles it folds (slivers and long thin sphere triangles fold under almost any
+    // motion), leaves no triangle inverted. The next step starts from the tau that worked,
+    // grown by 1.5.
+    const double max_speed = velocity.rowwise().norm().maxCoeff();
+    if (max_speed > 0) tau = std::min(tau, o.authalic_max_move / max_speed);
+    tau = std::min(tau, o.authalic_time - elapsed);
     Vertices Y;
+    int halvings = 0;
     bool moved = false;
-    // After 20 halvings the vertices still folding triangles stay where they are.
-    for (int halving = 0; halving < 26; ++halving) {
-      Y = X + step;
+    for (; halvings < 40 && !moved; ++halvings, tau *= 0.5) {
+      Y = X + tau * velocity;
       NormaliseRows(Y);
-      std::vector<char> halve(n, 0);
-      int bad = 0;
-      for (Eigen::Index f = 0; f < F.rows(); ++f) {
-        const Eigen::Vector3d p0 = Y.row(F(f, 0)), p1 = Y.row(F(f, 1)), p2 = Y.row(F(f, 2));
-        if ((p1 - p0).cross(p2 - p0).dot(p0 + p1 + p2) > 0 || was_flipped[f]) continue;
-        ++bad;
-        for (int k = 0; k < 3; ++k) halve[F(f, k)] = 1;
-      }
-      if (bad == 0) {
-        moved = true;
-        break;
-      }
-      for (int i = 0; i < n; ++i)
-        if (halve[i]) step.row(i) *= halving < 20 ? 0.5 : 0.0;
+      const int bad = UntangleSphereMap(Y, F, was_flipped, neighbours, o.authalic_local_folds);
+      moved = bad == 0;
+      if (moved) break;
     }
-    if (moved) X = std::move(Y);
-    const double current = MeasureAreaDistortion(V, X, F).mean_abs_log2;
     if (!moved) break;
-    if (current < best - 1e-3) {
+    elapsed += tau;
+    X = std::move(Y);
+    const double current = LogAreaRatios(X, F, surface_face_share, sphere_area, d);
+    tau = std::min(o.authalic_step, 1.5 * tau);
+    const bool improved = current < best - o.authalic_min_improvement;
+    if (current < best) {
       best = current;
       best_X = X;
-      stalled = 0;
-    } else if (++stalled >= 3) {
+    }
+    stalled = improved ? 0 : stalled + 1;
+    if (stalled >= 3 || tau < 1e-5) {
       ++it;
       break;
     }
@@ -254,6 +281,59 @@ int AuthalicEvolution(Vertices& X, const Faces& F, const Eigen::VectorXd& surfac
 
 }  // namespace
 
+// Cotangent stiffness with a degeneracy test relative to the edge lengths: on the sphere the
+// conformal map shrinks fingertip triangles to areas far below model::CotangentStiffness's
+// absolute threshold, and cotangents do not depend on scale.
+Eigen::SparseMatrix<double> ScaleFreeCotangentStiffness(const Vertices& V, const Faces& F) {
+  std::vector<Eigen::Triplet<double>> t;
+  t.reserve(static_cast<size_t>(F.rows()) * 12);
+  for (Eigen::Index f = 0; f < F.rows(); ++f)
+    for (int k = 0; k < 3; ++k) {
+      const int c = F(f, k), i = F(f, (k + 1) % 3), j = F(f, (k + 2) % 3);
+      const Eigen::Vector3d a = V.row(i) - V.row(c), b = V.row(j) - V.row(c);
+      const double sin_area = a.cross(b).norm();
+      if (sin_area <= 1e-14 * a.norm() * b.norm()) continue;
+      const double w = 0.5 * a.dot(b) / sin_area;
+      t.emplace_back(i, j, -w);
+      t.emplace_back(j, i, -w);
+      t.emplace_back(i, i, w);
+      t.emplace_back(j, j, w);
+    }
+  Eigen::SparseMatrix<double> K(V.rows(), V.rows());
+  K.setFromTriplets(t.begin(), t.end());
+  return K;
+}
+
+int UntangleSphereMap(Vertices& Y, const Faces& F, const std::vector<char>& ignore,
+                      const std::vector<std::vector<int>>& neighbours, int max_folds, int rounds) {
+  const int n = static_cast<int>(Y.rows());
+  std::vector<char> fix(n, 0);
+  int bad = 0;
+  for (int round = 0; round <= rounds; ++round) {
+    bad = 0;
+    for (Eigen::Index f = 0; f < F.rows(); ++f)
+      if (!ignore[f] && FaceInverted(Y, F, f)) {
+        ++bad;
+        for (int k = 0; k < 3; ++k) fix[F(f, k)] = 1;
+      }
+    if (bad == 0 || bad > max_folds || round == rounds) break;
+    if (round % 5 == 4) {
+      const std::vector<char> region = fix;
+      for (int i = 0; i < n; ++i)
+        if (region[i])
+          for (int j : neighbours[i]) fix[j] = 1;
+    }
+    const Vertices before = Y;
+    for (int i = 0; i < n; ++i) {
+      if (!fix[i]) continue;
+      Eigen::Vector3d m = Eigen::Vector3d::Zero();
+      for (int j : neighbours[i]) m += before.row(j).transpose();
+      Y.row(i) = m.normalized().transpose();
+    }
+  }
+  return bad;
+}
+
 void SphericalParameterizationOptions::Check() const {
   HS_CHECK(flow_time_step > 0 && std::isfinite(flow_time_step), "flow_time_step ", flow_time_step);
   HS_CHECK(flow_max_steps >= 1, "flow_max_steps ", flow_max_steps);
@@ -261,7 +341,13 @@ void SphericalParameterizationOptions::Check() const {
   HS_CHECK(centring_max_iterations >= 0, "centring_max_iterations ", centring_max_iterations);
   HS_CHECK(centring_tolerance > 0, "centring_tolerance ", centring_tolerance);
   HS_CHECK(authalic_iterations >= 0, "authalic_iterations ", authalic_iterations);
-  HS_CHECK(authalic_max_step > 0 && authalic_max_step < 1, "authalic_max_step ", authalic_max_step);
+  HS_CHECK(authalic_step > 0 && std::isfinite(authalic_step), "authalic_step ", authalic_step);
+  HS_CHECK(authalic_tolerance >= 0, "authalic_tolerance ", authalic_tolerance);
+  HS_CHECK(authalic_time > 0, "authalic_time ", authalic_time);
+  HS_CHECK(authalic_min_improvement >= 0, "authalic_min_improvement ", authalic_min_improvement);
+  HS_CHECK(authalic_max_move > 0, "authalic_max_move ", authalic_max_move);
+  HS_CHECK(authalic_local_folds >= 0, "authalic_local_folds ", authalic_local_folds);
+  HS_CHECK(authalic_refinements >= 0, "authalic_refinements ", authalic_refinements);
   for (double t : hks_times) HS_CHECK(t > 0 && std::isfinite(t), "hks time ", t);
   HS_CHECK(hks_times.empty() || hks_eigenpairs >= 2, "hks_eigenpairs ", hks_eigenpairs);
 }
@@ -354,7 +440,7 @@ SphericalParameterization ComputeSphericalParameterization(const TriangleMesh& m
   auto start = std::chrono::steady_clock::now();
   Vertices X0 = mesh.V;
   NormaliseArea(X0, F);
-  const SparseMatrix K0 = ScaleFreeStiffness(X0, F);
+  const SparseMatrix K0 = ScaleFreeCotangentStiffness(X0, F);
   Vertices X = X0;
   Solver solver;
   {
@@ -394,7 +480,21 @@ SphericalParameterization ComputeSphericalParameterization(const TriangleMesh& m
 
   start = std::chrono::steady_clock::now();
   if (o.authalic_iterations > 0) {
-    r.authalic_iterations = AuthalicEvolution(X, F, share, X0, o);
+    Eigen::VectorXd face_share = TriangleAreas(X0, F);
+    face_share /= face_share.sum();
+    r.authalic_iterations = AuthalicEvolution(X, F, face_share, o);
+    if (o.authalic_recentre) {
+      // A Moebius map is conformal, but it can invert a few tiny triangles numerically: those
+      // are untangled; if that fails, the evolved map is kept as it was (unless it has
+      // inverted triangles itself).
+      Vertices Y = X;
+      MoebiusCentre(Y, share, o);
+      std::vector<std::vector<int>> neighbours(n);
+      for (Eigen::Index f = 0; f < F.rows(); ++f)
+        for (int k = 0; k < 3; ++k) neighbours[F(f, k)].push_back(F(f, (k + 1) % 3));
+      const std::vector<char> none(F.rows(), 0);
+      if (CountFlippedFaces(X, F) > 0 || UntangleSphereMap(Y, F, none, neighbours, 1000) == 0) X = std::move(Y);
+    }
   }
   r.centroid_norm = WeightedCentroid(X, share).norm();
   r.flipped_faces = CountFlippedFaces(X, F);

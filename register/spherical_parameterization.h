@@ -8,11 +8,12 @@
 //     then radial projection onto the unit sphere;
 //  2. Moebius centring (Baden, Crane, Kazhdan 2018): the centre of mass of the surface's
 //     area, carried to the sphere, moved to the origin by hyperbolic translations;
-//  3. authalic evolution: a density-equalising flow on the sphere that spreads the
-//     regions the conformal map shrinks (fingers on a hand) until every part of the
-//     sphere holds its share of the surface area;
+//  3. authalic evolution: a density-equalising flow on the sphere in log-density space that
+//     spreads the regions the conformal map shrinks (fingers on a hand) until every part of
+//     the sphere holds about its share of the surface area, then Moebius centring again;
 //  4. heat kernel signatures (Sun, Ovsjanikov, Guibas 2009) as signals on the sphere.
 #include <Eigen/Core>
+#include <Eigen/SparseCore>
 #include <string>
 #include <vector>
 
@@ -31,11 +32,26 @@ struct SphericalParameterizationOptions {
   int centring_max_iterations = 100;
   double centring_tolerance = 1e-7;
 
-  // Authalic evolution; 0 iterations keeps the (centred) conformal map.
-  int authalic_iterations = 60;
-  // Largest move of a vertex in one iteration, as a fraction of its shortest incident
-  // edge on the sphere: keeps triangles from folding.
-  double authalic_max_step = 0.4;
+  // Authalic evolution (log-density flow); 0 iterations keeps the (centred) conformal map.
+  int authalic_iterations = 200;
+  // Largest time step: 1 would remove the whole log area ratio in one linearised step.
+  double authalic_step = 1.0;
+  int authalic_refinements = 4;  // mixed-precision refinement steps of each Poisson solve
+  // A step that folds at most this many triangles is untangled locally (UntangleSphereMap);
+  // more, or an untangling that fails, and the step is halved.
+  int authalic_local_folds = 1000;
+  // Largest move of any vertex in one step (radians).
+  double authalic_max_move = 0.1;
+  // Flow time after which it stops: the log area ratios decay about like exp(-time). The same
+  // time for the template and the scan keeps their maps comparable (authalic maps are not
+  // unique: where the flow stops matters more than how authalic it got).
+  double authalic_time = 2.2;
+  // Moebius centring again after the evolution (it balances the remaining distortion).
+  bool authalic_recentre = true;
+  // Stop when the mean |log2 area ratio| falls below this.
+  double authalic_tolerance = 0.05;
+  // Stop after 3 iterations that each improve the mean |log2| by less than this.
+  double authalic_min_improvement = 0.003;
 
   // Heat kernel signatures at these diffusion times (surface scaled to area 4 pi, so a
   // time t diffuses over about sqrt(4 t) sphere radii); empty: no signals.
@@ -87,6 +103,17 @@ void CheckSphericalInput(const TriangleMesh& mesh, const std::string& name);
 AreaDistortion MeasureAreaDistortion(const Vertices& V, const Vertices& sphere, const Faces& F);
 // Faces whose triangle on the sphere faces the centre (inverted orientation).
 int CountFlippedFaces(const Vertices& sphere, const Faces& F);
+
+// Cotangent stiffness (#V x #V, positive semi-definite) whose degeneracy test is relative to
+// the edge lengths, so that the tiny triangles of a conformal sphere map still count.
+Eigen::SparseMatrix<double> ScaleFreeCotangentStiffness(const Vertices& V, const Faces& F);
+
+// Untangling of a sphere map after a step: the vertices of inverted faces (those with
+// ignore[f] == 0) go to the normalised mean of their neighbours (Laplacian smoothing untangles a
+// region whose boundary is star-shaped), the region growing by a ring every 5 rounds. Gives up
+// at once when more than max_folds faces are inverted. Returns the inverted faces left (0: done).
+int UntangleSphereMap(Vertices& Y, const Faces& F, const std::vector<char>& ignore,
+                      const std::vector<std::vector<int>>& neighbours, int max_folds, int rounds = 30);
 
 // Hyperbolic translation of the unit sphere towards c (|c| < 1), applied to unit rows of X.
 Vertices MoebiusTranslate(const Vertices& X, const Eigen::Vector3d& c);

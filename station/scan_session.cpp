@@ -409,7 +409,8 @@ json ScanSession::RunStage(SessionStage stage, const fs::path& out) {
                                 " as mm: give its units (`scan --scan-mesh-scale`, or the units of the upload)"));
       }
       if (!prior_off.empty()) r.warnings.push_back(prior_off);
-      WriteRegistrationOutputs(out, r, {{"preset", config_.registration_preset}, {"shape_prior", prior.has_value()},
+      // The report's "shape_prior" is the fit (null without a prior: the warning says why).
+      WriteRegistrationOutputs(out, r, {{"preset", config_.registration_preset},
                                         {"template_id", cache.bundle.hand_template.id}});
       return stage_summary({{"chirality", reg::ChiralityName(r.chirality)}, {"residual_mean_mm", r.residual_matched.mean},
                             {"warnings", r.warnings}},

@@ -6,6 +6,7 @@
 #include <cstdlib>
 #include <string>
 
+#include "core/mesh_io.h"
 #include "core/mesh_measures.h"
 #include "core/surface_distance.h"
 #include "core/transform.h"
@@ -109,6 +110,7 @@ TEST(RegistrationDev, DISABLED_Stages) {
     o.pose.root_whole_hand = o.shape_prior_fit.first_pose.root_whole_hand = o.shape_prior_fit.repose.root_whole_hand =
         std::atoi(std::getenv("WHOLE")) != 0;
   if (std::getenv("NOISE")) o.shape_prior_fit.noise_mm = std::atof(std::getenv("NOISE"));
+  if (std::getenv("TANW")) o.shape_prior_fit.tangential_weight = std::atof(std::getenv("TANW"));
   if (o.shape_prior) {
     const ShapePrior& p = *o.shape_prior;
     const Eigen::VectorXd x = FlattenVertices(s.standard.V);
@@ -276,6 +278,7 @@ TEST(RegistrationDev, DISABLED_Seeds) {
   if (std::getenv("ANCHOR")) o.shape_prior_fit.wrist_anchor_sd_mm = std::atof(std::getenv("ANCHOR"));
   if (std::getenv("KNEEOFF")) o.shape_prior_fit.wrist_knee_offset_mm = std::atof(std::getenv("KNEEOFF"));
   if (std::getenv("NOISE")) o.shape_prior_fit.noise_mm = std::atof(std::getenv("NOISE"));
+  if (std::getenv("TANW")) o.shape_prior_fit.tangential_weight = std::atof(std::getenv("TANW"));
   if (std::getenv("NOBRIDGE")) o.shape_prior_fit.remove_bridges = false;
   if (std::getenv("FPSWEEPS")) o.shape_prior_fit.first_pose.sweeps = std::atoi(std::getenv("FPSWEEPS"));
   if (std::getenv("RPSWEEPS")) o.shape_prior_fit.repose.sweeps = std::atoi(std::getenv("RPSWEEPS"));
@@ -458,6 +461,23 @@ TEST(RegistrationDev, DISABLED_WidthProfile) {
   const auto rest = axes(t.mesh.V);
   any_turn.neutral_deviation_deg = std::atan2(rest[2].y(), rest[1].y()) * 180 / M_PI;
   any_turn.neutral_flexion_deg = std::atan2(rest[1].cross(rest[2]).y(), rest[1].y()) * 180 / M_PI;
+  // SCAN=mesh TRUTH=mesh: a scan file (e.g. a session's reconstruct/scan.ply) and its true
+  // hand in template topology, same frame (capture/set.truth/hand.ply).
+  if (std::getenv("SCAN") && std::getenv("TRUTH")) {
+    const TriangleMesh scan = ReadMesh(std::getenv("SCAN"));
+    const auto h = axes(ReadMesh(std::getenv("TRUTH")).V);
+    const auto k = FindForearmKnee(scan.V, VertexNormals(scan), h[0], h[1], h[2], any_turn);
+    if (!k) {
+      std::printf("no knee\n");
+      return;
+    }
+    const double predicted = model.wrist_knee_offset_mm + model.wrist_knee_offset_per_mm * (k->reference_breadth - 50);
+    std::printf("forearm breadth %.2f length %.1f, ring %.2f distal of the knee, model error %.2f | deviation %.1f "
+                "flexion %.1f\n",
+                k->reference_breadth, k->forearm_length, -k->position, -k->position - predicted, k->deviation_deg,
+                k->flexion_deg);
+    return;
+  }
   for (const int seed : EnvSeeds()) {
     const sim::Subject s = sim::SubjectGenerator(t, so).Generate(seed, 0);
     const auto h = axes(s.posed.V);

@@ -26,12 +26,15 @@ using sim::testing::SharedTemplate;
 // What the method reaches today (measured, docs/REGISTRATION.md), tighter than the issue's
 // acceptance (correspondence mean 1.0 / p95 2.5 mm, joints 2 mm, asserted below). Template
 // digit joints at the centres of rotation.
-// With the population shape prior and the wrist anchor (eighth session), standard seeds
-// 11, 12, 13: 0.396 / 0.848 / 0.174, 0.353 / 0.822 / 0.202 and 0.527 / 1.446 / 0.265 mm
-// (mean / p95 / joints; before the anchor 0.42 / 0.92, 0.43 / 1.09, 1.01 / 3.03 mm).
-constexpr double kPriorCorrMean = 0.7;     // mm
-constexpr double kPriorCorrP95 = 1.9;      // mm
-constexpr double kPriorJoints = 0.4;       // mm
+// With the population shape prior, the wrist anchor and the shape steps' tangential weight
+// 0.1 (ninth session), standard seeds 11, 12, 13: 0.343 / 0.775 / 0.103, 0.349 / 0.813 /
+// 0.195 and 0.503 / 1.426 / 0.252 mm (mean / p95 / joints; point to point: 0.396 / 0.848 /
+// 0.174, 0.353 / 0.822 / 0.202, 0.527 / 1.446 / 0.265; before the anchor 0.42 / 0.92,
+// 0.43 / 1.09, 1.01 / 3.03 mm). The margin is wide on purpose: a change of summation order
+// alone moved benchmark subject 1000 by 0.35 mm (docs/REGISTRATION.md).
+constexpr double kPriorCorrMean = 0.65;    // mm
+constexpr double kPriorCorrP95 = 1.8;      // mm
+constexpr double kPriorJoints = 0.35;      // mm
 // Without the prior (free per-bone scales): standard seed 12 1.27 / 2.81 / 0.80, the
 // turned seed 31 1.64 / 4.36 / 1.30 (measured with the ring-centroid joints).
 constexpr double kFreeCorrMean = 1.8;      // mm
@@ -42,8 +45,8 @@ constexpr double kLeftCorrMean = 1.9;      // mm
 constexpr double kLeftCorrP95 = 3.9;       // mm
 constexpr double kLeftJoints = 1.8;        // mm
 // Wide preset (fingers flexed up to 60 degrees per joint), with the prior: seed 5 (index
-// and middle MCP flexed 45 and 49 degrees) 1.060 / 3.309 / 0.588 mm (its wrist deviated
-// 15 degrees: no wrist anchor); 1.21 / 3.39 / 0.73 mm when the fingers' grid search came
+// and middle MCP flexed 45 and 49 degrees) 0.989 / 3.486 / 0.464 mm (1.060 / 3.309 / 0.588
+// point to point; its wrist deviated 15 degrees: no wrist anchor); 1.21 / 3.39 / 0.73 mm when the fingers' grid search came
 // (4.49 / 29.2 / 7.52 mm without it: fingers on their neighbours).
 constexpr double kWideCorrMean = 1.5;      // mm
 constexpr double kWideCorrP95 = 4.2;       // mm

@@ -61,12 +61,12 @@ TEST(SphericalParameterization, EllipsoidIsCentredAndTheAuthalicStepReducesAreaD
   EXPECT_EQ(p.conformal_flipped_faces, 0);
   EXPECT_EQ(p.flipped_faces, 0);
   EXPECT_LT(p.conformal_centroid_norm, 1e-6);
-  // The authalic flow is not re-centred; it keeps the centre of mass near the origin (measured 0.0004).
-  EXPECT_LT(AreaCentroidNorm(ellipsoid, p.sphere), 0.02);
+  // Re-centred after the authalic flow (measured below 1e-4).
+  EXPECT_LT(AreaCentroidNorm(ellipsoid, p.sphere), 1e-3);
   EXPECT_NEAR(AreaCentroidNorm(ellipsoid, p.sphere), p.centroid_norm, 1e-9);
   EXPECT_GT(p.conformal_distortion.mean_abs_log2, 1.0);  // an elongated shape is far from authalic when conformal
-  // Measured: mean |log2 area ratio| 2.95 -> 1.70.
-  EXPECT_LT(p.distortion.mean_abs_log2, 0.75 * p.conformal_distortion.mean_abs_log2);
+  // Measured: mean |log2 area ratio| 2.95 -> 0.30 (1.70 with the earlier capped-step flow).
+  EXPECT_LT(p.distortion.mean_abs_log2, 0.5);
   EXPECT_GT(p.distortion.fraction_within_2x, p.conformal_distortion.fraction_within_2x);
 }
 
@@ -78,15 +78,20 @@ TEST(SphericalParameterization, TemplateHand) {
   EXPECT_LT(p.flow_radial_deviation, SphericalParameterizationOptions().flow_tolerance);
   EXPECT_LT(p.conformal_centroid_norm, 1e-6);
   EXPECT_NEAR(AreaCentroidNorm(mesh, p.sphere), p.centroid_norm, 1e-9);
-  EXPECT_LT(p.centroid_norm, 0.02);  // measured 0.010: the authalic flow is not re-centred
-  // Measured: 1 inverted face after the flow.
+  // Re-centred after the authalic flow (measured 4e-7; the untangling of the few triangles
+  // the Moebius map inverts moves it off 1e-7).
+  EXPECT_LT(p.centroid_norm, 1e-4);
+  // Measured: 1 inverted face after the flow, none after the authalic evolution.
   EXPECT_LE(p.conformal_flipped_faces, 5);
-  EXPECT_LE(p.flipped_faces, mesh.NumFaces() / 1000);
+  EXPECT_EQ(p.flipped_faces, 0);
   EXPECT_EQ(p.flipped_faces, CountFlippedFaces(p.sphere, mesh.F));
-  // The conformal map shrinks the fingertips by many orders of magnitude; the authalic step
-  // must reduce that.
+  // The conformal map shrinks the fingertips by many orders of magnitude (p95 |log2| 21); the
+  // authalic evolution brings the mean |log2| well under 1 (measured 6.15 -> 0.82, p95 2.89).
   EXPECT_GT(p.conformal_distortion.p95_abs_log2, 10.0);
-  EXPECT_LT(p.distortion.mean_abs_log2, p.conformal_distortion.mean_abs_log2 - 0.3);
+  EXPECT_LT(p.distortion.mean_abs_log2, 1.0);
+  EXPECT_LT(p.distortion.p95_abs_log2, 3.5);
+  EXPECT_GT(p.distortion.fraction_within_2x, 0.7);
+  EXPECT_NEAR(p.distortion.mean_abs_log2, MeasureAreaDistortion(mesh.V, p.sphere, mesh.F).mean_abs_log2, 1e-9);
   ASSERT_EQ(p.signals.rows(), mesh.NumVertices());
   EXPECT_TRUE(p.signals.allFinite());
 }

@@ -244,6 +244,9 @@ TEST(ScanSession, KilledScanResumesToAFittedModelAndRecovers) {
   // Against the simulator's truth. Registration with the model as shape prior: 0.53 mm per
   // vertex, joints 0.36 mm, fit in the scan posture 0.73 mm measured in this setting (1.88 mm
   // registration without the prior).
+  const json registration = ReadJson(session.StageFolder(SessionStage::kRegister) / "report.json");
+  ASSERT_TRUE(registration["shape_prior"].is_object()) << registration["shape_prior"].dump();  // the prior's fit
+  EXPECT_GT(registration["shape_prior"]["num_components"].get<int>(), 0);
   const json e = ReadJson(session.StageFolder(SessionStage::kEvaluate) / "evaluation.json");
   std::printf("%s\n", e["summary"]["line"].get<std::string>().c_str());
   EXPECT_LT(e["truth_consistency_mm"].get<double>(), 0.5);
