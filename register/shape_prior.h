@@ -119,9 +119,11 @@ struct ShapePriorFit {
   std::vector<double> step_moves_mm;  // per shape iteration, the posed vertices' mean displacement
   double first_pose_seconds = 0.0;     // the first pose (of the prior's mean) ...
   double finger_search_seconds = 0.0;  // ... and its finger search
-  double match_seconds = 0.0;          // the rounds' closest-point matching (FindMatches) ...
-  double solve_seconds = 0.0;          // ... their shape solves ...
-  double repose_seconds = 0.0;         // ... and their pose refits
+  // Of `seconds`: the rounds' closest-point matching and shape solves (timed in the
+  // accelerated steps only: 0 with anderson_depth 0), and their pose refits.
+  double match_seconds = 0.0;
+  double solve_seconds = 0.0;
+  double repose_seconds = 0.0;
   double seconds = 0.0;
   nlohmann::json ToJson() const;
 };

@@ -461,8 +461,9 @@ TEST(RegistrationDev, DISABLED_WidthProfile) {
   const auto rest = axes(t.mesh.V);
   any_turn.neutral_deviation_deg = std::atan2(rest[2].y(), rest[1].y()) * 180 / M_PI;
   any_turn.neutral_flexion_deg = std::atan2(rest[1].cross(rest[2]).y(), rest[1].y()) * 180 / M_PI;
-  // SCAN=mesh TRUTH=mesh: a scan file (e.g. a session's reconstruct/scan.ply) and its true
-  // hand in template topology, same frame (capture/set.truth/hand.ply).
+  // SCAN=mesh TRUTH=mesh: a scan file (e.g. a session's reconstruct/scan.ply) and its hand in
+  // template topology in the same frame, for the wrist ring (capture/set.truth/hand.ply is the
+  // dense true surface, not template topology: a registration with a known small error will do).
   if (std::getenv("SCAN") && std::getenv("TRUTH")) {
     const TriangleMesh scan = ReadMesh(std::getenv("SCAN"));
     const auto h = axes(ReadMesh(std::getenv("TRUTH")).V);
