@@ -174,15 +174,21 @@ struct WristAnchor {
 // The anchor for the posed hand V (hand frame): the scan's forearm knee along the hand's
 // current axis, the wrist ring distal of it by the offset for its forearm's breadth. No
 // anchor when the scan shows too little forearm or the wrist is turned too far.
-WristAnchor WristAnchorOf(const model::HandTemplate& t, const Vertices& V, const Vertices& scan, const Vertices& scan_normals,
-                          const ShapePriorOptions& o, std::optional<ForearmKnee>* knee) {
-  const HandAxes h = HandAxesOf(t, V);
-  // The template's straight wrist: its forearm is the rest frame's +y.
+// The knee options with the template's straight wrist as neutral: its forearm is the rest
+// frame's +y, its palm axis not quite.
+ForearmKneeOptions KneeOptionsFor(const model::HandTemplate& t, const ForearmKneeOptions& options) {
   const HandAxes rest = HandAxesOf(t, t.mesh.V);
-  ForearmKneeOptions ko = o.forearm_knee;
+  ForearmKneeOptions ko = options;
   const Eigen::Vector3d y = Eigen::Vector3d::UnitY();
   ko.neutral_deviation_deg = std::atan2(y.dot(rest.across), y.dot(rest.axis)) * 180 / M_PI;
   ko.neutral_flexion_deg = std::atan2(y.dot(rest.axis.cross(rest.across)), y.dot(rest.axis)) * 180 / M_PI;
+  return ko;
+}
+
+// ko: KneeOptionsFor(t, ...).
+WristAnchor WristAnchorOf(const model::HandTemplate& t, const Vertices& V, const Vertices& scan, const Vertices& scan_normals,
+                          const ShapePriorOptions& o, const ForearmKneeOptions& ko, std::optional<ForearmKnee>* knee) {
+  const HandAxes h = HandAxesOf(t, V);
   *knee = FindForearmKnee(scan, scan_normals, h.wrist, h.axis, h.across, ko);
   WristAnchor anchor;
   if (!*knee) return anchor;
@@ -501,6 +507,7 @@ ShapePriorFit FitShapePrior(const model::HandTemplate& t, const model::SkinningW
   }
   fit.rest = RestVertices(prior, fit.coefficients);
   WristAnchor anchor;  // each round's (none before the first)
+  const ForearmKneeOptions knee_options = KneeOptionsFor(t, o.forearm_knee);
   // One shape step: coefficients and a translation for the bone transforms T (updated),
   // fit.rest and the posed vertices.
   // Returns the posed vertices' mean displacement (mm), -1 when too few matches.
@@ -615,7 +622,8 @@ ShapePriorFit FitShapePrior(const model::HandTemplate& t, const model::SkinningW
     }
     std::vector<Eigen::Affine3d> T = fit.pose.bone_transforms;
     Vertices posed = fit.pose.V;
-    if (o.wrist_anchor_sd_mm > 0) anchor = WristAnchorOf(t, posed, view.mesh->V, *view.vertex_normals, o, &fit.forearm_knee);
+    if (o.wrist_anchor_sd_mm > 0)
+      anchor = WristAnchorOf(t, posed, view.mesh->V, *view.vertex_normals, o, knee_options, &fit.forearm_knee);
     if (o.anderson_depth > 0) {
       AcceleratedShapeSteps(T, posed);
     } else {

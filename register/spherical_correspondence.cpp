@@ -8,7 +8,6 @@
 
 #include "core/error.h"
 #include "core/surface_distance.h"
-#include "core/transform.h"
 #include "core/timing.h"
 
 namespace hs::registration {
@@ -167,8 +166,6 @@ Eigen::Matrix3d Refine(const SignalRaster& raster, const Samples& s, Eigen::Matr
 void SphericalCorrespondenceOptions::Check() const {
   parameterization.Check();
   flow.Check();
-  coordinate_flow.Check();
-  HS_CHECK(coordinate_weight >= 0, "coordinate_weight ", coordinate_weight);
   HS_CHECK(!parameterization.hks_times.empty(), "the rotation search needs signals: hks_times is empty");
   HS_CHECK(rotation_grid_size >= 1, "rotation_grid_size ", rotation_grid_size);
   HS_CHECK(grid_samples >= 10 && refine_samples >= 10, "samples ", grid_samples, ", ", refine_samples);
@@ -270,34 +267,13 @@ SphericalCorrespondenceResult ComputeSphericalCorrespondence(const TriangleMesh&
   r.rotation_seconds = SecondsSince(stage);
 
   stage = std::chrono::steady_clock::now();
-  const int n_template = template_mesh.NumVertices();
   Vertices moved = tsp.sphere * r.scan_sphere_from_template_sphere.transpose();
   if (options.refine_by_flow) {
     r.flow = RefineBySphericalFlow(moved, template_mesh.F, tsp.signals, ssp.sphere, scan.F, ssp.signals, options.flow);
     moved = r.flow.sphere;
-    if (options.coordinate_weight > 0) {
-      Vertices on_scan(n_template, 3);
-#pragma omp parallel for schedule(dynamic, 256)
-      for (int i = 0; i < n_template; ++i) {
-        const SurfaceQuery::Hit h = scan_sampler.Locate(moved.row(i).transpose());
-        Eigen::RowVector3d p = Eigen::RowVector3d::Zero();
-        for (int k = 0; k < 3; ++k) p += h.barycentric(k) * scan.V.row(scan.F(h.face, k));
-        on_scan.row(i) = p;
-      }
-      const Vertices fitted = Transform(FitRigid(template_mesh.V, on_scan), template_mesh.V);
-      Eigen::MatrixXd ts(n_template, channels + 3), ss(scan.NumVertices(), channels + 3);
-      ts << tsp.signals, fitted;
-      ss << ssp.signals, scan.V;
-      SphericalFlowOptions second = options.coordinate_flow;
-      second.channel_weights.assign(channels, 1.0);
-      second.channel_weights.insert(second.channel_weights.end(), 3, options.coordinate_weight);
-      r.coordinate_flow = RefineBySphericalFlow(moved, template_mesh.F, ts, ssp.sphere, scan.F, ss, second);
-      moved = r.coordinate_flow.sphere;
-    }
-    const int flips = CountFlippedFaces(moved, template_mesh.F);
-    if (flips > r.flow.flipped_faces_before)
-      r.warnings.push_back(Concat("template: the spherical flow inverted ", flips - r.flow.flipped_faces_before,
-                                  " sphere triangles"));
+    if (r.flow.flipped_faces > r.flow.flipped_faces_before)
+      r.warnings.push_back(Concat("template: the spherical flow inverted ",
+                                  r.flow.flipped_faces - r.flow.flipped_faces_before, " sphere triangles"));
   }
   r.flow_seconds = SecondsSince(stage);
 

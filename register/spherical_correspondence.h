@@ -34,12 +34,7 @@ struct SphericalCorrespondenceOptions {
   double refine_final_step_degrees = 0.05;
   int raster_height = 128;          // latitude rows of the scan's signal raster (longitude: twice that)
   bool refine_by_flow = true;       // optical-flow refinement on the sphere after the rotation
-  SphericalFlowOptions flow;        // first pass: heat kernel signatures
-  // Second pass (unless coordinate_weight is 0): the signatures plus the surface coordinates,
-  // the template's rigidly fitted to the first pass's map; each coordinate channel standardised
-  // with the template's sd and weighted by coordinate_weight.
-  double coordinate_weight = 0.0;
-  SphericalFlowOptions coordinate_flow = {{0.003, 0.001, 0.0003}, {}, 6, 0.02, 0.1, {}};
+  SphericalFlowOptions flow;        // on the heat kernel signatures
   void Check() const;
 };
 
@@ -55,7 +50,6 @@ struct SphericalCorrespondenceResult {
   double template_seconds = 0;  // parameterising the template (0 when it was given)
   double scan_seconds = 0;      // parameterising the scan (stages in scan_parameterization)
   SphericalFlowResult flow;             // empty sphere when refine_by_flow is off
-  SphericalFlowResult coordinate_flow;  // the second pass; empty sphere when not run
   double rotation_seconds = 0, flow_seconds = 0, mapping_seconds = 0, total_seconds = 0;
   std::vector<std::string> warnings;
 };

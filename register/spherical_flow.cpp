@@ -124,16 +124,8 @@ SphericalFlowResult RefineBySphericalFlow(const Vertices& template_sphere, const
   // The template's sphere mesh as it was rotated: mass and stiffness of the smoothness term.
   const Eigen::VectorXd mass = model::LumpedMass(template_sphere, template_faces, model::MassType::kBarycentric);
   const FlowSparse K = ScaleFreeCotangentStiffness(template_sphere, template_faces);
-  std::vector<char> was_flipped(template_faces.rows());
-  auto flipped = [&](const Vertices& Q, Eigen::Index f) {
-    const Eigen::Vector3d p0 = Q.row(template_faces(f, 0)), p1 = Q.row(template_faces(f, 1)),
-                          p2 = Q.row(template_faces(f, 2));
-    return (p1 - p0).cross(p2 - p0).dot(p0 + p1 + p2) <= 0;
-  };
-  for (Eigen::Index f = 0; f < template_faces.rows(); ++f) was_flipped[f] = flipped(template_sphere, f);
-  std::vector<std::vector<int>> neighbours(n);
-  for (Eigen::Index f = 0; f < template_faces.rows(); ++f)
-    for (int k = 0; k < 3; ++k) neighbours[template_faces(f, k)].push_back(template_faces(f, (k + 1) % 3));
+  const std::vector<char> was_flipped = InvertedFaces(template_sphere, template_faces);
+  const std::vector<std::vector<int>> neighbours = model::VertexNeighbours(n, template_faces);
 
   for (size_t level = 0; level < o.smoothing_times.size(); ++level) {
     const double t = o.smoothing_times[level];
@@ -147,7 +139,6 @@ SphericalFlowResult RefineBySphericalFlow(const Vertices& template_sphere, const
     const FlowSolver smoother(A);
     HS_CHECK(smoother.info() == Eigen::Success, "flow smoothing factorisation failed");
     FlowSample current = FlowEvaluate(r.sphere, scan_query, scan_faces, scan_s, tpl_s, mass);
-    if (level == 0) r.initial_misfit = current.misfit;
     for (int it = 0; it < o.iterations_per_level; ++it) {
       // Per-point Gauss-Newton steps in the tangent plane.
       double mean_j2 = 0;

@@ -138,11 +138,6 @@ double LogAreaRatios(const Vertices& X, const Faces& F, const Eigen::VectorXd& s
   return mean_abs / std::numbers::ln2;  // area-weighted mean |log2 ratio|
 }
 
-bool FaceInverted(const Vertices& X, const Faces& F, Eigen::Index f) {
-  const Eigen::Vector3d p0 = X.row(F(f, 0)), p1 = X.row(F(f, 1)), p2 = X.row(F(f, 2));
-  return (p1 - p0).cross(p2 - p0).dot(p0 + p1 + p2) <= 0;
-}
-
 // Authalic evolution: a density-equalising flow on the sphere in log-density space. With
 // d = log(sphere area share / surface area share) per face, the velocity v = grad(psi) with
 // Delta psi = -(d - mean d) changes log areas at the rate div v = -(d - mean d): every region
@@ -163,12 +158,9 @@ int AuthalicEvolution(Vertices& X, const Faces& F, const Eigen::VectorXd& surfac
   double tau = o.authalic_step;
   int stalled = 0, it = 0;
   double elapsed = 0;  // flow time integrated so far
-  std::vector<std::vector<int>> neighbours(n);
-  for (Eigen::Index f = 0; f < F.rows(); ++f)
-    for (int k = 0; k < 3; ++k) neighbours[F(f, k)].push_back(F(f, (k + 1) % 3));
+  const std::vector<std::vector<int>> neighbours = model::VertexNeighbours(n, F);
   for (; it < o.authalic_iterations && best > o.authalic_tolerance && elapsed < o.authalic_time; ++it) {
-    std::vector<char> was_flipped(F.rows());
-    for (Eigen::Index f = 0; f < F.rows(); ++f) was_flipped[f] = FaceInverted(X, F, f);
+    const std::vector<char> was_flipped = InvertedFaces(X, F);
     const double total = sphere_area.sum();
     double mean_d = 0;
     for (Eigen::Index f = 0; f < F.rows(); ++f) mean_d += sphere_area(f) * d(f);
@@ -389,13 +381,20 @@ Vertices MoebiusTranslate(const Vertices& X, const Eigen::Vector3d& c) {
   return Y;
 }
 
+bool FaceInverted(const Vertices& sphere, const Faces& F, Eigen::Index f) {
+  const Eigen::Vector3d p0 = sphere.row(F(f, 0)), p1 = sphere.row(F(f, 1)), p2 = sphere.row(F(f, 2));
+  return (p1 - p0).cross(p2 - p0).dot(p0 + p1 + p2) <= 0;
+}
+
+std::vector<char> InvertedFaces(const Vertices& sphere, const Faces& F) {
+  std::vector<char> inverted(F.rows());
+  for (Eigen::Index f = 0; f < F.rows(); ++f) inverted[f] = FaceInverted(sphere, F, f);
+  return inverted;
+}
+
 int CountFlippedFaces(const Vertices& sphere, const Faces& F) {
-  int flipped = 0;
-  for (Eigen::Index f = 0; f < F.rows(); ++f) {
-    const Eigen::Vector3d p0 = sphere.row(F(f, 0)), p1 = sphere.row(F(f, 1)), p2 = sphere.row(F(f, 2));
-    if ((p1 - p0).cross(p2 - p0).dot(p0 + p1 + p2) <= 0) ++flipped;
-  }
-  return flipped;
+  const std::vector<char> inverted = InvertedFaces(sphere, F);
+  return static_cast<int>(std::count(inverted.begin(), inverted.end(), 1));
 }
 
 AreaDistortion MeasureAreaDistortion(const Vertices& V, const Vertices& sphere, const Faces& F) {
@@ -489,11 +488,9 @@ SphericalParameterization ComputeSphericalParameterization(const TriangleMesh& m
       // inverted triangles itself).
       Vertices Y = X;
       MoebiusCentre(Y, share, o);
-      std::vector<std::vector<int>> neighbours(n);
-      for (Eigen::Index f = 0; f < F.rows(); ++f)
-        for (int k = 0; k < 3; ++k) neighbours[F(f, k)].push_back(F(f, (k + 1) % 3));
       const std::vector<char> none(F.rows(), 0);
-      if (CountFlippedFaces(X, F) > 0 || UntangleSphereMap(Y, F, none, neighbours, 1000) == 0) X = std::move(Y);
+      if (CountFlippedFaces(X, F) > 0 || UntangleSphereMap(Y, F, none, model::VertexNeighbours(n, F), 1000) == 0)
+        X = std::move(Y);
     }
   }
   r.centroid_norm = WeightedCentroid(X, share).norm();

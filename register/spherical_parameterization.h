@@ -101,7 +101,10 @@ void CheckSphericalInput(const TriangleMesh& mesh, const std::string& name);
 
 // Area distortion of the map V -> sphere (both #V x 3, same faces F).
 AreaDistortion MeasureAreaDistortion(const Vertices& V, const Vertices& sphere, const Faces& F);
-// Faces whose triangle on the sphere faces the centre (inverted orientation).
+// Faces whose triangle on the sphere faces the centre (inverted orientation): per face, and
+// their count.
+bool FaceInverted(const Vertices& sphere, const Faces& F, Eigen::Index f);
+std::vector<char> InvertedFaces(const Vertices& sphere, const Faces& F);
 int CountFlippedFaces(const Vertices& sphere, const Faces& F);
 
 // Cotangent stiffness (#V x #V, positive semi-definite) whose degeneracy test is relative to
@@ -111,7 +114,8 @@ Eigen::SparseMatrix<double> ScaleFreeCotangentStiffness(const Vertices& V, const
 // Untangling of a sphere map after a step: the vertices of inverted faces (those with
 // ignore[f] == 0) go to the normalised mean of their neighbours (Laplacian smoothing untangles a
 // region whose boundary is star-shaped), the region growing by a ring every 5 rounds. Gives up
-// at once when more than max_folds faces are inverted. Returns the inverted faces left (0: done).
+// at once when more than max_folds faces are inverted. neighbours: model::VertexNeighbours.
+// Returns the inverted faces left (0: done).
 int UntangleSphereMap(Vertices& Y, const Faces& F, const std::vector<char>& ignore,
                       const std::vector<std::vector<int>>& neighbours, int max_folds, int rounds = 30);
 

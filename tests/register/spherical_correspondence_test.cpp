@@ -97,7 +97,7 @@ TEST(SphericalCorrespondence, RotatedTemplateRecoversTheRotation) {
 }
 
 // The spherical map of a scan-like mesh of a simulated hand (own topology, noise) on its own,
-// without refinement: right on the palm, wrong on many finger vertices
+// without NICP: millimetres off everywhere (palm 2.37, all 2.62 mm measured)
 // (docs/REGISTRATION_SPHERICAL.md).
 TEST(SphericalCorrespondence, SimulatedSubjectStandardPreset) {
   const model::HandTemplate& tpl = sim::testing::SharedTemplate();
@@ -129,7 +129,7 @@ TEST(SphericalCorrespondence, SimulatedSubjectStandardPreset) {
   const DistanceStats before_flow = Summarize(VertexErrors(rotation_only, subject.posed.V));
   std::printf("standard subject: rotation only mean %.2f mm, p95 %.2f mm\n", before_flow.mean, before_flow.p95);
   RecordProperty("rotation_only_mean_mm", std::to_string(before_flow.mean));
-  // Measured (subject 0): rotation only mean 3.66 mm, p95 8.06 mm; after the flow palm 1.6 mm,
+  // Measured (subject 0): rotation only mean 3.66 mm, p95 8.06 mm; after the flow palm 2.37 mm,
   // all 2.62 mm, p95 4.77 mm (before the log-density authalic flow and the optical flow: palm
   // 5.3, all 13.0, p95 45). Regression bounds, still above the target (mean < 1 mm,
   // p95 < 2.5 mm).

@@ -1,6 +1,6 @@
 // Figures for docs/REGISTRATION_SPHERICAL.md:
 //   spherical_tool [standard|wide] [subjects] [authalic_iterations] [noflow] [nicp]
-//     variants: [time=T] (authalic flow time) [norecentre] [coord=W] (second pass with coordinates)
+//     variants: [time=T] (authalic flow time) [norecentre]
 //     [hks=t1,t2,..] [fine|coarse] (flow levels) [lambda=F] (step smoothing F x t) [iters=N]
 // Parameterises the template, then for each simulated subject builds a watertight genus-0
 // scan-like mesh (spherical_test_meshes.h) and reports the correspondence error against the
@@ -87,7 +87,6 @@ int main(int argc, char** argv) {
       for (double t : options.flow.smoothing_times) options.flow.step_smoothing.push_back(std::atof(arg.c_str() + 7) * t);
     } else if (arg.rfind("iters=", 0) == 0) options.flow.iterations_per_level = std::atoi(arg.c_str() + 6);
     else if (arg.rfind("time=", 0) == 0) options.parameterization.authalic_time = std::atof(arg.c_str() + 5);
-    else if (arg.rfind("coord=", 0) == 0) options.coordinate_weight = std::atof(arg.c_str() + 6);
     else options.parameterization.authalic_iterations = std::atoi(argv[a]);
   }
   const model::HandTemplate tpl = sim::BuildTemplate();
@@ -122,14 +121,13 @@ int main(int argc, char** argv) {
     const double before_flow = r.total_seconds - r.flow_seconds - r.mapping_seconds;
     printf("subject %d (%s): scan %d V | rotation only: mean %.2f mm p95 %.2f max %.2f joints %.2f | final: mean %.2f "
            "mm p95 %.2f max %.2f joints %.2f | confident half %.2f, other half %.2f | correlation %.3f (runner-up "
-           "%.3f) | scan %.2f s rotation %.2f s flow %.2f s (%d it, misfit %.4f -> %.4f; coordinates %d it, %.4f -> %.4f; "
+           "%.3f) | scan %.2f s rotation %.2f s flow %.2f s (%d it, misfit %.4f -> %.4f; "
            "flips %d -> %d) mapping "
            "%.2f s total %.2f s\n",
            s, preset.c_str(), scan.NumVertices(), e0.mean, e0.p95, e0.max, j0, e.mean, e.p95, e.max, j1, top / half,
            bottom / (order.size() - half), r.correlation, r.runner_up_correlation, r.scan_seconds, r.rotation_seconds,
-           r.flow_seconds, r.flow.iterations, r.flow.initial_misfit, r.flow.final_misfit, r.coordinate_flow.iterations,
-           r.coordinate_flow.initial_misfit, r.coordinate_flow.final_misfit, r.flow.flipped_faces_before,
-           r.coordinate_flow.sphere.rows() ? r.coordinate_flow.flipped_faces : r.flow.flipped_faces, r.mapping_seconds, r.total_seconds);
+           r.flow_seconds, r.flow.iterations, r.flow.initial_misfit, r.flow.final_misfit, r.flow.flipped_faces_before,
+           r.flow.flipped_faces, r.mapping_seconds, r.total_seconds);
     Print("  scan", r.scan_parameterization);
     for (const auto& w : r.warnings) printf("  warning: %s\n", w.c_str());
     rotation.Add(e0.mean, e0.p95, j0, before_flow);
