@@ -19,6 +19,10 @@ target_compile_definitions(rig_render_bench PRIVATE HS_SOURCE_DIR="${PROJECT_SOU
 hs_add_benchmark(calibration_bench SOURCES calibration_bench.cpp DEPS hs_capture_calibration hs_sim_board)
 target_compile_definitions(calibration_bench PRIVATE HS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 hs_add_benchmark(register_bench SOURCES register_bench.cpp DEPS hs_register hs_sim)
+find_package(CLI11 REQUIRED)
+hs_add_benchmark(register_external_bench
+  SOURCES register_external_bench.cpp
+  DEPS hs_register hs_sim hs_external_hands hs_model hs_core CLI11::CLI11)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
 hs_add_benchmark(web_bench SOURCES web_bench.cpp DEPS hs_web hs_capture hs_station PkgConfig::HTTPLIB)

@@ -55,6 +55,9 @@ constexpr std::array<std::string_view, kNumJoints> kJointNames = {
 constexpr std::array<std::string_view, kNumFingertips> kFingertipNames = {
     "thumb_tip", "index_tip", "middle_tip", "ring_tip", "little_tip"};
 
+// The digit a part belongs to: 0 thumb .. 4 little, -1 for the palm.
+constexpr int DigitOfPart(int part) { return part == kPalm ? -1 : (part - 1) / 3; }
+
 // A bone's end is a joint (0..15) or a fingertip key point (16 + digit).
 constexpr int kFingertipPoint = kNumJoints;
 

@@ -17,6 +17,8 @@ hs_add_library(hs_register
     shape_prior.cpp
     nonrigid_icp.cpp
     registration.cpp
+    registration_check.cpp
+    scan_digits.cpp
     spherical_parameterization.cpp
     spherical_correspondence.cpp
     spherical_flow.cpp

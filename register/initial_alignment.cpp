@@ -159,13 +159,59 @@ Candidate RunIcp(const TriangleTree& query, const Vertices& face_normals, const 
     if (estimate_scale) {
       scan_from_model = FitSimilarity(model, hits, weight);
     } else {
-      const Rigid3d r = FitRigid(model, hits, weight);
-      scan_from_model.scale = 1.0;
+      // The scale stays where it started (1, or the digits' estimate).
+      const Rigid3d r = FitRigid(scan_from_model.scale * model, hits, weight);
       scan_from_model.rotation = r.rotation;
       scan_from_model.translation = r.translation;
     }
   }
   return c;
+}
+
+// The template (mirrored for a left candidate) onto the scan by its digits: webs, tips
+// (a quarter weight: they move with the fingers) and the wrist (the cut's centre, or along
+// the forearm at the template's distance). Scale 1 unless the hand is beyond the pose
+// step's reach (the digits' estimate outside kFreeScale).
+Sim3d DigitStart(const ScanDigits& model_digits, const ScanDigits& scan_digits, bool mirrored) {
+  constexpr double kTipWeight = 0.25;
+  constexpr double kFreeScale = 1.15;
+  const Eigen::Vector3d m(mirrored ? -1.0 : 1.0, 1.0, 1.0);
+  Vertices src(11, 3), dst(11, 3);
+  Eigen::VectorXd w(11);
+  Eigen::Vector3d src_bases = Eigen::Vector3d::Zero(), dst_bases = Eigen::Vector3d::Zero();
+  for (int d = 0; d < 5; ++d) {
+    src.row(d) = model_digits.digits[d].base.cwiseProduct(m).transpose();
+    dst.row(d) = scan_digits.digits[d].base.transpose();
+    src.row(5 + d) = model_digits.digits[d].tip.cwiseProduct(m).transpose();
+    dst.row(5 + d) = scan_digits.digits[d].tip.transpose();
+    w(d) = 1.0;
+    w(5 + d) = kTipWeight;
+    src_bases += src.row(d).transpose() / 5.0;
+    dst_bases += dst.row(d).transpose() / 5.0;
+  }
+  double src_spread = 0, dst_spread = 0;
+  for (int d = 0; d < 5; ++d) {
+    src_spread += (src.row(d).transpose() - src_bases).norm();
+    dst_spread += (dst.row(d).transpose() - dst_bases).norm();
+  }
+  const double spread_scale = dst_spread / std::max(src_spread, 1e-9);
+  // The template's wrist is the hand frame's origin.
+  src.row(10) = Eigen::RowVector3d::Zero();
+  const double wrist_distance = src_bases.norm();
+  const Eigen::Vector3d wrist = scan_digits.wrist_is_cut
+                                    ? scan_digits.wrist
+                                    : Eigen::Vector3d(dst_bases + spread_scale * wrist_distance *
+                                                                      (scan_digits.wrist - dst_bases).normalized());
+  dst.row(10) = wrist.transpose();
+  w(10) = 1.0;
+  Sim3d start = FitSimilarity(src, dst, w);
+  if (start.scale > 1.0 / kFreeScale && start.scale < kFreeScale) {
+    const Rigid3d r = FitRigid(src, dst, w);
+    start.scale = 1.0;
+    start.rotation = r.rotation;
+    start.translation = r.translation;
+  }
+  return start;
 }
 
 }  // namespace
@@ -241,6 +287,7 @@ PreparedScan PrepareScan(const TriangleMesh& scan, const ScanPreparationOptions&
     std::string hint;
     auto fits = [&](double factor) { return d * factor >= options.min_diagonal_mm && d * factor <= options.max_diagonal_mm; };
     if (fits(1000.0)) hint = " (it looks like metres: pass --scale 1000)";
+    else if (fits(100.0)) hint = " (it looks like decimetres: pass --scale 100)";
     else if (fits(10.0)) hint = " (it looks like centimetres: pass --scale 10)";
     else if (fits(0.001)) hint = " (it looks like micrometres: pass --scale 0.001)";
     throw InputError(Concat("scan size ", d, " (bounding-box diagonal after scale ", options.scale,
@@ -259,7 +306,8 @@ std::vector<bool> WristCapVertices(const model::HandTemplate& t) {
 }
 
 InitialAlignment AlignTemplateToScan(const model::HandTemplate& hand_template, const TriangleMesh& scan,
-                                     const InitialAlignmentOptions& options) {
+                                     const InitialAlignmentOptions& options, const ScanDigits* scan_digits,
+                                     const ScanDigits* template_digits) {
   options.Check();
   HS_CHECK(scan.NumFaces() > 0, "scan without faces");
   TriangleMesh oriented = scan;
@@ -299,20 +347,36 @@ InitialAlignment AlignTemplateToScan(const model::HandTemplate& hand_template, c
       }
     models[ch] = std::move(m);
   }
+  const bool from_digits = options.use_digits && scan_digits && template_digits && scan_digits->found &&
+                           template_digits->found;
+  // With the digits, one more candidate per chirality starts from them.
+  // With the digits, the candidates are one per chirality, started from them: the
+  // principal axes' candidates can put a template digit on its neighbour, and their scores
+  // cannot tell (docs/REGISTRATION.md, "Digits on the scan").
+  if (from_digits) {
+    jobs.clear();
+    for (int ch = 0; ch < num_chiralities; ++ch) jobs.push_back({ch, Eigen::Matrix3d::Identity()});
+  }
+  const int num_axes_jobs = from_digits ? 0 : static_cast<int>(jobs.size());
   std::vector<Candidate> results(jobs.size());
-  // Candidates start with the centroids matched (the forearm stub shifts the scan's a little).
 #pragma omp parallel for schedule(dynamic)
   for (int j = 0; j < static_cast<int>(jobs.size()); ++j) {
     const Samples& m = models[jobs[j].chirality];
     Sim3d start;
-    start.rotation = Eigen::Quaterniond(jobs[j].R);
-    start.translation = scan_axes.mean - jobs[j].R * Eigen::Vector3d(m.P.colwise().mean().transpose());
+    if (from_digits) {  // refined from where the digits put it, no coarse iterations
+      results[j].scan_from_model = DigitStart(*template_digits, *scan_digits, jobs[j].chirality == 1);
+      continue;
+    } else {
+      // Centroids matched (the forearm stub shifts the scan's a little).
+      start.rotation = Eigen::Quaterniond(jobs[j].R);
+      start.translation = scan_axes.mean - jobs[j].R * Eigen::Vector3d(m.P.colwise().mean().transpose());
+    }
     results[j] = RunIcp(query, face_normals, m.P, m.N, start, options.candidate_iterations, false, options);
   }
   // The few best candidates are refined with all samples: a wrong candidate can score
   // well on few samples (e.g. palm and back swapped on a flat hand).
   std::vector<int> order(jobs.size());
-  for (size_t j = 0; j < order.size(); ++j) order[j] = static_cast<int>(j);
+  for (size_t j = 0; j < jobs.size(); ++j) order[j] = static_cast<int>(j);
   std::sort(order.begin(), order.end(), [&](int x, int y) { return results[x].score < results[y].score; });
   const int num_refined = std::min<int>(options.num_refined, static_cast<int>(order.size()));
   std::array<std::unique_ptr<TriangleTree>, 2> model_queries;
@@ -370,6 +434,7 @@ InitialAlignment AlignTemplateToScan(const model::HandTemplate& hand_template, c
   InitialAlignment a;
   a.chirality = ch == 1 ? Chirality::kLeft : Chirality::kRight;
   a.num_candidates = static_cast<int>(jobs.size());
+  a.from_digits = from_digits;
   a.fitness = refined.fitness;
   a.inlier_rmse = refined.rmse;
   a.score = refined.score;
@@ -392,7 +457,7 @@ nlohmann::json InitialAlignment::ToJson() const {
   for (int r = 0; r < 4; ++r) rows.push_back({m(r, 0), m(r, 1), m(r, 2), m(r, 3)});
   return {{"chirality", ChiralityName(chirality)}, {"chirality_margin_mm2", chirality_margin},
           {"fitness", fitness}, {"inlier_rmse_mm", inlier_rmse}, {"score_mm2", score},
-          {"num_candidates", num_candidates}, {"scale", hand_from_scan.scale},
+          {"num_candidates", num_candidates}, {"from_digits", from_digits}, {"scale", hand_from_scan.scale},
           {"hand_from_scan", rows}};
 }
 

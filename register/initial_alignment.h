@@ -23,6 +23,7 @@
 #include "core/mesh.h"
 #include "core/transform.h"
 #include "model/hand_template.h"
+#include "register/scan_digits.h"
 
 namespace hs::reg {
 
@@ -58,6 +59,10 @@ PreparedScan PrepareScan(const TriangleMesh& scan, const ScanPreparationOptions&
 
 struct InitialAlignmentOptions {
   bool detect_chirality = true;         // false: the scan is taken as a right hand
+  // true: when the digits were found on the scan and the template, the candidates are one per
+  // chirality, started from them (webs, tips, wrist) instead of from the principal axes.
+  // RegisterScan tries this when the principal axes' registration fails its self-check.
+  bool use_digits = true;
   bool estimate_scale = false;          // true: a similarity (template size fitted to the scan)
   int candidate_samples = 400;          // template vertices used per candidate
   int num_samples = 1500;               // ... and to refine the best
@@ -83,6 +88,7 @@ struct InitialAlignment {
   double score = 0.0;        // what candidates were ranked by (lower is better), mm^2
   double chirality_margin = 0.0;  // score of the best other-chirality candidate minus score
   int num_candidates = 0;
+  bool from_digits = false;  // the digits found on the scan chose the candidates
   nlohmann::json ToJson() const;
 };
 
@@ -90,9 +96,13 @@ struct InitialAlignment {
 // no counterpart on a scan that continues into the forearm.
 std::vector<bool> WristCapVertices(const model::HandTemplate& hand_template);
 
-// scan: a prepared scan (PrepareScan), mm.
+// scan: a prepared scan (PrepareScan), mm. scan_digits, template_digits: FindScanDigits of
+// the scan and of the template's mesh (hand frame); either null or not found: the principal
+// axes' candidates.
 InitialAlignment AlignTemplateToScan(const model::HandTemplate& hand_template, const TriangleMesh& scan,
-                                     const InitialAlignmentOptions& options = {});
+                                     const InitialAlignmentOptions& options = {},
+                                     const ScanDigits* scan_digits = nullptr,
+                                     const ScanDigits* template_digits = nullptr);
 
 // The scan (vertices and faces) in the hand frame: mirrored if left (faces flipped to
 // stay outward), then hand_from_scan applied.

@@ -25,8 +25,6 @@ Vertices FaceNormalsOf(const TriangleMesh& m) {
   return N;
 }
 
-// Digit of a part: 0 thumb .. 4 little, -1 palm.
-int DigitOfPart(int part) { return part == model::kPalm ? -1 : (part - 1) / 3; }
 
 // The alignment implied by an initial template-topology map (from another method):
 // the rigid fit of the template, or of its mirror image, whichever fits better.
@@ -95,7 +93,9 @@ RegistrationOptions RegistrationOptionsForPreset(const std::string& preset) {
 
 void RegistrationOptions::Check() const {
   preparation.Check();
+  digits.Check();
   alignment.Check();
+  check.Check();
   pose.Check();
   nicp.Check();
   shape_prior_fit.Check();
@@ -107,43 +107,51 @@ void RegistrationOptions::Check() const {
   HS_CHECK(max_residual_p95_mm > 0, "max_residual_p95_mm ", max_residual_p95_mm);
 }
 
-RegistrationResult RegisterScan(const model::HandTemplate& t, const model::SkinningWeights& weights,
-                                const TriangleMesh& scan, const RegistrationOptions& options,
-                                const InitialCorrespondence* initial) {
-  options.Check();
+namespace {
+
+// The digits' places (found in the scan's frame) in the hand frame of `alignment`.
+ScanDigits DigitsInHandFrame(const InitialAlignment& alignment, ScanDigits digits) {
+  TriangleMesh points;
+  points.V.resize(11, 3);
+  for (int d = 0; d < 5; ++d) {
+    points.V.row(2 * d) = digits.digits[d].tip.transpose();
+    points.V.row(2 * d + 1) = digits.digits[d].base.transpose();
+  }
+  points.V.row(10) = digits.wrist.transpose();
+  const Vertices P = ToHandFrame(alignment, points).V;
+  for (int d = 0; d < 5; ++d) {
+    digits.digits[d].tip = P.row(2 * d).transpose();
+    digits.digits[d].base = P.row(2 * d + 1).transpose();
+  }
+  digits.wrist = P.row(10).transpose();
+  return digits;
+}
+
+// One registration of a prepared scan; by_digits: the alignment starts from the digits found
+// on the scan (InitialAlignmentOptions::use_digits), else from its principal axes.
+RegistrationResult RegisterPrepared(const model::HandTemplate& t, const model::SkinningWeights& weights,
+                                    const PreparedScan& prep, const ScanDigits& scan_digits,
+                                    const RegistrationOptions& options, const InitialCorrespondence* initial,
+                                    bool by_digits) {
   const auto start = Clock::now();
   const int nv = t.mesh.NumVertices();
-  HS_CHECK(t.mesh.HasLabels(), "template without part labels");
-  if (weights.NumVertices() != nv)
-    throw InputError(Concat("skinning weights have ", weights.NumVertices(), " vertices, the template ", nv));
-  RegistrationMethod method = options.method;
-  if (method == RegistrationMethod::kAuto)
-    method = initial ? RegistrationMethod::kSpherical : RegistrationMethod::kNicp;
-  if (method == RegistrationMethod::kSpherical && !initial)
-    throw InputError("registration method 'spherical' needs the spherical map's initial correspondence "
-                     "(template-topology vertices on the scan); none was given");
-  if (initial) {
-    if (initial->V.rows() != nv || !initial->V.allFinite())
-      throw InputError(Concat("initial correspondence from ", initial->method, " has ", initial->V.rows(),
-                              " rows (template: ", nv, ") or non-finite values"));
-  }
-
   RegistrationResult r;
   r.method = initial ? Concat(initial->method, "+nicp") : std::string("nicp");
   r.scan_scale = options.preparation.scale;
-  auto t0 = Clock::now();
-  const PreparedScan prep = PrepareScan(scan, options.preparation);
   r.scan_components = prep.num_components;
   r.warnings = prep.warnings;
-  r.seconds.prepare = SecondsSince(t0);
-
+  r.scan_digits = scan_digits;
+  auto t0 = Clock::now();
   t0 = Clock::now();
   const std::vector<bool> cap = WristCapVertices(t);
   Vertices V_init;
   if (initial) {
     r.alignment = AlignmentFromMap(t, options.preparation.scale * initial->V);
   } else {
-    r.alignment = AlignTemplateToScan(t, prep.mesh, options.alignment);
+    InitialAlignmentOptions alignment = options.alignment;
+    alignment.use_digits = by_digits;
+    const ScanDigits template_digits = by_digits ? FindScanDigits(t.mesh, options.digits) : ScanDigits{};
+    r.alignment = AlignTemplateToScan(t, prep.mesh, alignment, &r.scan_digits, &template_digits);
   }
   r.chirality = r.alignment.chirality;
   // A shape that the rigid template barely touches is no hand: stop before the costly stages.
@@ -251,7 +259,7 @@ RegistrationResult RegisterScan(const model::HandTemplate& t, const model::Skinn
       std::vector<int> faces;
       for (int f = 0; f < reg.NumFaces(); ++f) {
         bool all = true;
-        for (int k = 0; k < 3; ++k) all = all && DigitOfPart(t.mesh.labels[reg.F(f, k)]) == d;
+        for (int k = 0; k < 3; ++k) all = all && model::DigitOfPart(t.mesh.labels[reg.F(f, k)]) == d;
         if (all) faces.push_back(f);
       }
       if (faces.empty()) continue;
@@ -283,9 +291,97 @@ RegistrationResult RegisterScan(const model::HandTemplate& t, const model::Skinn
                                     " scan vertices bridge them)"));
       }
   }
+  r.check = CheckRegistration(t, r.nicp.V, scan_hand, query, scan_normals, DigitsInHandFrame(r.alignment, r.scan_digits),
+                              options.check);
   r.seconds.report = SecondsSince(t0);
   r.seconds.total = SecondsSince(start);
   return r;
+}
+
+}  // namespace
+
+RegistrationResult RegisterScan(const model::HandTemplate& t, const model::SkinningWeights& weights,
+                                const TriangleMesh& scan, const RegistrationOptions& options,
+                                const InitialCorrespondence* initial) {
+  options.Check();
+  const auto start = Clock::now();
+  const int nv = t.mesh.NumVertices();
+  HS_CHECK(t.mesh.HasLabels(), "template without part labels");
+  if (weights.NumVertices() != nv)
+    throw InputError(Concat("skinning weights have ", weights.NumVertices(), " vertices, the template ", nv));
+  RegistrationMethod method = options.method;
+  if (method == RegistrationMethod::kAuto)
+    method = initial ? RegistrationMethod::kSpherical : RegistrationMethod::kNicp;
+  if (method == RegistrationMethod::kSpherical && !initial)
+    throw InputError("registration method 'spherical' needs the spherical map's initial correspondence "
+                     "(template-topology vertices on the scan); none was given");
+  if (initial) {
+    if (initial->V.rows() != nv || !initial->V.allFinite())
+      throw InputError(Concat("initial correspondence from ", initial->method, " has ", initial->V.rows(),
+                              " rows (template: ", nv, ") or non-finite values"));
+  }
+  auto t0 = Clock::now();
+  const PreparedScan prep = PrepareScan(scan, options.preparation);
+  const double prepare_seconds = SecondsSince(t0);
+  t0 = Clock::now();
+  const ScanDigits digits = FindScanDigits(prep.mesh, options.digits);
+  const double digit_seconds = SecondsSince(t0);
+  auto finish = [&](RegistrationResult r) {
+    r.seconds.prepare = prepare_seconds;
+    r.seconds.digits = digit_seconds;
+    r.seconds.total = SecondsSince(start);
+    return r;
+  };
+  // Tries in order until the self-check passes one: the principal axes' alignment with the
+  // shape prior (when given), then without it (the cheaper try, and a hand the prior cannot
+  // explain is no worse off for it); then the same from the digits found on the scan. The
+  // first try with the best verdict is kept; a warning lists the tries (docs/REGISTRATION.md,
+  // "Stages").
+  struct Try {
+    bool by_digits, prior;
+  };
+  const bool release = !initial && options.shape_prior && options.release_shape_prior;
+  const bool by_digits = !initial && options.alignment.use_digits && digits.found;
+  std::vector<Try> tries = {{false, true}};
+  if (release) tries.push_back({false, false});
+  if (by_digits) tries.push_back({true, true});
+  if (by_digits && release) tries.push_back({true, false});
+  auto describe = [&](const Try& attempt) {
+    return Concat(attempt.by_digits ? "from the digits found on the scan" : "from the scan's principal axes",
+                  options.shape_prior ? (attempt.prior ? " with the shape prior" : " without the shape prior") : "");
+  };
+  std::optional<RegistrationResult> best;
+  std::optional<InputError> first_error;
+  std::string history;
+  double seconds = 0;
+  int tries_run = 0;
+  for (const Try& attempt : tries) {
+    ++tries_run;
+    RegistrationOptions o = options;
+    if (!attempt.prior) o.shape_prior = nullptr;
+    try {
+      RegistrationResult r = RegisterPrepared(t, weights, prep, digits, o, initial, attempt.by_digits);
+      seconds += r.seconds.total;
+      const bool better = !best || r.check.verdict < best->check.verdict;
+      history += Concat(history.empty() ? "" : "; ", describe(attempt), ": ", r.check.VerdictName());
+      for (const std::string& reason : r.check.reasons) history += Concat(", ", reason);
+      if (better) best = std::move(r);
+    } catch (const InputError& e) {
+      if (!first_error) first_error = e;
+      history += Concat(history.empty() ? "" : "; ", describe(attempt), ": ", e.what());
+    }
+    if (best && best->check.verdict == Verdict::kOk) break;
+  }
+  if (!best) throw *first_error;
+  if (tries_run > 1)
+    best->warnings.push_back(Concat("registered ", best->alignment.from_digits ? "from the digits found on the scan"
+                                                                              : "from the scan's principal axes",
+                                    best->shape_fit.coefficients.size() > 0 || !options.shape_prior
+                                        ? ""
+                                        : " without the shape prior",
+                                    " after several tries (", history, ")"));
+  best->seconds.align += seconds - best->seconds.total;  // the other tries' time
+  return finish(std::move(*best));
 }
 
 nlohmann::json RegistrationResult::ToJson() const {
@@ -300,6 +396,9 @@ nlohmann::json RegistrationResult::ToJson() const {
           {"matched_vertices", matched},
           {"scan_scale", scan_scale},
           {"scan_components", scan_components},
+          {"verdict", check.VerdictName()},
+          {"check", check.ToJson()},
+          {"scan_digits", scan_digits.ToJson()},
           {"alignment", alignment.ToJson()},
           {"pose", pose.bone_transforms.empty() ? nlohmann::json(nullptr) : pose.ToJson()},
           {"shape_prior", shape_fit.coefficients.size() > 0 ? shape_fit.ToJson() : nlohmann::json(nullptr)},
@@ -310,7 +409,7 @@ nlohmann::json RegistrationResult::ToJson() const {
           {"low_confidence_parts", low_confidence_parts},
           {"low_confidence", low_confidence},
           {"warnings", warnings},
-          {"seconds", {{"prepare", seconds.prepare}, {"align", seconds.align}, {"pose", seconds.pose},
+          {"seconds", {{"prepare", seconds.prepare}, {"digits", seconds.digits}, {"align", seconds.align}, {"pose", seconds.pose},
                        {"nicp", seconds.nicp}, {"report", seconds.report}, {"total", seconds.total}}}};
 }
 

@@ -26,6 +26,8 @@
 #include "register/articulated_pose.h"
 #include "register/initial_alignment.h"
 #include "register/nonrigid_icp.h"
+#include "register/registration_check.h"
+#include "register/scan_digits.h"
 #include "register/shape_prior.h"
 
 namespace hs::reg {
@@ -42,6 +44,7 @@ RegistrationMethod ParseMethod(const std::string& name);
 struct RegistrationOptions {
   RegistrationMethod method = RegistrationMethod::kNicp;
   ScanPreparationOptions preparation;
+  ScanDigitOptions digits;
   InitialAlignmentOptions alignment;
   bool skeleton_pose = true;  // false: NICP starts from the rigidly aligned template
   ArticulatedPoseOptions pose;
@@ -49,6 +52,10 @@ struct RegistrationOptions {
   // call): replaces the pose step's free bone scales by a fit in the prior's shape space.
   const ShapePrior* shape_prior = nullptr;
   ShapePriorOptions shape_prior_fit;
+  // true: when the registration with the prior does not pass its self-check, it is tried
+  // without the prior too, and the better verdict kept (the prior must not make a hand
+  // outside its span worse).
+  bool release_shape_prior = true;
   NicpOptions nicp;
   // Below this fitness of the pose step (fraction of template samples matched within
   // its last threshold) the scan does not look like a hand: InputError, unless
@@ -66,6 +73,7 @@ struct RegistrationOptions {
   double min_part_coverage = 0.7;
   // Warn when the 95th percentile of matched residuals exceeds this.
   double max_residual_p95_mm = 1.0;
+  RegistrationCheckOptions check;
   void Check() const;
 };
 
@@ -79,7 +87,7 @@ struct InitialCorrespondence {
 };
 
 struct RegistrationTimings {
-  double prepare = 0, align = 0, pose = 0, nicp = 0, report = 0, total = 0;  // seconds
+  double prepare = 0, digits = 0, align = 0, pose = 0, nicp = 0, report = 0, total = 0;  // seconds
 };
 
 struct RegistrationResult {
@@ -89,6 +97,8 @@ struct RegistrationResult {
   Eigen::VectorXd confidence;    // #V: 1 matched to the scan, 0 not (over a hole, wrist cap, rejected)
   model::KeyPoints joints;       // 21 x 3 (16 joints, 5 fingertips) by the template's vertex sets, scan frame
   Chirality chirality = Chirality::kRight;
+  ScanDigits scan_digits;        // found on the prepared scan (scan frame)
+  RegistrationCheck check;       // the self-check's verdict
   InitialAlignment alignment;    // includes hand_from_scan (of the mirrored scan for a left hand)
   ArticulatedPose pose;          // empty bone transforms when not run
   ShapePriorFit shape_fit;       // empty coefficients when no shape prior was given

@@ -6,6 +6,7 @@
 #include <cmath>
 #include <cstdio>
 #include <map>
+#include <tuple>
 
 #include "core/error.h"
 #include "core/mesh_measures.h"
@@ -319,6 +320,15 @@ TEST(Registration, BadScansGiveClearErrors) {
   scaled.preparation.scale = 1000.0;
   const RegistrationResult r = RegisterScan(t, w, metres, scaled);
   EXPECT_LT(Summarize(VertexErrors(r.registered.V, s.posed.V)).mean, kAnyCorrMean);
+
+  for (const auto& [factor, unit, option] : {std::tuple{100.0, "decimetres", "--scale 100"},
+                                              std::tuple{10.0, "centimetres", "--scale 10"}}) {
+    TriangleMesh other = s.scan;
+    other.V /= factor;
+    const std::string message = InputErrorMessage([&] { RegisterScan(t, w, other); });
+    EXPECT_NE(message.find(unit), std::string::npos) << message;
+    EXPECT_NE(message.find(option), std::string::npos) << message;
+  }
 
   TriangleMesh huge = s.scan;
   huge.V *= 50.0;

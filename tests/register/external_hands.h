@@ -1,0 +1,54 @@
+#pragma once
+// Hands made outside this project (../shared/external-hands/, README there): loading them,
+// variants the pipeline was not tuned to (mirrored into a left hand, turned, triangulated
+// anew), and the measures that need no correspondence truth:
+//   tips     per digit D, the registered template digit's most distal surface point against
+//            the scan digit's (the scan digit: the surface within 25 mm, along it, of the
+//            vertex nearest the tip landmark joint-r-finger-D-4; "distal" along the landmarks
+//            D-3 -> D-4)
+//   surface  distances both ways on the hand only: both meshes cut 8 mm distal of the wrist
+//            plane (through joint-r-hand, normal towards the finger MCPs' mean)
+// Shared by the external-hand tests and benchmarks/register_external_bench.
+#include <array>
+#include <filesystem>
+#include <map>
+#include <string>
+#include <vector>
+
+#include "core/mesh.h"
+#include "core/surface_distance.h"
+
+namespace hs::reg::testing {
+
+struct ExternalHand {
+  std::string name;
+  TriangleMesh mesh;                              // mm (or the file's unit for scaled files)
+  std::map<std::string, Eigen::Vector3d> joints;  // landmark name -> position, the mesh's frame
+  Eigen::Vector3d Joint(int digit, int k) const;  // digit 1 (thumb) .. 5, k 1..4
+  Eigen::Vector3d Wrist() const;
+};
+
+// The folder with the makehuman hands: HS_EXTERNAL_HANDS (set by CTest), else the
+// repository's ../shared/external-hands/makehuman (HS_SOURCE_DIR).
+std::filesystem::path ExternalHandsFolder();
+// Every person of index.json (mesh in mm and its landmarks). InputError naming a missing file.
+std::vector<ExternalHand> LoadExternalHands(const std::filesystem::path& folder);
+
+enum class Variant { kAsGiven, kMirrored, kTurned, kRemeshed, kRemeshedCoarse };
+const char* VariantName(Variant v);
+// The hand as a left hand (x -> -x, faces flipped), turned by a fixed arbitrary rotation,
+// or triangulated anew (isotropic, 1.0 mm or 3.0 mm edges); landmarks moved alike.
+ExternalHand MakeVariant(const ExternalHand& hand, Variant variant);
+
+struct ExternalFigures {
+  std::array<double, 5> tip_mm{};     // thumb .. little
+  double worst_tip_mm = 0;
+  DistanceStats scan_to_registered;   // hand only
+  DistanceStats registered_to_scan;   // hand only
+};
+
+// registered: template topology with the template's part labels (labels: per vertex).
+ExternalFigures MeasureExternal(const TriangleMesh& registered, const std::vector<int>& labels,
+                                const ExternalHand& hand);
+
+}  // namespace hs::reg::testing
