@@ -9,6 +9,7 @@ hs_add_library(hs_station
     model_bundle.cpp
     model_rebuild.cpp
     stage_outputs.cpp
+    template_hand.cpp
     sim_evaluation.cpp
     scan_session.cpp
     session_report.cpp

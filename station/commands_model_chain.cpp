@@ -15,6 +15,7 @@
 #include "model/skinning.h"
 #include "model/ssm_fit.h"
 #include "station/commands.h"
+#include "station/template_hand.h"
 #include "station/model_bundle.h"
 
 namespace hs::station {
@@ -33,10 +34,8 @@ void RunFitPosed(const FitPosedArgs& a) {
   const model::ModelFile& file = bundle.file;
   const model::HandTemplate& t = bundle.hand_template;
   const model::PostureCorrector corrector(t, std::move(bundle.weights));
-  const TriangleMesh input = ReadMesh(a.in);
-  if (input.NumVertices() != t.mesh.NumVertices() || input.F != t.mesh.F)
-    throw InputError(Concat(a.in, ": not in the template's topology (", input.NumVertices(), " vertices, the template has ",
-                            t.mesh.NumVertices(), ")"));
+  // A left-hand registration is corrected and fitted mirrored, and restored as a left hand.
+  const TemplateTopologyHand input = ReadTemplateTopologyHand(a.in, t);
   const model::PostureCorrectionResult corrected = corrector.Correct(input.V);
   model::FitOptions fit_options;
   fit_options.num_components = a.components;
@@ -45,19 +44,14 @@ void RunFitPosed(const FitPosedArgs& a) {
   const Vertices restored = corrector.Restore(fit.fitted_in_input, corrected.corrected_from_posed);
   const Eigen::VectorXd restored_error = VertexErrors(restored, input.V);
 
-  TriangleMesh out;
-  out.F = t.mesh.F;
-  if (!a.out_standard.empty()) {
-    out.V = fit.fitted_in_input;
-    WriteMesh(a.out_standard, out);
-  }
-  out.V = restored;
-  WriteMesh(a.out_restored, out);
+  if (!a.out_standard.empty()) WriteMesh(a.out_standard, OnInputSide(t, fit.fitted_in_input, false));
+  WriteMesh(a.out_restored, OnInputSide(t, restored, input.mirrored));
   nlohmann::json report = {
       {"command", "model fit-posed"},
       {"input", a.in},
       {"model", a.model},
       {"template_id", t.id},
+      {"mirrored", input.mirrored},
       {"posture_correction", corrected.ReportJson()},
       {"fit", {{"components", a.components},
                {"prior_weight_mm2", a.prior_weight},

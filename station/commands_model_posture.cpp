@@ -11,6 +11,7 @@
 #include "model/hand_template.h"
 #include "model/posture_correction.h"
 #include "station/commands.h"
+#include "station/template_hand.h"
 
 namespace hs::station {
 
@@ -46,22 +47,6 @@ model::PostureCorrectionOptions CorrectionOptions(const std::vector<double>& thu
   return options;
 }
 
-TriangleMesh ReadTemplateTopologyMesh(const fs::path& path, const model::HandTemplate& t) {
-  TriangleMesh mesh = ReadMesh(path);
-  if (mesh.NumVertices() != t.mesh.NumVertices())
-    throw InputError(Concat(path, ": ", mesh.NumVertices(), " vertices, but template ", t.id, " has ",
-                            t.mesh.NumVertices(), " (the mesh is not in template topology)"));
-  if (mesh.NumFaces() == 0) mesh.F = t.mesh.F;  // a point set in template order: take the template's faces
-  return mesh;
-}
-
-void WriteResultMesh(const fs::path& path, const Vertices& V, const Faces& F) {
-  TriangleMesh out;
-  out.V = V;
-  out.F = F;
-  WriteMesh(path, out);
-}
-
 model::SkinningWeights ReadWeightsFor(const fs::path& path, const model::HandTemplate& t) {
   model::SkinningWeights w = model::ReadSkinningWeights(path);
   if (w.template_id != t.id)
@@ -87,10 +72,13 @@ void RunSkinningWeights(const WeightsArgs& a) {
 void RunCorrectPosture(const CorrectArgs& a) {
   const model::HandTemplate t = model::ReadHandTemplate(a.template_dir);
   const model::PostureCorrector corrector(t, ReadWeightsFor(a.weights, t), CorrectionOptions(a.thumb_cmc, a.align_root));
-  const TriangleMesh mesh = ReadTemplateTopologyMesh(a.in, t);
-  const model::PostureCorrectionResult r = corrector.Correct(mesh.V);
-  WriteResultMesh(a.out, r.V, mesh.F);
+  // The model is of right hands: a left-hand registration is corrected mirrored, written as
+  // the right hand it became (as the scan session does), and restore-posture mirrors it back.
+  const TemplateTopologyHand hand = ReadTemplateTopologyHand(a.in, t);
+  const model::PostureCorrectionResult r = corrector.Correct(hand.V);
+  WriteMesh(a.out, OnInputSide(t, r.V, false));
   json report = r.ReportJson();
+  report["mirrored"] = hand.mirrored;
   report["command"] = "model correct-posture";
   report["input"] = a.in;
   report["output"] = a.out;
@@ -98,8 +86,14 @@ void RunCorrectPosture(const CorrectArgs& a) {
   report["align_root"] = a.align_root;
   report["corrected_from_posed"] = model::BoneTransformsToJson(r.corrected_from_posed);
   if (!a.report.empty()) WriteJson(a.report, report);
-  std::cout << "posture corrected: largest bone correction " << r.max_correction_deg << " deg, residual "
-            << r.residual_max_deg << " deg -> " << a.out << "\n";
+  std::cout << "posture corrected" << (hand.mirrored ? " (a left hand, mirrored into a right one)" : "")
+            << ": largest bone correction " << r.max_correction_deg << " deg, residual " << r.residual_max_deg
+            << " deg -> " << a.out << "\n";
+  // No joint of a hand turns this far from the template's posture: the registration is wrong.
+  constexpr double kImplausibleCorrectionDeg = 120.0;
+  if (r.max_correction_deg > kImplausibleCorrectionDeg)
+    std::cout << "  warning: a bone turned by " << r.max_correction_deg
+              << " deg is no hand's posture: check the registration (its report's verdict)\n";
 }
 
 void RunRestorePosture(const RestoreArgs& a) {
@@ -107,6 +101,7 @@ void RunRestorePosture(const RestoreArgs& a) {
   const model::PostureCorrector corrector(t, ReadWeightsFor(a.weights, t), CorrectionOptions(a.thumb_cmc, false));
   std::vector<Rigid3d> transforms;
   std::string source;
+  bool mirrored = false;
   if (!a.posture.empty()) {
     const json j = ReadJson(a.posture);
     if (!j.contains("corrected_from_posed"))
@@ -115,20 +110,22 @@ void RunRestorePosture(const RestoreArgs& a) {
       throw InputError(Concat(a.posture, ": posture was measured with template ", j.value("template_id", ""), ", not ", t.id));
     transforms = model::BoneTransformsFromJson(j.at("corrected_from_posed"), a.posture);
     source = a.posture;
+    mirrored = j.value("mirrored", false);
   } else {
-    const TriangleMesh posed = ReadTemplateTopologyMesh(a.posed, t);
+    const TemplateTopologyHand posed = ReadTemplateTopologyHand(a.posed, t);
     transforms = corrector.Correct(posed.V).corrected_from_posed;
     source = a.posed;
+    mirrored = posed.mirrored;
   }
-  const TriangleMesh standard = ReadTemplateTopologyMesh(a.in, t);
+  const TemplateTopologyHand standard = ReadTemplateTopologyHand(a.in, t);
   const auto start = std::chrono::steady_clock::now();
   int fallback = 0;
   const Vertices V = model::InverseLinearBlendSkinning(corrector.weights().W, transforms, standard.V, &fallback);
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  WriteResultMesh(a.out, V, standard.F);
+  WriteMesh(a.out, OnInputSide(t, V, mirrored));  // a left hand's posture: back to a left hand
   if (!a.report.empty())
     WriteJson(a.report, {{"command", "model restore-posture"}, {"input", a.in}, {"posture_from", source},
-                         {"output", a.out}, {"template_id", t.id}, {"num_fallback_vertices", fallback},
+                         {"output", a.out}, {"template_id", t.id}, {"mirrored", mirrored}, {"num_fallback_vertices", fallback},
                          {"seconds", seconds}});
   std::cout << "posture restored from " << source << " -> " << a.out << "\n";
 }

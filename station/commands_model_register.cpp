@@ -74,6 +74,8 @@ void RunRegister(const RegisterArgs& a) {
             << r.residual_matched.mean << " mm over matched vertices, " << r.seconds.total << " s, "
             << r.warnings.size() << " warnings -> " << a.out << "\n";
   for (const std::string& w : r.warnings) std::cout << "  warning: " << w << "\n";
+  std::cout << "check: " << r.check.VerdictName() << "\n";
+  for (const std::string& reason : r.check.reasons) std::cout << "  " << reason << "\n";
 }
 
 }  // namespace

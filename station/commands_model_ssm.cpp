@@ -4,6 +4,7 @@
 //             curves.csv, evaluation.json, PNG plots (Figs. 7-10; 12-13 with --compare-in)
 //   fit       fit a model to one mesh in template topology -> fitted mesh + JSON report
 #include "station/commands.h"
+#include "station/template_hand.h"
 
 #include <algorithm>
 #include <chrono>
@@ -312,23 +313,18 @@ void RunFit(const std::string& model_path, const std::string& in, FitOptions fo,
   std::string expected_id;
   if (!reference.empty()) expected_id = LoadReference(reference).id;
   const ModelFile file = ReadModelFile(model_path, expected_id);
-  TriangleMesh mesh = ReadMesh(in);
-  if (mesh.NumVertices() != file.model.NumVertices())
-    throw InputError(Concat(in, ": ", mesh.NumVertices(), " vertices, the model ", file.model.NumVertices(),
-                            ": not in the model's template topology"));
+  // A left hand (the template's faces flipped) is fitted mirrored and written back as a left hand.
+  const TemplateTopologyHand hand = AsRightHand(ReadMesh(in), file.faces, file.template_id, in);
   const auto start = std::chrono::steady_clock::now();
-  const FitResult r = FitShapeModelToMesh(file.model, mesh.V, fo);
+  const FitResult r = FitShapeModelToMesh(file.model, hand.V, fo);
   const double seconds = SecondsSince(start);
-  if (!out.empty()) {
-    TriangleMesh fitted;
-    fitted.V = model_frame ? r.fitted : r.fitted_in_input;
-    fitted.F = file.faces;
-    WriteMesh(out, fitted);
-  }
+  if (!out.empty()) WriteMesh(out, OnInputSide(file.faces, model_frame ? r.fitted : r.fitted_in_input,
+                                                        hand.mirrored && !model_frame));
   json report = {{"command", "model fit"},
                  {"model", model_path},
                  {"input", in},
                  {"output", out},
+                 {"mirrored", hand.mirrored},
                  {"method", std::string(SsmMethodName(file.model.method()))},
                  {"num_components", static_cast<int>(r.coefficients.size())},
                  {"prior_weight_mm2", fo.prior_weight},

@@ -4,6 +4,7 @@
 #include <unistd.h>
 
 #include <atomic>
+#include <cstdlib>
 #include <chrono>
 #include <condition_variable>
 #include <iomanip>
@@ -26,6 +27,7 @@ namespace {
 
 struct ScanArgs {
   std::string session, rerun;
+  bool accept_registration = false;
   ScanSessionConfig config;
   SimCaptureSpec sim;
   std::vector<CLI::Option*> config_options;  // given with an existing session: an error
@@ -113,6 +115,14 @@ void RunScan(ScanArgs& a) {
   if (session->config().capture_set.empty() && session->config().scan_mesh.empty()) capture::RegisterAvailableBackends();
   std::optional<SessionStage> from;
   if (!a.rerun.empty()) from = ParseStage(a.rerun);
+  if (a.accept_registration) {
+    if (from && static_cast<int>(*from) <= static_cast<int>(SessionStage::kRegister))
+      throw InputError("--accept-registration accepts the registration there is; with --rerun register there is none yet");
+    const char* user = std::getenv("USER");
+    session->AcceptRegistration(user ? user : "command line");
+    std::cout << "registration accepted (its check said "
+              << session->state()["registration_accepted"]["verdict"].get<std::string>() << ")\n";
+  }
   ProgressPrinter printer;
   session->Run([&printer](const StageProgress& p) { printer(p); }, from);
 
@@ -131,6 +141,8 @@ void RegisterScanCommands(CLI::App& app) {
               "(resumable: run again to continue)");
   cmd->add_option("--session", a->session, "session folder (created, or resumed when it holds a session)")->required();
   cmd->add_option("--rerun", a->rerun, "re-run this stage and the ones after it (e.g. register)");
+  cmd->add_flag("--accept-registration", a->accept_registration,
+                "go on past a registration whose self-check said review or failed, after looking at it");
   auto& c = a->config;
   auto& o = a->config_options;
   o.push_back(cmd->add_option("--model", c.model, "shape model (.hsm, built with --template and --weights)"));

@@ -268,6 +268,7 @@ void ScanSession::Run(const ProgressCallback& progress, std::optional<SessionSta
       throw InputError(Concat("stage ", name, " failed: ", e.what(), " (session ", folder_.string(),
                               "; fix the cause and run again to resume from this stage)"));
     }
+    if (stage == SessionStage::kRegister) state_.erase("registration_accepted");  // a new registration
     fs::remove_all(StageFolder(stage));
     fs::remove_all(folder_ / (name + ".failed"));
     RenameDurably(partial, StageFolder(stage));  // its files on disk before the stage is recorded done
@@ -280,6 +281,15 @@ void ScanSession::Run(const ProgressCallback& progress, std::optional<SessionSta
 
 // ---------------------------------------------------------------------------
 // Stages
+
+void ScanSession::AcceptRegistration(const std::string& by) {
+  if (!Done(SessionStage::kRegister))
+    throw InputError(Concat(folder_.string(), ": no registration to accept yet (the register stage has not run)"));
+  const json registration = ReadJson(StageFolder(SessionStage::kRegister) / "report.json");
+  state_["registration_accepted"] = {{"verdict", registration.value("verdict", "ok")}, {"by", by},
+                                     {"utc", UtcTimestamp()}};
+  Save();
+}
 
 json ScanSession::RunStage(SessionStage stage, const fs::path& out) {
   Cache& cache = *cache_;  // loaded by Run()
@@ -418,6 +428,16 @@ json ScanSession::RunStage(SessionStage stage, const fs::path& out) {
                                   " mm over matched vertices, ", r.warnings.size(), " warnings"));
     }
     case SessionStage::kCorrect: {
+      const json registration = ReadJson(StageFolder(SessionStage::kRegister) / "report.json");
+      const std::string verdict = registration.value("verdict", "ok");  // sessions before the check: none
+      if (verdict != "ok" && !state_.contains("registration_accepted")) {
+        std::string reasons;
+        for (const auto& reason : registration.at("check").at("reasons")) reasons += "; " + reason.get<std::string>();
+        throw InputError(Concat("the registration's self-check says ", verdict, reasons,
+                                ". Look at register/registered.ply over reconstruct/scan.ply, then accept it "
+                                "(handstation scan --session ", folder_.string(),
+                                " --accept-registration) or register again (--rerun register)"));
+      }
       // The model is of right hands: a left hand is corrected and fitted mirrored.
       const bool left = left_hand();
       Vertices V = ReadMesh(StageFolder(SessionStage::kRegister) / "registered.ply").V;

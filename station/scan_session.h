@@ -57,8 +57,8 @@ struct ScanSessionConfig {
   std::string calibration;            // `capture calibrate`'s file
   bool run_colmap = true;
   std::string registration_preset = "standard";  // standard | wide
-  // The session's model as the registration's shape prior (register/shape_prior.h): 0.42 to
-  // 1.04 mm mean on five simulated subjects against 1.3 to 4.1 mm without (docs/REGISTRATION.md).
+  // The session's model as the registration's shape prior (register/shape_prior.h; figures
+  // with and without it in docs/REGISTRATION.md).
   bool registration_shape_prior = true;
   int components = 20;
   bool continue_after_retake = false; // a "retake" verdict stops the session unless set
@@ -88,6 +88,12 @@ class ScanSession {
   // truth). `from`: re-run that stage and every stage after it. Throws InputError when a
   // stage fails (recorded as failed with its error; earlier stages' outputs stay).
   void Run(const ProgressCallback& progress = {}, std::optional<SessionStage> from = {});
+
+  // The registration's self-check (register/registration_check.h) stops the chain before the
+  // posture correction unless it says ok; a person who has looked at the registration accepts
+  // it here (recorded in session.json with its verdict; a new registration needs a new
+  // acceptance). InputError when the session has no registration yet.
+  void AcceptRegistration(const std::string& by);
 
   const std::filesystem::path& folder() const { return folder_; }
   const ScanSessionConfig& config() const { return config_; }

@@ -3,6 +3,7 @@ hs_add_test(station_test TEMPLATE
     scan_session_test.cpp
     model_rebuild_test.cpp
     sim_preview_test.cpp
+    left_hand_commands_test.cpp
   DEPS hs_station
   TIMEOUT 900
   COST 135)  # the chain test takes 130 to 250 s; the others are short

@@ -21,6 +21,7 @@
 #include "core/mesh_io.h"
 #include "station/scan_session.h"
 #include "tests/catalogue/test_dir.h"
+#include "tests/input_error_message.h"
 #include "tests/station/station_test_util.h"
 
 namespace hs::station {
@@ -352,6 +353,24 @@ TEST(ScanSession, AnExistingScanMeshIsRegisteredAndFitted) {
   EXPECT_LT(length_mm, 230);
   EXPECT_TRUE(fs::is_regular_file(folder / "export" / "fitted_restored.stl"));
   EXPECT_NE(ReadTextFile(folder / "export" / "report.html").find("an existing scan mesh"), std::string::npos);
+
+  // The registration's self-check gates the fit: a registration it did not pass (here its
+  // verdict rewritten to review) stops the chain before the posture correction until a person
+  // accepts it; the acceptance is recorded with the verdict it accepted.
+  EXPECT_EQ(ReadJson(folder / "register" / "report.json").at("verdict"), "ok");
+  json registration = ReadJson(folder / "register" / "report.json");
+  registration["verdict"] = "review";
+  registration["check"]["reasons"] = {"scan surface far from the registration (rewritten by the test)"};
+  WriteJson(folder / "register" / "report.json", registration);
+  ScanSession gated = ScanSession::Open(folder);
+  const std::string stop = hs::testing::InputErrorMessage([&] { gated.Run({}, SessionStage::kCorrect); });
+  EXPECT_NE(stop.find("self-check says review; scan surface far"), std::string::npos) << stop;
+  EXPECT_NE(stop.find("--accept-registration"), std::string::npos) << stop;
+  EXPECT_FALSE(gated.Done(SessionStage::kCorrect));
+  gated.AcceptRegistration("test");
+  gated.Run();
+  EXPECT_TRUE(gated.Done(SessionStage::kExport));
+  EXPECT_EQ(ReadJson(folder / "session.json")["registration_accepted"]["verdict"], "review");
 
   // A scan mesh that is not there: refused before the session folder is made.
   c.scan_mesh = (dir.path / "missing.ply").string();
