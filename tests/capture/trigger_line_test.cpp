@@ -4,6 +4,8 @@
 // scheduling; software triggers keep working as before.
 #include <gtest/gtest.h>
 
+#include <cstdlib>
+
 #include <algorithm>
 #include <atomic>
 #include <iostream>
@@ -231,7 +233,10 @@ TEST(RigTriggerLine, SoftwareModeIsUnchanged) {
     EXPECT_EQ(c.trigger_mode, TriggerMode::kSoftware);
     EXPECT_FALSE(c.line_fired_by_rig);
   }
-  EXPECT_EQ(shot.sync_skew_ns, 2000000 + (shot.cameras[1].frame.trigger_time_ns - shot.cameras[0].frame.trigger_time_ns));
+  // The exposures start 1 and 3 ms after their own triggers; on a loaded machine b's trigger
+  // can come more than 2 ms before a's, so the spread is the difference's magnitude.
+  EXPECT_EQ(shot.sync_skew_ns,
+            std::llabs(2000000 + (shot.cameras[1].frame.trigger_time_ns - shot.cameras[0].frame.trigger_time_ns)));
 
   RigConfig mixed = LineRig({"h0", "s1", "h2"}, "hardware");
   mixed.cameras[1].settings.trigger_mode = TriggerMode::kSoftware;
