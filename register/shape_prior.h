@@ -51,23 +51,17 @@ ShapePrior ShapePriorFromModel(const model::ShapeModel& model, const model::Hand
 struct ShapePriorOptions {
   Eigen::VectorXd initial_coefficients;  // where the fit starts (empty: the prior's mean)
   // Shape + repose rounds after the first pose; each one slides the hand further to its
-  // place along the long axis (mean error seed 11 / 14: 3 rounds 1.445 / 3.177 mm, 5 rounds
-  // 1.269 / 2.245 mm).
+  // place along the long axis.
   int rounds = 5;
-  // Match-and-solve iterations per shape step (at most). Point-to-point closest-point
-  // matches barely constrain sliding along the near-cylindrical digits, so the hand crept to
-  // its place along the long axis by hundredths of a mm per iteration: 10 Anderson-accelerated
-  // iterations instead of 2 plain ones took the mean correspondence error of seeds
-  // 11 / 12 / 13 / 14 / left 21 from 1.269 / 0.574 / 2.267 / 2.245 / 2.064 mm to
-  // 0.503 / 0.424 / 1.041 / 0.916 / 0.640 mm. With the tangential weight below 6 are enough
-  // (benchmark population 0.523 mm against 0.513 mm with 10; docs/REGISTRATION.md).
+  // Match-and-solve iterations per shape step (at most): closest-point matches barely
+  // constrain sliding along the near-cylindrical digits, so the hand creeps to its place;
+  // with the tangential weight below 6 are enough (docs/REGISTRATION.md, "Figures").
   int shape_iterations = 6;
   // > 0: a shape step stops early once an iteration moves the posed hand's vertices by less
   // than this on average (mm); 0: always shape_iterations.
   double shape_tolerance_mm = 0.0;
   // > 0: the shape iterations of a round are Anderson-accelerated over this many past
-  // residuals (0: plain fixed-point iteration). Seed 11: 15 plain iterations 0.549 mm,
-  // 15 accelerated 0.469 mm, 30 plain 0.421 mm.
+  // residuals (0: plain fixed-point iteration; docs/REGISTRATION.md, "Figures").
   int anderson_depth = 5;
   double noise_mm = 1.0;            // expected misfit of a match; smaller trusts the data more
   // Weight of a match's misfit along the scan's surface relative to across it (1: point to

@@ -28,11 +28,9 @@ using sim::testing::SharedTemplate;
 // acceptance (correspondence mean 1.0 / p95 2.5 mm, joints 2 mm, asserted below). Template
 // digit joints at the centres of rotation.
 // With the population shape prior, the wrist anchor and the shape steps' tangential weight
-// 0.1 (ninth session), standard seeds 11, 12, 13: 0.343 / 0.775 / 0.103, 0.349 / 0.813 /
-// 0.195 and 0.503 / 1.426 / 0.252 mm (mean / p95 / joints; point to point: 0.396 / 0.848 /
-// 0.174, 0.353 / 0.822 / 0.202, 0.527 / 1.446 / 0.265; before the anchor 0.42 / 0.92,
-// 0.43 / 1.09, 1.01 / 3.03 mm). The margin is wide on purpose: a change of summation order
-// alone moved benchmark subject 1000 by 0.35 mm (docs/REGISTRATION.md).
+// 0.1, standard seeds 11, 12, 13: 0.343 / 0.775 / 0.103, 0.349 / 0.813 / 0.195 and
+// 0.503 / 1.426 / 0.252 mm (mean / p95 / joints). The margin is wide on purpose: a change of
+// summation order alone moved benchmark subject 1000 by 0.35 mm (docs/REGISTRATION.md).
 constexpr double kPriorCorrMean = 0.65;    // mm
 constexpr double kPriorCorrP95 = 1.8;      // mm
 constexpr double kPriorJoints = 0.35;      // mm
