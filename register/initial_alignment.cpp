@@ -349,36 +349,36 @@ InitialAlignment AlignTemplateToScan(const model::HandTemplate& hand_template, c
   }
   const bool from_digits = options.use_digits && scan_digits && template_digits && scan_digits->found &&
                            template_digits->found;
-  // With the digits, one more candidate per chirality starts from them.
   // With the digits, the candidates are one per chirality, started from them: the
   // principal axes' candidates can put a template digit on its neighbour, and their scores
-  // cannot tell (docs/REGISTRATION.md, "Digits on the scan").
+  // cannot tell (docs/REGISTRATION.md, "Digits on the scan"). Both are refined, without the
+  // coarse iterations (from a start this close, their wide threshold only lets it slide).
   if (from_digits) {
     jobs.clear();
     for (int ch = 0; ch < num_chiralities; ++ch) jobs.push_back({ch, Eigen::Matrix3d::Identity()});
   }
-  const int num_axes_jobs = from_digits ? 0 : static_cast<int>(jobs.size());
   std::vector<Candidate> results(jobs.size());
 #pragma omp parallel for schedule(dynamic)
   for (int j = 0; j < static_cast<int>(jobs.size()); ++j) {
-    const Samples& m = models[jobs[j].chirality];
-    Sim3d start;
-    if (from_digits) {  // refined from where the digits put it, no coarse iterations
+    if (from_digits) {
       results[j].scan_from_model = DigitStart(*template_digits, *scan_digits, jobs[j].chirality == 1);
       continue;
-    } else {
-      // Centroids matched (the forearm stub shifts the scan's a little).
-      start.rotation = Eigen::Quaterniond(jobs[j].R);
-      start.translation = scan_axes.mean - jobs[j].R * Eigen::Vector3d(m.P.colwise().mean().transpose());
     }
+    // Centroids matched (the forearm stub shifts the scan's a little).
+    const Samples& m = models[jobs[j].chirality];
+    Sim3d start;
+    start.rotation = Eigen::Quaterniond(jobs[j].R);
+    start.translation = scan_axes.mean - jobs[j].R * Eigen::Vector3d(m.P.colwise().mean().transpose());
     results[j] = RunIcp(query, face_normals, m.P, m.N, start, options.candidate_iterations, false, options);
   }
   // The few best candidates are refined with all samples: a wrong candidate can score
   // well on few samples (e.g. palm and back swapped on a flat hand).
   std::vector<int> order(jobs.size());
   for (size_t j = 0; j < jobs.size(); ++j) order[j] = static_cast<int>(j);
-  std::sort(order.begin(), order.end(), [&](int x, int y) { return results[x].score < results[y].score; });
-  const int num_refined = std::min<int>(options.num_refined, static_cast<int>(order.size()));
+  if (!from_digits)
+    std::sort(order.begin(), order.end(), [&](int x, int y) { return results[x].score < results[y].score; });
+  const int num_refined =
+      from_digits ? static_cast<int>(jobs.size()) : std::min<int>(options.num_refined, static_cast<int>(order.size()));
   std::array<std::unique_ptr<TriangleTree>, 2> model_queries;
   std::array<ReverseTerm, 2> reverse;
   if (options.reverse_samples > 0) {

@@ -127,12 +127,13 @@ ScanDigits DigitsInHandFrame(const InitialAlignment& alignment, ScanDigits digit
   return digits;
 }
 
-// One registration of a prepared scan; by_digits: the alignment starts from the digits found
-// on the scan (InitialAlignmentOptions::use_digits), else from its principal axes.
+// One registration of a prepared scan; template_digits: the alignment starts from the digits
+// (the scan's and these, the template's: InitialAlignmentOptions::use_digits); null: from the
+// scan's principal axes.
 RegistrationResult RegisterPrepared(const model::HandTemplate& t, const model::SkinningWeights& weights,
                                     const PreparedScan& prep, const ScanDigits& scan_digits,
                                     const RegistrationOptions& options, const InitialCorrespondence* initial,
-                                    bool by_digits) {
+                                    const ScanDigits* template_digits) {
   const auto start = Clock::now();
   const int nv = t.mesh.NumVertices();
   RegistrationResult r;
@@ -149,9 +150,8 @@ RegistrationResult RegisterPrepared(const model::HandTemplate& t, const model::S
     r.alignment = AlignmentFromMap(t, options.preparation.scale * initial->V);
   } else {
     InitialAlignmentOptions alignment = options.alignment;
-    alignment.use_digits = by_digits;
-    const ScanDigits template_digits = by_digits ? FindScanDigits(t.mesh, options.digits) : ScanDigits{};
-    r.alignment = AlignTemplateToScan(t, prep.mesh, alignment, &r.scan_digits, &template_digits);
+    alignment.use_digits = template_digits != nullptr;
+    r.alignment = AlignTemplateToScan(t, prep.mesh, alignment, &r.scan_digits, template_digits);
   }
   r.chirality = r.alignment.chirality;
   // A shape that the rigid template barely touches is no hand: stop before the costly stages.
@@ -355,12 +355,15 @@ RegistrationResult RegisterScan(const model::HandTemplate& t, const model::Skinn
   std::string history;
   double seconds = 0;
   int tries_run = 0;
+  std::optional<ScanDigits> template_digits;  // found once, for the first try that needs them
   for (const Try& attempt : tries) {
     ++tries_run;
     RegistrationOptions o = options;
     if (!attempt.prior) o.shape_prior = nullptr;
+    if (attempt.by_digits && !template_digits) template_digits = FindScanDigits(t.mesh, options.digits);
     try {
-      RegistrationResult r = RegisterPrepared(t, weights, prep, digits, o, initial, attempt.by_digits);
+      RegistrationResult r =
+          RegisterPrepared(t, weights, prep, digits, o, initial, attempt.by_digits ? &*template_digits : nullptr);
       seconds += r.seconds.total;
       const bool better = !best || r.check.verdict < best->check.verdict;
       history += Concat(history.empty() ? "" : "; ", describe(attempt), ": ", r.check.VerdictName());

@@ -38,13 +38,6 @@ const char* VerdictName(Verdict v) {
   return "?";
 }
 
-Verdict ParseVerdict(const std::string& name) {
-  if (name == "ok") return Verdict::kOk;
-  if (name == "review") return Verdict::kReview;
-  if (name == "failed") return Verdict::kFailed;
-  throw InputError(Concat("verdict '", name, "' is not one of ok, review, failed"));
-}
-
 void RegistrationCheckOptions::Check() const {
   HS_CHECK(hand_region_mm >= 0, "hand_region_mm ", hand_region_mm);
   HS_CHECK(review_scan_p95_mm > 0 && failed_scan_p95_mm >= review_scan_p95_mm, "scan p95 limits");

@@ -23,7 +23,6 @@ namespace hs::reg {
 
 enum class Verdict { kOk, kReview, kFailed };
 const char* VerdictName(Verdict v);
-Verdict ParseVerdict(const std::string& name);  // InputError naming the value otherwise
 
 struct RegistrationCheckOptions {
   double hand_region_mm = 8.0;         // distal of the registered wrist plane
