@@ -252,6 +252,9 @@ void Serve(const ServeArgs& a) {
       stages.preview = RigPreviewSource(a.rig, &base->hand_template, a.sim);
       stages.capture = ScanChainStage(a.rig, a.model, !a.no_colmap, a.sim);
       stages.register_import = ImportChainStage(a.model);
+      stages.accept_registration = [](const fs::path& session_folder, const std::string& by) {
+        ScanSession::Open(session_folder).AcceptRegistration(by);
+      };
       stages.rebuild = ModelRebuildStage(std::move(base));
     }
   }

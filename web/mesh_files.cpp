@@ -42,6 +42,38 @@ DecimatedFile DecimateCached(const fs::path& original, const std::string& name, 
   return {cached, d.mesh.NumFaces(), d.original_faces, false};
 }
 
+fs::path PartColouredCached(const fs::path& registered, const std::string& name, const fs::path& cache_dir) {
+  std::error_code size_error, time_error, ec;
+  const auto bytes = fs::file_size(registered, size_error);
+  const auto mtime = fs::last_write_time(registered, time_error).time_since_epoch().count();
+  if (size_error || time_error) throw InputError(Concat(name, ": cannot be read"));
+  const std::string prefix = name + ".s", source = Concat(bytes, ".t", mtime, ".ply");
+  const fs::path cached = cache_dir / (prefix + source);
+  if (fs::is_regular_file(cached)) return cached;
+  TriangleMesh mesh;
+  try {
+    mesh = ReadMesh(registered);
+  } catch (const InputError& e) {
+    throw InputError(Concat(name, ": not a readable mesh: ", e.what()));
+  }
+  if (!mesh.HasLabels()) throw InputError(Concat(name, ": no part labels (not a registered template mesh)"));
+  mesh.colors.resize(mesh.NumVertices(), 3);
+  for (int i = 0; i < mesh.NumVertices(); ++i) {
+    const int label = mesh.labels[i];
+    if (label < 0 || label >= kNumPartLabels)
+      throw InputError(Concat(name, ": vertex ", i, " has part label ", label, " (expected 0 to ", kNumPartLabels - 1, ")"));
+    for (int k = 0; k < 3; ++k) mesh.colors(i, k) = kPartColours[label][k];
+  }
+  mesh.labels.clear();
+  EnsureDirectory(cache_dir);
+  for (const auto& e : fs::directory_iterator(cache_dir, ec)) {  // the entry of an earlier original of `name`
+    const std::string entry = e.path().filename().string();
+    if (entry.rfind(prefix, 0) == 0 && entry != cached.filename().string()) fs::remove(e.path(), ec);
+  }
+  WriteMesh(cached, mesh);
+  return cached;
+}
+
 MeshSummary CheckMeshUpload(std::string_view bytes, const std::string& extension, const std::string& source) {
   MeshFormat format;
   try {

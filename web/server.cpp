@@ -233,6 +233,53 @@ std::optional<QualityFiles> FindQuality(const fs::path& session) {
   return std::nullopt;
 }
 
+// The registration of a scan-chain session and its gate (docs/SCAN_SESSION.md): the
+// self-check's verdict, reasons and notes (register/report.json), the acceptance and the
+// correct stage's state (session.json); nullopt while there is no registration. "stopped":
+// the chain stopped at the gate (a verdict other than ok, not accepted, the correct stage failed).
+// InputError (or a json exception) when a file is unreadable.
+std::optional<json> FindRegistration(const fs::path& session) {
+  const fs::path report_file = session / "register" / "report.json";
+  if (!fs::is_regular_file(report_file)) return std::nullopt;
+  const json report = ReadJson(report_file);
+  const json state = fs::is_regular_file(session / "session.json") ? ReadJson(session / "session.json") : json::object();
+  const std::string verdict = report.value("verdict", "ok");  // registered before the self-check: none, passed
+  const json check = report.value("check", json::object());
+  const json accepted = state.value("registration_accepted", json());
+  const std::string correct = state.value("stages", json::object()).value("correct", json::object()).value("state", "pending");
+  return json{{"verdict", verdict},
+              {"reasons", check.value("reasons", json::array())},
+              {"notes", check.value("notes", json::array())},
+              {"chirality", report.value("chirality", "")},
+              {"accepted", accepted},
+              {"correct", correct},
+              {"stopped", verdict != "ok" && accepted.is_null() && correct == "failed"},
+              {"check", check}};
+}
+
+// The session's list entry of FindRegistration: {verdict, accepted, stopped} or null.
+json RegistrationSummary(const fs::path& session) {
+  try {
+    const std::optional<json> r = FindRegistration(session);
+    if (!r) return nullptr;
+    return {{"verdict", (*r)["verdict"]}, {"accepted", !(*r)["accepted"].is_null()}, {"stopped", (*r)["stopped"]}};
+  } catch (const std::exception&) {
+    return {{"verdict", "unreadable"}, {"accepted", false}, {"stopped", false}};
+  }
+}
+
+// Who accepts a registration the self-check did not pass: whoever runs the session's chain (its
+// technician for a captured scan, a curator for an imported one) or an admin. "" when `a` may,
+// else why not.
+std::string AcceptRefusal(const Account& a, const catalogue::Job& chain) {
+  if (a.role == Role::kAdmin) return "";
+  if (chain.kind == "capture" && a.role != Role::kTechnician)
+    return Concat("role ", catalogue::RoleName(a.role), " may not accept the registration of a captured scan (its technician does)");
+  if (chain.kind == "register" && a.role != Role::kCurator)
+    return Concat("role ", catalogue::RoleName(a.role), " may not accept the registration of an imported scan (a curator does)");
+  return "";
+}
+
 // The capture-set folder of a session (for its images), if it has one.
 std::optional<fs::path> SessionSetDir(const fs::path& session) {
   for (const fs::path& d : {session / "capture" / "set", session})
@@ -434,6 +481,7 @@ json Server::WithFiles(const catalogue::ScanSession& s) const {
   j["report"] = fs::is_regular_file(folder / "export" / "report.html");
   j["deviation"] = fs::is_regular_file(folder / "export" / "deviation.ply");
   j["measurements"] = fs::is_regular_file(folder / "export" / "measurements.json");
+  j["registration"] = RegistrationSummary(folder);
   j["quality"] = nullptr;
   if (const auto q = FindQuality(folder)) {
     try {
@@ -1008,6 +1056,114 @@ void Server::Routes() {
     return nullptr;
   }));
 
+  // ---- the registration gate: the self-check's verdict, the view, the acceptance
+  // The job that runs a session's chain: a capture (the whole chain with a model), or an
+  // imported scan's registration.
+  auto chain_job = [this](int64_t session_id) {
+    const std::optional<catalogue::Job> capture = catalogue_->LatestJobOfSession(session_id, "capture");
+    return capture ? capture : catalogue_->LatestJobOfSession(session_id, "register");
+  };
+  auto registration_of = [this](const catalogue::ScanSession& s) {
+    try {
+      return FindRegistration(options_.data_dir / SessionFolder(s.id));
+    } catch (const std::exception& e) {
+      std::cerr << "handstation serve: session " << s.id << ": " << e.what() << "\n";
+      throw ApiError(500, "the session's registration report cannot be read (logged on the station)");
+    }
+  };
+  http.Get(R"(/api/sessions/(\d+)/registration)", wrap(kSessionReader, false, [this, readable_session, chain_job,
+                                                                               registration_of](Request& r) {
+    const auto s = readable_session(r);
+    const std::optional<json> registration = registration_of(*s);
+    if (!registration) return json{{"available", false}, {"message", "no registration yet"}};
+    json out = *registration;
+    const std::optional<catalogue::Job> job = chain_job(s->id);
+    out["available"] = true;
+    out["job"] = job ? json{{"id", job->id}, {"kind", job->kind}, {"state", job->state}} : json();
+    out["can_accept"] = out["stopped"].get<bool>() && job && job->state == "failed" && AcceptRefusal(r.who(), *job).empty() &&
+                        static_cast<bool>(stages_.accept_registration);
+    const std::string base = Concat("/api/sessions/", s->id, "/registration/");
+    out["meshes"] = {{"template", base + "template.ply"}, {"scan", base + "scan.ply"}};
+    json parts = json::array();
+    for (int label = 0; label < kNumPartLabels; ++label) {
+      const Rgb& c = kPartColours[label];
+      if (label == 0 || label % 3 == 1)  // the palm and each digit's proximal segment
+        parts.push_back({{"name", kPartGroups[PartGroupOfLabel(label)]}, {"rgb", {c[0], c[1], c[2]}}});
+    }
+    out["parts"] = parts;
+    catalogue_->Audit(r.who(), "view.session_registration", s->subject_id, Concat("session ", s->id));
+    return out;
+  }));
+  // The view's meshes: the registered template coloured by part, and the scan it was registered
+  // to; ?faces=N: decimated and cached as the exports are.
+  http.Get(R"(/api/sessions/(\d+)/registration/(template|scan)\.ply)", wrap(kSessionReader, false, [this, readable_session](Request& r) {
+    const auto s = readable_session(r);
+    const std::string which = r.http.matches[2];
+    const fs::path folder = options_.data_dir / SessionFolder(s->id);
+    const std::string name = Concat("registration_", which, ".ply");
+    fs::path file = which == "template" ? folder / "register" / "registered.ply" : folder / "reconstruct" / "scan.ply";
+    if (!fs::is_regular_file(file))
+      throw ApiError(404, Concat("session ", s->id, " has no ", which == "template" ? "registration" : "scan mesh", " yet"));
+    if (which == "template") {
+      std::lock_guard lock(decimate_mutex_);  // the cache folder is written by one request at a time
+      try {
+        file = PartColouredCached(file, name, ViewerCacheFolder(options_.data_dir, s->id));
+      } catch (const InputError& e) {
+        std::cerr << "handstation serve: session " << s->id << ": " << e.what() << "\n";
+        throw ApiError(500, "register/registered.ply cannot be read as a part-labelled mesh (logged on the station)");
+      }
+    }
+    std::string decimated;
+    if (r.http.has_param("faces")) {
+      const DecimatedFile d = DecimatedExport(s->id, name, file, FacesParameter(r.http.get_param_value("faces"), name));
+      r.res.set_header("X-Mesh-Faces", std::to_string(d.faces));
+      r.res.set_header("X-Mesh-Original-Faces", std::to_string(d.original_faces));
+      r.res.set_header("X-Mesh-Cache", d.from_cache ? "hit" : "miss");
+      decimated = Concat(" (", d.faces, " of ", d.original_faces, " faces", d.from_cache ? ", cached" : "", ")");
+      file = d.path;
+    }
+    catalogue_->Audit(r.who(), "view.session_registration", s->subject_id, Concat("session ", s->id, ": ", which, ".ply", decimated));
+    r.res.status = 200;
+    r.res.set_content(ReadTextFile(file), MimeType(file));
+    return nullptr;
+  }));
+  // Accepts a registration that stopped the chain at the gate, in the user's name, and resumes the
+  // chain's job from the posture correction.
+  http.Post(R"(/api/sessions/(\d+)/registration/accept)", wrap(kSessionReader, true, [this, readable_session, chain_job,
+                                                                                     registration_of](Request& r) {
+    const auto s = readable_session(r);
+    const std::optional<catalogue::Job> job = chain_job(s->id);
+    if (!job) throw ApiError(409, Concat("session ", s->id, " has no scan chain job: nothing to accept"));
+    if (const std::string why = AcceptRefusal(r.who(), *job); !why.empty()) throw ApiError(403, why);
+    if (!stages_.accept_registration)
+      throw ApiError(409, "this station runs no scan chain (started without --model): no registration to accept");
+    const std::optional<json> registration = registration_of(*s);
+    if (!registration) throw ApiError(409, Concat("session ", s->id, " has no registration yet: nothing to accept"));
+    const std::string verdict = (*registration)["verdict"];
+    if (verdict == "ok")
+      throw ApiError(409, Concat("session ", s->id, ": the registration's self-check says ok: nothing to accept"));
+    if (const json& a = (*registration)["accepted"]; !a.is_null())
+      throw ApiError(409, Concat("session ", s->id, ": the registration was accepted already (by ", a.value("by", "?"), ")"));
+    if (!(*registration)["stopped"].get<bool>())
+      throw ApiError(409, Concat("session ", s->id, " is not stopped at the registration gate (its correct stage is ",
+                                 (*registration)["correct"].get<std::string>(), ")"));
+    if (job->state != "failed")
+      throw ApiError(409, Concat("session ", s->id, ": its job ", job->id, " is ", job->state, ", not stopped at the registration gate"));
+    // failed -> queued first: a resume asked meanwhile is refused instead of running the chain twice.
+    catalogue_->RequeueJob(job->id, {{"rerun_from", nullptr}});
+    try {
+      stages_.accept_registration(options_.data_dir / SessionFolder(s->id), r.who().username);
+    } catch (...) {
+      catalogue_->UpdateJob(job->id, "failed", 0, job->message);
+      throw;
+    }
+    catalogue_->Audit(r.who(), "scan.registration_accept", s->subject_id,
+                      Concat("session ", s->id, ": self-check verdict ", verdict, " accepted; job ", job->id, " resumed"));
+    if (!JobStage(job->kind).empty()) catalogue_->SetStageState(s->id, JobStage(job->kind), "queued");
+    SubmitJob(job->id);  // a full queue: 503, the job interrupted (resumable), the acceptance stands
+    return json{{"registration", *registration_of(*s)}, {"job", ToJson(*catalogue_->FindJob(job->id))}};
+  }));
+
   // ---- technician: live preview of the rig
   http.Get("/api/preview", wrap(kTechnician, false, [this](Request&) {
     if (!stages_.preview.grab) return json{{"available", false}, {"message", "this station has no rig preview (started without --rig)"}};
@@ -1146,6 +1302,7 @@ void Server::Routes() {
       json j = ToJson(s);
       j["registration"] = s.source == "import" ? ImportRegistration(s, catalogue_->LatestJobOfSession(s.session_id, "register"))
                                                : json();
+      if (s.source == "import") j["registration"]["check"] = RegistrationSummary(options_.data_dir / SessionFolder(s.session_id));
       out.push_back(j);
     }
     catalogue_->Audit(r.who(), "view.scans", 0, Concat(out.size(), " scans"));

@@ -109,6 +109,11 @@ struct Stages {
   RebuildStage rebuild;
   ImportRegisterStage register_import;  // may be empty: imported scans are then kept unregistered
   PreviewSource preview;
+  // Records that `by` (a user name) has looked at a scan session's registration and accepts it
+  // although its self-check did not say ok (station/scan_session.h, AcceptRegistration), so
+  // that the resumed chain goes past the registration gate. session_folder: data_dir /
+  // captures/session_<id>. May be empty: this station runs no scan chain (nothing to accept).
+  std::function<void(const std::filesystem::path& session_folder, const std::string& by)> accept_registration;
   // A small JPEG of one capture-set image (at most max_px wide and high); empty:
   // the image file is served as it is.
   std::function<std::string(const std::filesystem::path& image, int max_px)> thumbnail;
@@ -150,7 +155,8 @@ class Server {
                               const std::string& units, const catalogue::Account& curator);
   void RunJob(int64_t job_id);
   // The session as JSON with "report" (export/report.html exists), "deviation"
-  // (export/deviation.ply exists) and "quality" (the quality gate's verdict or null).
+  // (export/deviation.ply exists), "quality" (the quality gate's verdict or null) and
+  // "registration" (the registration self-check's verdict and gate, or null).
   nlohmann::json WithFiles(const catalogue::ScanSession& s) const;
 
   // A session's exported mesh decimated to at most `faces` triangles, cached in

@@ -15,6 +15,10 @@ add_test(NAME web_browser_test
 # COST: CTest starts the longest tests first (a clean build has no timing history), so that
 # no long test is left running alone on one core at the end (seconds measured on a clean clone).
 set_tests_properties(web_browser_test PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 240 COST 130 FIXTURES_REQUIRED hs_template)
+# The registration gate from the browser: an imported hand stopped by the self-check, viewed and accepted.
+add_test(NAME web_browser_registration_test
+  COMMAND ${browser_dir}/run.sh registration_test.js $<TARGET_FILE:handstation> ${CMAKE_CURRENT_BINARY_DIR}/browser)
+set_tests_properties(web_browser_registration_test PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300 COST 60)
 # The whole scan chain from the browser, on the simulated 50-camera rig.
 add_test(NAME web_browser_chain_test
   COMMAND ${browser_dir}/run.sh chain_test.js $<TARGET_FILE:handstation> ${CMAKE_CURRENT_BINARY_DIR}/browser

@@ -1506,6 +1506,189 @@ TEST(WebServer, TheViewersMeshIsPreparedWhenTheChainHasWrittenItsExport) {
   ExpectJsonError(first_view(tech, broken_session), 500, "cannot be read as a mesh");
 }
 
+// A scan chain stopped by the registration gate, the way station/scan_session.cpp leaves its
+// folder, for the server's side of the gate: the chain writes a session whose registration's
+// self-check says review (register/report.json; the registered template with a part label per
+// vertex, the scan) and fails in the correct stage with the gate's message; until `release`
+// is set it holds with the correct stage running. The acceptance is recorded in session.json
+// as ScanSession::AcceptRegistration records it, and a resumed chain goes past the gate only
+// when it finds it there. Pseudonym GATE-OK: a registration that passed, the chain runs through.
+struct GateChain {
+  std::shared_ptr<std::atomic<bool>> release = std::make_shared<std::atomic<bool>>(true);
+  std::shared_ptr<std::vector<std::string>> accepted_by = std::make_shared<std::vector<std::string>>();
+  static constexpr const char* kStop =
+      "stage correct failed: the registration's self-check says review; scan surface far from the registration";
+
+  CaptureOutput Run(const StageContext& ctx, const std::string& out_rel) const {
+    const fs::path folder = ctx.data_dir / out_rel;
+    const bool passed = ctx.params.value("pseudonym", "") == "GATE-OK";
+    const auto stage = [&](const std::string& correct) {
+      json state = fs::is_regular_file(folder / "session.json") ? ReadJson(folder / "session.json") : json::object();
+      state["stages"]["register"]["state"] = "done";
+      state["stages"]["correct"]["state"] = correct;
+      WriteJson(folder / "session.json", state);
+    };
+    if (!fs::is_regular_file(folder / "register" / "report.json")) {
+      EnsureDirectory(folder / "register");
+      EnsureDirectory(folder / "reconstruct");
+      TriangleMesh registered = test::Icosphere(40, 3);  // 1 280 faces
+      for (int i = 0; i < registered.NumVertices(); ++i) registered.labels.push_back(i % kNumPartLabels);
+      WriteMesh(folder / "register" / "registered.ply", registered);
+      WriteMesh(folder / "reconstruct" / "scan.ply", test::Icosphere(41, 4));
+      json check = {{"reasons", passed ? json::array() : json::array({"scan surface far from the registration"})},
+                    {"notes", json::array()}};
+      WriteJson(folder / "register" / "report.json",
+                {{"verdict", passed ? "ok" : "review"}, {"check", check}, {"chirality", "right"}});
+    }
+    const json state = fs::is_regular_file(folder / "session.json") ? ReadJson(folder / "session.json") : json::object();
+    if (!passed && !state.contains("registration_accepted")) {
+      stage("running");
+      for (int i = 0; i < 1000 && !*release; ++i) std::this_thread::sleep_for(5ms);
+      stage("failed");
+      throw InputError(kStop);
+    }
+    stage("done");
+    return CaptureOutput{out_rel, out_rel + "/register/registered.ply", {{"stage", "scan"}}};
+  }
+  Stages Make() const {
+    Stages stages = TestStages(1ms, 1);
+    const GateChain chain = *this;
+    stages.capture = [chain, inner = stages.capture](const StageContext& ctx, const std::string& out) {
+      if (ctx.params.value("pseudonym", "") == "GATE-NONE") return inner(ctx, out);  // no registration at all
+      return chain.Run(ctx, out);
+    };
+    stages.register_import = [chain](const StageContext& ctx, const std::string&, const std::string& out) {
+      return chain.Run(ctx, out);
+    };
+    stages.accept_registration = [chain](const fs::path& folder, const std::string& by) {
+      json state = ReadJson(folder / "session.json");
+      state["registration_accepted"] = {{"verdict", ReadJson(folder / "register" / "report.json")["verdict"]}, {"by", by},
+                                        {"utc", "2024-01-01T00:00:00Z"}};
+      WriteJson(folder / "session.json", state);
+      chain.accepted_by->push_back(by);
+    };
+    return stages;
+  }
+};
+
+TEST(WebServer, AChainStoppedAtTheRegistrationGateIsAcceptedAndGoesOn) {
+  GateChain chain;
+  *chain.release = false;
+  Station s("web_registration_gate", {}, chain.Make());
+  const Login tech = s.LogIn("tech1"), other = s.LogIn("tech2"), cur = s.LogIn("cur"), admin = s.LogIn("admin");
+  const json started = json::parse(s.Post(tech, "/api/sessions", {{"pseudonym", "GATE-1"}})->body);
+  const int64_t session = started["session"]["id"], job = started["job"]["id"];
+  const std::string base = Concat("/api/sessions/", session, "/registration");
+  const std::string accept = base + "/accept";
+
+  // While the chain is still in its correct stage: nothing to accept yet.
+  json view = json::object();
+  for (int i = 0; i < 400 && view.value("correct", "") != "running"; ++i) {
+    view = json::parse(s.Get(tech, base)->body);
+    std::this_thread::sleep_for(5ms);
+  }
+  ASSERT_EQ(view["correct"], "running") << view;
+  EXPECT_EQ(view["can_accept"], false);
+  ExpectJsonError(s.Post(tech, accept, json::object()), 409, "is not stopped at the registration gate (its correct stage is running)");
+  *chain.release = true;
+  const json failed = s.WaitJob(tech, job);
+  ASSERT_EQ(failed["state"], "failed");
+  EXPECT_NE(failed["message"].get<std::string>().find("self-check says review"), std::string::npos) << failed;
+
+  // Stopped at the gate: the list and the view say so, with the reasons and the view's meshes.
+  const json listed = json::parse(s.Get(tech, "/api/sessions")->body).at(0);
+  EXPECT_EQ(listed["registration"], (json{{"verdict", "review"}, {"accepted", false}, {"stopped", true}})) << listed;
+  view = json::parse(s.Get(tech, base)->body);
+  EXPECT_EQ(view["available"], true);
+  EXPECT_EQ(view["verdict"], "review");
+  EXPECT_EQ(view["reasons"], json::array({"scan surface far from the registration"}));
+  EXPECT_EQ(view["stopped"], true);
+  EXPECT_EQ(view["can_accept"], true);
+  EXPECT_EQ(view["job"]["id"], job);
+  EXPECT_EQ(view["parts"].size(), 6u);
+  EXPECT_EQ(view["parts"][1], (json{{"name", "thumb"}, {"rgb", {kPartColours[1][0], kPartColours[1][1], kPartColours[1][2]}}}));
+  EXPECT_EQ(json::parse(s.Get(cur, base)->body)["can_accept"], false) << "a curator does not accept a technician's scan";
+  ExpectJsonError(s.Get(other, base), 404, "no such session");
+
+  const auto coloured = s.Get(tech, view["meshes"]["template"].get<std::string>());
+  ASSERT_EQ(coloured->status, 200) << coloured->body;
+  const TriangleMesh parts = ParseMesh(coloured->body, MeshFormat::kPlyBinary, "template.ply");
+  ASSERT_TRUE(parts.HasColors());
+  ASSERT_EQ(parts.NumVertices(), test::Icosphere(40, 3).NumVertices());
+  bool by_part = true;
+  for (int i = 0; i < parts.NumVertices(); ++i)
+    for (int k = 0; k < 3; ++k) by_part &= parts.colors(i, k) == kPartColours[i % kNumPartLabels][k];
+  EXPECT_TRUE(by_part) << "each vertex in its part's colour";
+  const auto scan = s.Get(tech, view["meshes"]["scan"].get<std::string>() + "?faces=1000");
+  ASSERT_EQ(scan->status, 200) << scan->body;
+  EXPECT_EQ(scan->get_header_value("X-Mesh-Original-Faces"), "5120");
+  EXPECT_LE(std::stoi(scan->get_header_value("X-Mesh-Faces")), 1000);
+  ExpectJsonError(s.Get(tech, view["meshes"]["template"].get<std::string>() + "?faces=many"), 400, "faces");
+
+  // Refused: without the CSRF token, another technician, a curator, a session without a
+  // registration, one whose registration passed.
+  ExpectJsonError(s.Post(tech, accept, json::object(), false), 403, "X-CSRF-Token");
+  ExpectJsonError(s.Post(other, accept, json::object()), 404, "no such session");
+  ExpectJsonError(s.Post(cur, accept, json::object()), 403, "role curator may not accept the registration of a captured scan");
+  const json none = json::parse(s.Post(tech, "/api/sessions", {{"pseudonym", "GATE-NONE"}})->body);
+  ASSERT_EQ(s.WaitJob(tech, none["job"]["id"])["state"], "done");
+  ExpectJsonError(s.Post(tech, Concat("/api/sessions/", none["session"]["id"], "/registration/accept"), json::object()), 409,
+                  "has no registration yet");
+  EXPECT_EQ(json::parse(s.Get(tech, Concat("/api/sessions/", none["session"]["id"], "/registration"))->body)["available"], false);
+  const json ok = json::parse(s.Post(tech, "/api/sessions", {{"pseudonym", "GATE-OK"}})->body);
+  ASSERT_EQ(s.WaitJob(tech, ok["job"]["id"])["state"], "done");
+  ExpectJsonError(s.Post(tech, Concat("/api/sessions/", ok["session"]["id"], "/registration/accept"), json::object()), 409,
+                  "the registration's self-check says ok: nothing to accept");
+  EXPECT_TRUE(chain.accepted_by->empty()) << "a refusal recorded nothing";
+  EXPECT_EQ(s.WaitJob(tech, job)["state"], "failed") << "a refusal resumed nothing";
+
+  // Accepted in the technician's name: the job goes on past the gate to the scan's row.
+  const auto accepted = s.Post(tech, accept, json::object());
+  ASSERT_EQ(accepted->status, 200) << accepted->body;
+  EXPECT_EQ(json::parse(accepted->body)["registration"]["accepted"]["by"], "tech1");
+  EXPECT_EQ(*chain.accepted_by, std::vector<std::string>{"tech1"});
+  const json done = s.WaitJob(tech, job);
+  ASSERT_EQ(done["state"], "done") << done;
+  EXPECT_EQ(done["attempts"], 2);
+  EXPECT_EQ(s.server->catalogue().FindScanSession(session)->register_state, "done");
+  view = json::parse(s.Get(tech, base)->body);
+  EXPECT_EQ(view["stopped"], false);
+  EXPECT_EQ(view["can_accept"], false);
+  ExpectJsonError(s.Post(tech, accept, json::object()), 409, "accepted already (by tech1)");
+  bool audited = false;
+  for (const auto& a : json::parse(s.Get(admin, "/api/audit")->body))
+    audited |= a["action"] == "scan.registration_accept" && a["actor"] == "tech1" &&
+               a["details"].get<std::string>().find("verdict review accepted") != std::string::npos;
+  EXPECT_TRUE(audited);
+}
+
+// An imported scan stopped at the gate is the curator's to accept (a technician cannot even see
+// it); a station that runs no scan chain has nothing to accept.
+TEST(WebServer, AnImportStoppedAtTheRegistrationGateIsTheCuratorsToAccept) {
+  GateChain chain;
+  Station s("web_registration_gate_import", {}, chain.Make());
+  const Login cur = s.LogIn("cur"), tech = s.LogIn("tech1");
+  auto& cat = s.server->catalogue();
+  const catalogue::Subject subject = cat.GetOrCreateSubject("GATE-2", catalogue::Consent::kGiven, cat.ListAccounts()[0]);
+  const json imported = json::parse(Upload(s, cur, subject.id, "hand.ply", MeshBytes(HeatSphere(3), ".ply"))->body);
+  const int64_t session = imported["scan"]["session_id"], scan_id = imported["scan"]["id"];
+  ASSERT_EQ(s.WaitJob(cur, imported["job"]["id"])["state"], "failed");
+  EXPECT_EQ(ScanRow(s, cur, scan_id)["registration"]["check"],
+            (json{{"verdict", "review"}, {"accepted", false}, {"stopped", true}}));
+  const std::string accept = Concat("/api/sessions/", session, "/registration/accept");
+  ExpectJsonError(s.Post(tech, accept, json::object()), 404, "no such session");
+  ASSERT_EQ(s.Post(cur, accept, json::object())->status, 200);
+  ASSERT_EQ(s.WaitJob(cur, imported["job"]["id"])["state"], "done");
+  EXPECT_EQ(ScanRow(s, cur, scan_id)["registration"]["state"], "registered");
+  EXPECT_EQ(*chain.accepted_by, std::vector<std::string>{"cur"});
+
+  // The same data folder on a station started without the scan chain's acceptance (no model).
+  Stages plain = chain.Make();
+  plain.accept_registration = nullptr;
+  s.Restart(plain);
+  ExpectJsonError(s.Post(s.LogIn("cur"), accept, json::object()), 409, "runs no scan chain");
+}
+
 TEST(WebServer, CuratorsCompareTwoModelVersions) {
   Station s("web_compare");
   const Login tech = s.LogIn("tech1"), cur = s.LogIn("cur");

@@ -59,6 +59,7 @@ function show(view) {
 function showLogin(message) {
   state.me = null;
   closeResultViewer();
+  closeRegistration();
   clearInterval(state.timer);
   $('user-box').hidden = true;
   show(['login-view']);
@@ -286,7 +287,7 @@ async function showResultMesh(session, full) {
   }
 }
 async function openResultViewer(session) {
-  if (viewerModule) viewerModule.closeViewer();
+  if (viewerModule) viewerModule.closeViewer($('viewer-canvas'));
   showMeasurements(session);
   showFiles(session);
   $('viewer-session').textContent = `#${session.id} (${session.pseudonym})`;
@@ -296,8 +297,75 @@ async function openResultViewer(session) {
   $('viewer-card').scrollIntoView({ block: 'nearest' });
 }
 function closeResultViewer() {
-  if (viewerModule) viewerModule.closeViewer();
+  if (viewerModule) viewerModule.closeViewer($('viewer-canvas'));
   $('viewer-card').hidden = true;
+}
+
+// ---- the registration and its gate (docs/SCAN_SESSION.md): the self-check's verdict and
+// reasons, the registered template coloured by hand part inside the translucent scan, and
+// "Accept registration" where the self-check stopped the chain before the posture correction.
+const VERDICT_CLASS = { ok: 'done', review: 'interrupted', failed: 'failed' };
+function registrationButton(sessionId, pseudonym, summary) {
+  if (!summary) return '';
+  const label = summary.stopped ? `Registration: ${summary.verdict}` : 'Registration';
+  return el('button', { class: summary.stopped ? 'small' : 'small ghost', 'data-action': 'registration',
+    onclick: () => openRegistration(sessionId, pseudonym) }, label);
+}
+function showRegistrationText(sessionId, r) {
+  const verdict = $('registration-verdict');
+  verdict.dataset.verdict = r.verdict;
+  verdict.dataset.gate = r.stopped ? 'stopped' : r.accepted ? 'accepted' : 'passed';
+  const what = r.accepted ? `; accepted by ${r.accepted.by} (${utc(r.accepted.utc)}): the chain went on.`
+    : r.stopped ? ': the chain stopped before the posture correction. Look at the template over the scan: accept it if it ' +
+      'fits the hand, or scan again.'
+      : '.';
+  verdict.replaceChildren(badge(r.verdict, VERDICT_CLASS[r.verdict] || 'pending'),
+    ` The registration's self-check says ${r.verdict}${r.chirality ? ` (${r.chirality} hand)` : ''}${what}`);
+  $('registration-reasons').replaceChildren(...r.reasons.map((x) => el('li', {}, x)),
+    ...r.notes.map((x) => el('li', { class: 'hint' }, `not checked: ${x}`)));
+  const accept = $('registration-accept');
+  accept.hidden = !r.can_accept;
+  accept.onclick = async () => {
+    try {
+      const out = await api('POST', `/api/sessions/${sessionId}/registration/accept`);
+      notify(`Registration of session #${sessionId} accepted: the chain goes on from the posture correction (job #${out.job.id}).`, 'ok');
+      showRegistrationText(sessionId, { ...out.registration, can_accept: false });
+      refresh();
+    } catch (e) { notify(e.message); }
+  };
+}
+async function openRegistration(sessionId, pseudonym) {
+  let r;
+  try { r = await api('GET', `/api/sessions/${sessionId}/registration`); } catch (e) { notify(e.message); return; }
+  if (!r.available) { notify(`Session #${sessionId}: ${r.message}.`); return; }
+  $('registration-session').textContent = `#${sessionId} (${pseudonym})`;
+  showRegistrationText(sessionId, r);
+  $('registration-legend').replaceChildren(...r.parts.map((p) => {
+    const swatch = el('span', { class: 'swatch' });
+    swatch.style.backgroundColor = `rgb(${p.rgb.join(',')})`;  // through the CSSOM: the CSP allows no style attributes
+    return el('div', { class: 'part', 'data-part': p.name }, swatch, p.name);
+  }));
+  $('registration-card').hidden = false;
+  $('registration-card').scrollIntoView({ block: 'nearest' });
+  const status = $('registration-status');
+  status.dataset.state = 'loading';
+  status.textContent = 'Loading the registered template and the scan ...';
+  try {
+    viewerModule = viewerModule || await import('/viewer.js');
+    const [t, scan] = await viewerModule.openViewer($('registration-canvas'), [
+      { url: `${r.meshes.template}?faces=${VIEWER_FACES}` },
+      { url: `${r.meshes.scan}?faces=${VIEWER_FACES}`, opacity: 0.3, color: 0x9aa4ae }]);
+    status.dataset.state = 'ready';
+    status.textContent = `Registered template: ${t.triangles} triangles coloured by hand part, inside the translucent scan ` +
+      `(${scan.triangles} triangles${scan.originalTriangles > scan.triangles ? ` of ${scan.originalTriangles}` : ''}).`;
+  } catch (e) {
+    status.dataset.state = 'error';
+    status.textContent = e.message.startsWith('3D viewer') ? e.message : `3D viewer: ${e.message}`;
+  }
+}
+function closeRegistration() {
+  if (viewerModule) viewerModule.closeViewer($('registration-canvas'));
+  $('registration-card').hidden = true;
 }
 
 async function refreshTechnician() {
@@ -313,7 +381,7 @@ async function refreshTechnician() {
       el('td', {}, s.quality ? badge(s.quality, s.quality === 'accept' ? 'done' : 'failed') : '',
         s.quality ? el('button', { class: 'small ghost', 'data-action': 'quality', onclick: () => openQuality(s) }, 'Details') : ''),
       progressCell(job),
-      el('td', {}, retakeButton(s, job), resumeButton(job), s.report
+      el('td', {}, retakeButton(s, job), registrationButton(s.id, s.pseudonym, s.registration), resumeButton(job), s.report
         ? el('a', { class: 'small', href: `/api/sessions/${s.id}/files/report.html`, target: '_blank', 'data-action': 'report' }, 'Report')
         : '', s.deviation
         ? el('button', { class: 'small ghost', 'data-action': 'viewer', onclick: () => openResultViewer(s) }, '3D result')
@@ -440,6 +508,7 @@ function registrationState(scan) {
     out.append(el('span', { class: 'progress-text' }, `${Math.round((r.progress || 0) * 100)}% ${r.message || ''}`));
   else if (r.state === 'failed') out.append(el('div', { class: 'error-text', 'data-role': 'registration-error' }, r.error || r.message));
   else if (r.state !== 'registered') out.append(el('div', { class: 'hint' }, r.message || ''));
+  if (r.check) out.append(' ', registrationButton(scan.session_id, scan.pseudonym, r.check));
   return out;
 }
 
@@ -567,6 +636,7 @@ document.addEventListener('DOMContentLoaded', async () => {
   });
   $('quality-close').addEventListener('click', () => { $('quality-card').hidden = true; });
   $('viewer-close').addEventListener('click', closeResultViewer);
+  $('registration-close').addEventListener('click', closeRegistration);
   $('compare-form').addEventListener('submit', compareModels);
   $('import-form').addEventListener('submit', importScan);
   $('rebuild').addEventListener('click', async () => {
