@@ -14,6 +14,7 @@ constexpr double kDeg = M_PI / 180.0;
 // Quadratic smooth minimum: equals min(a, b) when |a - b| >= k, and rounds the
 // crease between two bodies within k mm of each other.
 double SmoothMin(double a, double b, double k) {
+  if (k <= 0) return std::min(a, b);
   const double h = std::max(k - std::abs(a - b), 0.0) / k;
   return std::min(a, b) - h * h * k * 0.25;
 }
@@ -94,6 +95,7 @@ HandBody::HandBody(const HandShape& shape, const HandPosture& posture, BodyOptio
            AxisRotation(Eigen::Vector3d::UnitZ(), -posture_.wrist_deviation);
   BuildSkeleton();
   BuildBodies();
+  FindContacts();
 }
 
 void HandBody::BuildSkeleton() {
@@ -267,20 +269,44 @@ void HandBody::BuildBodies() {
   }
 }
 
-double HandBody::Field(const Eigen::Vector3d& p) const {
+double HandBody::PalmField(const Eigen::Vector3d& p) const {
   double palm = SmoothMin(slab_.Distance(p), hypothenar_.Distance(p), 6.0);
   for (const Capsule& c : metacarpals_) palm = SmoothMin(palm, c.Distance(p), 6.0);
-  palm = SmoothMin(palm, forearm_.Distance(p), 4.0);
+  return SmoothMin(palm, forearm_.Distance(p), 4.0);
+}
 
-  double thumb = SmoothMin(thenar_.Distance(p), thumb_[0].Distance(p), 4.0);
-  thumb = SmoothMin(thumb, thumb_[1].Distance(p), 2.0);
-  thumb = SmoothMin(thumb, thumb_[2].Distance(p), 1.5);
-  double hand = SmoothMin(palm, thumb, 6.0);
-  for (const auto& finger : fingers_) {
-    double f = SmoothMin(finger[0].Distance(p), finger[1].Distance(p), 1.5);
-    f = SmoothMin(f, finger[2].Distance(p), 1.2);
-    hand = SmoothMin(hand, f, 2.5);
+double HandBody::Field(const Eigen::Vector3d& p) const {
+  double palm = PalmField(p);
+  std::array<double, kNumDigitBodies> d;
+  for (int i = 0; i < kNumDigitBodies; ++i) d[i] = DigitBody(i).Distance(p);
+  // The digits: 0 the thumb with its thenar, 1..4 the fingers.
+  std::array<double, 5> digit;
+  digit[0] = SmoothMin(SmoothMin(SmoothMin(d[0], d[1], 4.0), d[2], 2.0), d[3], 1.5);
+  for (int f = 1; f <= 4; ++f) {
+    const double* phalanges = &d[4 + 3 * (f - 1)];
+    digit[f] = SmoothMin(SmoothMin(phalanges[0], phalanges[1], 1.5), phalanges[2], 1.2);
   }
+  std::array<double, 5> blend = {1, 1, 1, 1, 1};  // scales each digit's blend radius with the rest of the hand
+  if (!contacts_.empty()) {
+    const std::array<double, 5> free = digit;
+    const double free_palm = palm;
+    for (const Contact& c : contacts_) {
+      // Whole digits are pressed (one contact surface per pair, so no voids where
+      // several bodies meet): each ends where the other is deeper, overlapping by kContactOverlap.
+      const int a = DigitOfBody(c.a), b = c.b == kPalmBody ? -1 : DigitOfBody(c.b);
+      const double x = free[a], y = b < 0 ? free_palm : free[b];
+      digit[a] = std::max(digit[a], 0.5 * (x - y) - kContactOverlap);
+      double& other = b < 0 ? palm : digit[b];
+      other = std::max(other, 0.5 * (y - x) - kContactOverlap);
+      // The fillet fades out near the contact of the two bodies.
+      const double sum = c.distal_halves ? c.half_a.Distance(p) + c.half_b.Distance(p)
+                                         : d[c.a] + (b < 0 ? free_palm : d[c.b]);
+      const int later = std::max(a, b);
+      blend[later] = std::min(blend[later], SmoothStep(sum / kContactRange));
+    }
+  }
+  double hand = SmoothMin(palm, digit[0], 6.0 * blend[0]);
+  for (int f = 1; f <= 4; ++f) hand = SmoothMin(hand, digit[f], 2.5 * blend[f]);
   for (const Capsule& web : webs_) hand = SmoothMin(hand, web.Distance(p), 2.0);
   // The cut through the forearm (the wrist plane for the template topology).
   return std::max(hand, -(p.y() + options_.forearm_stub));
@@ -365,6 +391,117 @@ double HandBody::DigitContactDepth() const {
   for (const auto& finger : fingers_) depth = std::max(depth, -(slab_.Distance(finger[2].b) - finger[2].r1));
   depth = std::max(depth, -(slab_.Distance(thumb_[2].b) - thumb_[2].r1));
   return depth;
+}
+
+void HandBody::FindContacts() {
+  if (DigitContactDepth() < -0.5) return;  // contact-free: the plain union
+  auto radius = [](const Capsule& c) { return std::max(c.r0, c.r1); };
+  auto gap = [&](const Capsule& x, const Capsule& y) {
+    return SegmentDistance(x.a, x.b, y.a, y.b) - radius(x) - radius(y);
+  };
+  auto distal_half = [](const Capsule& c) {
+    Capsule h = c;
+    h.a = 0.5 * (c.a + c.b);
+    h.r0 = 0.5 * (c.r0 + c.r1);
+    return h;
+  };
+  auto add = [&](int a, int b) {
+    const Capsule &x = DigitBody(a), &y = DigitBody(b);
+    Contact c;
+    c.a = a;
+    c.b = b;
+    if (a >= 4 && b >= 4 && (a - 4) % 3 == 0 && (b - 4) % 3 == 0) {
+      c.distal_halves = true;
+      c.half_a = distal_half(x);
+      c.half_b = distal_half(y);
+      if (gap(c.half_a, c.half_b) < kContactRange) contacts_.push_back(c);
+    } else if (gap(x, y) < kContactRange) {
+      contacts_.push_back(c);
+    }
+  };
+  for (int f = 4; f < kNumDigitBodies; ++f) {
+    const int finger = DigitOfBody(f), phalanx = (f - 4) % 3;
+    // The thumb's phalanges against any finger body, its thenar and metacarpal
+    // against curled middle and distal phalanges.
+    for (int t = 0; t < 4; ++t)
+      if (t >= 2 || phalanx >= 1) add(t, f);
+    // Neighbouring fingers, any phalanx pair.
+    if (finger < 4)
+      for (int k = 0; k < 3; ++k) add(f, 4 + 3 * finger + k);
+  }
+  // Middle and distal phalanges (and the thumb's distal one) curled onto the palm.
+  for (int i = 3; i < kNumDigitBodies; ++i) {
+    if (i >= 4 && (i - 4) % 3 == 0) continue;
+    const Capsule& x = DigitBody(i);
+    double nearest = 1e9;
+    for (int s = 0; s <= 8; ++s) {
+      const double t = s / 8.0;
+      nearest = std::min(nearest, PalmField(x.a + t * (x.b - x.a)) - Lerp(x.r0, x.r1, t));
+    }
+    if (nearest < kContactRange) {
+      Contact c;
+      c.a = i;
+      c.b = kPalmBody;
+      contacts_.push_back(c);
+    }
+  }
+}
+
+double HandBody::ContactPress() const {
+  double press = 0;
+  for (const Contact& c : contacts_) {
+    const Capsule& x = DigitBody(c.a);
+    for (int s = 0; s <= 16; ++s) {
+      const double t = s / 16.0;
+      const Eigen::Vector3d q = x.a + t * (x.b - x.a);
+      const double y = c.b == kPalmBody ? PalmField(q) : DigitBody(c.b).Distance(q);
+      // Only the outer part of a base overlap counts for neighbouring proximal phalanges.
+      if (!c.distal_halves || t >= 0.5) press = std::max(press, Lerp(x.r0, x.r1, t) - y);
+    }
+  }
+  return press;
+}
+
+HandPosture ClosePinch(const HandShape& shape, HandPosture posture) {
+  // Unknowns (degrees): thumb CMC flexion and abduction, thumb MCP, index MCP and PIP flexion.
+  using Vector5d = Eigen::Matrix<double, 5, 1>;
+  auto apply = [](HandPosture p, const Vector5d& u) {
+    p.thumb_cmc_flexion = u(0);
+    p.thumb_cmc_abduction = u(1);
+    p.mcp_flexion[0] = u(2);
+    p.mcp_flexion[1] = u(3);
+    p.pip_flexion[1] = u(4);
+    return p;
+  };
+  auto residual = [&](const Vector5d& u) {
+    const HandBody body(shape, apply(posture, u));
+    const SegmentFrame& thumb = body.segment(kSegThumbDistal);
+    const SegmentFrame& index = body.segment(FingerSegment(1, 2));
+    // The centres of the two tips' end spheres, and the index pad's normal.
+    const Eigen::Vector3d t = thumb.origin + (thumb.length - thumb.radius1) * thumb.axes.col(0);
+    const Eigen::Vector3d i = index.origin + (index.length - index.radius1) * index.axes.col(0);
+    // Pads 0.5 mm pressed together, pad to pad (the depth ratios are the digit capsules').
+    const double reach = 0.82 * thumb.radius1 + 0.86 * index.radius1 - 0.5;
+    return Eigen::Vector3d(t - (i + reach * index.axes.col(1)));
+  };
+  Vector5d u;
+  u << posture.thumb_cmc_flexion, posture.thumb_cmc_abduction, posture.mcp_flexion[0], posture.mcp_flexion[1],
+      posture.pip_flexion[1];
+  for (int iteration = 0; iteration < 30; ++iteration) {
+    const Eigen::Vector3d r = residual(u);
+    if (r.norm() < 1e-3) break;
+    Eigen::Matrix<double, 3, 5> J;
+    for (int k = 0; k < 5; ++k) {
+      Vector5d e = Vector5d::Zero();
+      e(k) = 1e-3;
+      J.col(k) = (residual(u + e) - r) / 1e-3;
+    }
+    // Damped least-norm Gauss-Newton step, at most 10 degrees per joint.
+    Vector5d step = J.transpose() * (J * J.transpose() + 1e-2 * Eigen::Matrix3d::Identity()).ldlt().solve(r);
+    if (step.cwiseAbs().maxCoeff() > 10) step *= 10 / step.cwiseAbs().maxCoeff();
+    u -= step;
+  }
+  return apply(posture, u);
 }
 
 Eigen::AlignedBox3d HandBody::Bounds() const {

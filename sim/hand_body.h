@@ -74,10 +74,22 @@ class HandBody {
   // fingertip apices, hand frame, (#16 + #5) x 3.
   Eigen::Matrix<double, 21, 3> AnatomicalJoints() const;
   Eigen::AlignedBox3d Bounds() const;  // a box containing the whole surface
-  // How deep digits press into each other (mm; negative: the smallest gap). The
-  // implicit union would swallow skin where bodies interpenetrate, which no real
-  // hand does, so samplers reject postures with contact.
+  // How deep digits press into each other (mm; negative: the smallest gap),
+  // conservatively (capsules at their largest radius). Samplers of the presets
+  // without contact (AllowsContact) reject postures where it is -0.5 or more.
   double DigitContactDepth() const;
+  // Contacts: where DigitContactDepth() >= -0.5, every pair of digit bodies (or a
+  // digit and the palm) closer than kContactRange is pressed together: each body
+  // is cut where the other is deeper, so the two meet on a shared contact surface
+  // (overlapping by kContactOverlap, so the solid stays closed), and their union
+  // loses its fillet near the contact (the blend radius falls to 0 as the two
+  // distances' sum does), so a crease stays between touching digits instead of a
+  // web. Without contact the field is exactly the plain union.
+  static constexpr double kContactRange = 3.0, kContactOverlap = 0.05;  // mm
+  int NumContacts() const { return static_cast<int>(contacts_.size()); }
+  // The deepest press among the contacts (mm; how far a body's axis-point sphere
+  // reaches into its partner), 0 without contact.
+  double ContactPress() const;
   const HandShape& shape() const { return shape_; }
   const HandPosture& posture() const { return posture_; }
 
@@ -86,10 +98,10 @@ class HandBody {
 
  private:
   struct Capsule {
-    Eigen::Vector3d a, b;
-    double r0, r1;
-    double depth_ratio;  // palmar-dorsal thickness / width
-    Eigen::Vector3d palmar;  // unit, orthogonal to b - a
+    Eigen::Vector3d a = Eigen::Vector3d::Zero(), b = Eigen::Vector3d::Zero();
+    double r0 = 0, r1 = 0;
+    double depth_ratio = 1;  // palmar-dorsal thickness / width
+    Eigen::Vector3d palmar = Eigen::Vector3d::UnitZ();  // unit, orthogonal to b - a
     double Distance(const Eigen::Vector3d& p) const;
   };
   struct Slab {  // the palm: a tapered stadium extruded along the hand's y axis
@@ -103,8 +115,23 @@ class HandBody {
     double Distance(const Eigen::Vector3d& p) const;
   };
 
+  // Digit bodies by index: 0 thenar, 1..3 thumb phalanges, then the fingers'
+  // phalanges (4 + 3 * (finger - 1) + k); kPalmBody stands for the whole palm.
+  static constexpr int kNumDigitBodies = 16, kPalmBody = 16;
+  static constexpr int DigitOfBody(int i) { return i < 4 ? 0 : 1 + (i - 4) / 3; }
+  struct Contact {
+    int a = 0, b = 0;  // digit bodies, or b = kPalmBody
+    // Neighbouring proximal phalanges overlap at their base in any posture: their
+    // blend is kept there, the crease judged on their distal halves.
+    bool distal_halves = false;
+    Capsule half_a, half_b;
+  };
+
   void BuildSkeleton();
   void BuildBodies();
+  void FindContacts();
+  const Capsule& DigitBody(int i) const { return i == 0 ? thenar_ : i < 4 ? thumb_[i - 1] : fingers_[(i - 4) / 3][(i - 4) % 3]; }
+  double PalmField(const Eigen::Vector3d& p) const;
 
   HandShape shape_;
   HandPosture posture_;
@@ -119,6 +146,11 @@ class HandBody {
   std::array<Capsule, 3> thumb_;
   std::array<std::array<Capsule, 3>, 4> fingers_;
   std::vector<Capsule> webs_;
+  std::vector<Contact> contacts_;
 };
+
+// The posture with the thumb's CMC and MCP joints moved (least squares) so that
+// the thumb's pad presses on the index finger's pad; the other joints as given.
+HandPosture ClosePinch(const HandShape& shape, HandPosture posture);
 
 }  // namespace hs::sim

@@ -7,6 +7,7 @@
 #include <nlohmann/json.hpp>
 #include <random>
 #include <string>
+#include <vector>
 
 namespace hs::sim {
 
@@ -25,12 +26,22 @@ struct HandPosture {
   double MaxAbsAngle() const;
 };
 
+// Angle ranges of each preset: docs/SIMULATOR.md, "Postures".
 enum class PosturePreset {
   kStandard,  // the scanning posture with realistic per-subject deviations
   kWide,      // up to about 60 degrees of flexion, to stress posture correction
+  // Postures a clinic sees; digits may touch (HandBody presses them together).
+  kRelaxed,   // the resting hand: a flexion cascade towards the little finger, mild adduction
+  kAdducted,  // fingers extended and pressed together, thumb alongside
+  kPointing,  // index extended, middle to little flexed about 90 degrees at MCP and PIP
+  kPinching,  // thumb tip on the index tip (ClosePinch in hand_body.h solves the pinch per shape)
 };
-PosturePreset ParsePosturePreset(const std::string& name);  // "standard" | "wide"; InputError otherwise
+// "standard", "wide", "relaxed", "adducted", "pointing", "pinching"; InputError otherwise.
+PosturePreset ParsePosturePreset(const std::string& name);
 std::string ToString(PosturePreset preset);
+const std::vector<PosturePreset>& AllPosturePresets();
+// Whether a preset's digits may touch (the others' samplers reject contact).
+bool AllowsContact(PosturePreset preset);
 
 HandPosture SamplePosture(PosturePreset preset, std::mt19937_64& rng);
 

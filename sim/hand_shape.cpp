@@ -92,6 +92,18 @@ HandShape HandPopulation::Mean() const {
   return FromMeasures(m, f > 0.5 ? Sex::kFemale : Sex::kMale);
 }
 
+HandShape ScaledShape(HandShape s, double factor) {
+  HS_CHECK(factor > 0 && std::isfinite(factor), "scale factor ", factor);
+  for (double* v : {&s.hand_length, &s.palm_length, &s.hand_breadth, &s.hand_thickness, &s.wrist_breadth,
+                    &s.thumb_base_offset})
+    *v *= factor;
+  for (int d = 0; d < 5; ++d) {
+    s.digit_length[d] *= factor;
+    s.digit_breadth[d] *= factor;
+  }
+  return s;
+}
+
 std::array<double, 16> MeasureVector(const HandShape& s) {
   std::array<double, 16> m{};
   m[0] = s.hand_length;

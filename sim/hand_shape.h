@@ -58,6 +58,9 @@ class HandPopulation {
   PopulationOptions options_;
 };
 
+// The shape scaled by `factor`: every length, breadth and offset (angles unchanged).
+HandShape ScaledShape(HandShape shape, double factor);
+
 // Measures of a shape as a vector in PopulationMeasures() order.
 std::array<double, 16> MeasureVector(const HandShape& shape);
 

@@ -22,6 +22,8 @@ void SubjectOptions::Check() const {
   HS_CHECK(left_hand_fraction >= 0 && left_hand_fraction <= 1, "left_hand_fraction ", left_hand_fraction);
   HS_CHECK(max_rotation_degrees >= 0 && max_rotation_degrees <= 180, "max_rotation_degrees");
   HS_CHECK(max_translation >= 0, "max_translation");
+  HS_CHECK(hand_length == 0 || (hand_length >= 100 && hand_length <= 260), "hand_length ", hand_length,
+           " (100 to 260 mm, or 0)");
 }
 
 JointMatrix JointsFromVertexSets(const model::HandTemplate& t, const Vertices& V) {
@@ -44,6 +46,10 @@ std::string SubjectId(int index) {
 }
 
 namespace {
+
+// For the presets with contact: the deepest press a posture may have
+// (HandBody::ContactPress, mm), about what soft tissue gives.
+constexpr double kMaxContactPress = 3.5;
 
 // Mirrors x (right hand to left hand) and flips face orientation to stay outward.
 void MirrorX(TriangleMesh& mesh) {
@@ -73,12 +79,16 @@ Subject SubjectGenerator::Generate(std::uint64_t seed, int index) const {
   std::mt19937_64 rng(s.seed);
 
   s.shape = HandPopulation(options_.population).Sample(rng);
-  // Postures where digits press into each other (or the thumb into a finger) are
-  // resampled: the implicit union would swallow the skin there.
+  if (options_.hand_length > 0) s.shape = ScaledShape(s.shape, options_.hand_length / s.shape.hand_length);
+  // Presets without contact resample postures where digits touch (or come within
+  // 0.5 mm); the others resample only digits pressed implausibly deep.
+  const bool contact = AllowsContact(options_.preset);
   for (int attempt = 0;; ++attempt) {
     s.posture = SamplePosture(options_.preset, rng);
-    if (HandBody(s.shape, s.posture).DigitContactDepth() < -0.5) break;
-    HS_CHECK(attempt < 200, "no contact-free posture found for ", s.id);
+    if (options_.preset == PosturePreset::kPinching) s.posture = ClosePinch(s.shape, s.posture);
+    const HandBody body(s.shape, s.posture);
+    if (contact ? body.ContactPress() < kMaxContactPress : body.DigitContactDepth() < -0.5) break;
+    HS_CHECK(attempt < 200, "no ", contact ? "plausible" : "contact-free", " posture found for ", s.id);
   }
   s.world_from_hand = RandomPlacement(options_.max_rotation_degrees, options_.max_translation, rng);
   s.left = std::uniform_real_distribution<double>(0, 1)(rng) < options_.left_hand_fraction;

@@ -26,6 +26,8 @@ struct SubjectOptions {
   double max_translation = 15;       // mm
   bool write_scan = true;
   PopulationOptions population;
+  // Every subject scaled (all lengths and breadths) to this hand length, mm; 0: as sampled.
+  double hand_length = 0;
   void Check() const;
 };
 

@@ -166,7 +166,7 @@ void RegisterScanCommands(CLI::App& app) {
   const size_t first_sim_option = o.size();
   o.push_back(cmd->add_option("--sim-seed", s.seed, "simulated subject: generator seed")->capture_default_str());
   o.push_back(cmd->add_option("--sim-index", s.index, "simulated subject: index")->capture_default_str());
-  o.push_back(cmd->add_option("--sim-preset", s.preset, "simulated subject: standard | wide")->capture_default_str());
+  o.push_back(cmd->add_option("--sim-preset", s.preset, "simulated subject's posture: standard, wide, relaxed, adducted, pointing or pinching")->capture_default_str());
   o.push_back(cmd->add_flag("--sim-left", s.left, "simulated subject: a left hand"));
   o.push_back(cmd->add_option("--sim-tremor-mm", s.tremor_mm, "simulated subject: RMS tremor, mm")->capture_default_str());
   o.push_back(cmd->add_option("--sim-jitter-ms", s.jitter_ms, "simulated rig: exposure skew, ms")->capture_default_str());

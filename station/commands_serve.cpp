@@ -306,7 +306,7 @@ void RegisterServeCommands(CLI::App& app) {
   serve->add_option("--model", serve_args->model,
                     "shape model (.hsm with template and weights): each capture runs the whole scan chain");
   serve->add_flag("--no-colmap", serve_args->no_colmap, "scan chain without COLMAP (faster, no drift check)");
-  serve->add_option("--sim-preset", serve_args->sim.preset, "simulated rig: the subjects' posture, standard | wide")
+  serve->add_option("--sim-preset", serve_args->sim.preset, "simulated rig: the subjects' posture, standard, wide, relaxed, adducted, pointing or pinching")
       ->capture_default_str();
   serve->add_option("--sim-supersampling", serve_args->sim.supersampling,
                     "simulated rig: samples per axis at edge pixels (1: faster, coarser edges)")

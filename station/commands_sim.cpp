@@ -34,6 +34,7 @@ struct PopulationArgs {
   double left_fraction = 0;
   bool no_scan = false;
   bool clean_scans = false;
+  double hand_length = 0;
 };
 
 struct RenderArgs {
@@ -91,7 +92,10 @@ void RegisterSimCommands(CLI::App& app) {
   pop->add_option("--seed", pargs->seed, "random seed")->capture_default_str();
   pop->add_option("--out", pargs->out, "output folder")->capture_default_str();
   pop->add_option("--template", pargs->template_dir, "template folder (default: the built-in one, built on first use)");
-  pop->add_option("--preset", pargs->preset, "posture preset: standard or wide")->capture_default_str();
+  pop->add_option("--preset", pargs->preset, "posture preset: standard, wide, relaxed, adducted, pointing or pinching (docs/SIMULATOR.md)")
+      ->capture_default_str();
+  pop->add_option("--hand-length", pargs->hand_length, "scale every subject to this hand length, mm (0: as sampled)")
+      ->capture_default_str()->check(CLI::Range(0.0, 260.0));
   pop->add_option("--left-fraction", pargs->left_fraction, "fraction of left hands (mirrored)")
       ->capture_default_str()->check(CLI::Range(0.0, 1.0));
   pop->add_flag("--no-scan", pargs->no_scan, "skip the scan-like meshes");
@@ -100,6 +104,7 @@ void RegisterSimCommands(CLI::App& app) {
     sim::SubjectOptions options;
     options.preset = sim::ParsePosturePreset(pargs->preset);
     options.left_hand_fraction = pargs->left_fraction;
+    options.hand_length = pargs->hand_length;
     options.write_scan = !pargs->no_scan;
     if (pargs->clean_scans) options.artefacts = sim::ScanArtefactOptions::None();
     const model::HandTemplate t = LoadTemplateOrBuild(pargs->template_dir);

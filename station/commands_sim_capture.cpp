@@ -115,7 +115,7 @@ void RegisterSimCaptureCommand(CLI::App& sim) {
   cmd->add_option("--rig", a->rig, "rig file (every camera on the sim backend)")->capture_default_str();
   cmd->add_option("--seed", a->seed, "subject generator seed")->capture_default_str();
   cmd->add_option("--index", a->index, "subject index")->capture_default_str()->check(CLI::Range(0, 1000000));
-  cmd->add_option("--preset", a->preset, "posture preset: standard or wide")->capture_default_str();
+  cmd->add_option("--preset", a->preset, "posture preset: standard, wide, relaxed, adducted, pointing or pinching")->capture_default_str();
   cmd->add_flag("--left", a->left, "a left hand (mirrored right hand)");
   cmd->add_option("--tremor-mm", a->tremor_mm, "RMS hand tremor, mm (0: steady)")->capture_default_str()->check(CLI::Range(0.0, 20.0));
   cmd->add_option("--jitter-ms", a->jitter_ms, "per-camera exposure latency in [0, J) ms: the sync skew the tremor acts over")

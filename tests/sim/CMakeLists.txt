@@ -3,6 +3,7 @@ hs_add_test(sim_test TEMPLATE
     population_test.cpp
     template_test.cpp
     subject_test.cpp
+    posture_test.cpp
   DEPS hs_sim hs_core
   TIMEOUT 900)
 

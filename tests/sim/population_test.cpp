@@ -91,7 +91,7 @@ TEST(PostureTest, PresetsStayInTheirRanges) {
   EXPECT_LE(standard_max, 20.0);
   EXPECT_GT(wide_max, 50.0);
   EXPECT_LE(wide_max, 60.0);
-  EXPECT_THROW(ParsePosturePreset("relaxed"), InputError);
+  EXPECT_THROW(ParsePosturePreset("claw"), InputError);
   const HandPosture p = SamplePosture(PosturePreset::kWide, rng);
   EXPECT_DOUBLE_EQ(HandPosture::FromJson(p.ToJson()).MaxAbsAngle(), p.MaxAbsAngle());
   nlohmann::json bad = p.ToJson();
