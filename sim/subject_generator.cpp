@@ -48,8 +48,9 @@ std::string SubjectId(int index) {
 namespace {
 
 // For the presets with contact: the deepest press a posture may have
-// (HandBody::ContactPress, mm), about what soft tissue gives.
-constexpr double kMaxContactPress = 3.5;
+// (HandBody::ContactPress) per mm of hand length, about what soft tissue gives
+// (3.5 mm on a 185 mm hand; the presses scale with the hand).
+constexpr double kMaxContactPressPerLength = 3.5 / 185;
 
 // Mirrors x (right hand to left hand) and flips face orientation to stay outward.
 void MirrorX(TriangleMesh& mesh) {
@@ -87,7 +88,9 @@ Subject SubjectGenerator::Generate(std::uint64_t seed, int index) const {
     s.posture = SamplePosture(options_.preset, rng);
     if (options_.preset == PosturePreset::kPinching) s.posture = ClosePinch(s.shape, s.posture);
     const HandBody body(s.shape, s.posture);
-    if (contact ? body.ContactPress() < kMaxContactPress : body.DigitContactDepth() < -0.5) break;
+    if (contact ? body.ContactPress() < kMaxContactPressPerLength * s.shape.hand_length
+                : body.DigitContactDepth() < -0.5)
+      break;
     HS_CHECK(attempt < 200, "no ", contact ? "plausible" : "contact-free", " posture found for ", s.id);
   }
   s.world_from_hand = RandomPlacement(options_.max_rotation_degrees, options_.max_translation, rng);
