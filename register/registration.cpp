@@ -105,6 +105,7 @@ void RegistrationOptions::Check() const {
            unexplained_mm, " ", bridge_mm, " ", min_bridge_vertices);
   HS_CHECK(min_part_coverage >= 0 && min_part_coverage <= 1, "min_part_coverage ", min_part_coverage);
   HS_CHECK(max_residual_p95_mm > 0, "max_residual_p95_mm ", max_residual_p95_mm);
+  HS_CHECK(wrist_cut_reach_mm >= 0, "wrist_cut_reach_mm ", wrist_cut_reach_mm);
 }
 
 namespace {
@@ -125,6 +126,62 @@ ScanDigits DigitsInHandFrame(const InitialAlignment& alignment, ScanDigits digit
   }
   digits.wrist = P.row(10).transpose();
   return digits;
+}
+
+// The template's wrist rim: vertices outside the cap with a face on it.
+std::vector<int> WristRimVertices(const Faces& F, const std::vector<bool>& cap) {
+  std::vector<bool> rim(cap.size(), false);
+  for (int f = 0; f < F.rows(); ++f) {
+    const bool on_cap = cap[F(f, 0)] || cap[F(f, 1)] || cap[F(f, 2)];
+    if (on_cap)
+      for (int k = 0; k < 3; ++k) rim[F(f, k)] = rim[F(f, k)] || !cap[F(f, k)];
+  }
+  std::vector<int> out;
+  for (size_t i = 0; i < rim.size(); ++i)
+    if (rim[i]) out.push_back(static_cast<int>(i));
+  return out;
+}
+
+// Landmarks that put the template's wrist rim (posed as V) on the scan's wrist cut (its
+// loop, hand frame): each rim vertex to the nearest point of the loop's polyline. None
+// when the scan is not cut at the wrist or the posed ring is more than reach_mm from the
+// cut along the hand (the cut of a forearm, proximal of the wrist). *offset_mm: the ring's
+// distance distal of the cut, NaN without a cut.
+std::vector<NicpLandmark> WristCutLandmarks(const model::HandTemplate& t, const std::vector<int>& rim,
+                                            const Vertices& V, const TriangleMesh& scan_hand,
+                                            const ScanDigits& digits, double reach_mm, double* offset_mm) {
+  *offset_mm = std::numeric_limits<double>::quiet_NaN();
+  if (!digits.found || !digits.wrist_is_cut || digits.wrist_loop.size() < 3) return {};
+  auto centroid = [&](const std::vector<int>& rows, const Vertices& X) {
+    Eigen::Vector3d c = Eigen::Vector3d::Zero();
+    for (const int v : rows) c += X.row(v).transpose();
+    return Eigen::Vector3d(c / static_cast<double>(rows.size()));
+  };
+  const Eigen::Vector3d ring = centroid(t.joint_vertices[model::kWrist], V);
+  const Eigen::Vector3d axis = (centroid(t.joint_vertices[model::kPalmCentre], V) - ring).normalized();
+  const Eigen::Vector3d cut = centroid(digits.wrist_loop, scan_hand.V);
+  *offset_mm = (ring - cut).dot(axis);
+  if (std::abs(*offset_mm) > reach_mm) return {};
+  const std::vector<int>& loop = digits.wrist_loop;
+  std::vector<NicpLandmark> out;
+  out.reserve(rim.size());
+  for (const int v : rim) {
+    const Eigen::Vector3d p = V.row(v).transpose();
+    NicpLandmark best{v, scan_hand.V.row(loop[0]).transpose()};
+    double best_d2 = std::numeric_limits<double>::infinity();
+    for (size_t k = 0; k < loop.size(); ++k) {
+      const Eigen::Vector3d a = scan_hand.V.row(loop[k]).transpose();
+      const Eigen::Vector3d b = scan_hand.V.row(loop[(k + 1) % loop.size()]).transpose();
+      const double s = std::clamp((p - a).dot(b - a) / std::max(1e-12, (b - a).squaredNorm()), 0.0, 1.0);
+      const Eigen::Vector3d q = a + s * (b - a);
+      if ((q - p).squaredNorm() < best_d2) {
+        best_d2 = (q - p).squaredNorm();
+        best.point = q;
+      }
+    }
+    out.push_back(best);
+  }
+  return out;
 }
 
 // One registration of a prepared scan; template_digits: the alignment starts from the digits
@@ -201,14 +258,21 @@ RegistrationResult RegisterPrepared(const model::HandTemplate& t, const model::S
   regions.excluded = cap;
   regions.wrist_ring = t.joint_vertices[model::kWrist];
   regions.palm_centre = t.joint_vertices[model::kPalmCentre];
+  const std::vector<NicpLandmark> wrist_landmarks =
+      options.wrist_cut_reach_mm > 0
+          ? WristCutLandmarks(t, WristRimVertices(t.mesh.F, cap), V_init, scan_hand,
+                              r.scan_digits, options.wrist_cut_reach_mm,
+                              &r.wrist_offset_mm)
+          : std::vector<NicpLandmark>{};
+  r.wrist_pulled_to_cut = !wrist_landmarks.empty();
   if (r.shape_fit.bridge_faces > 0) {
     // NICP sees the scan without the tissue bridging fused fingers, as the prior fit did.
     const TriangleTree cut_query(r.shape_fit.scan);
-    r.nicp = NonRigidIcp(V_init, t.mesh.F, r.shape_fit.scan, cut_query, options.nicp, regions);
+    r.nicp = NonRigidIcp(V_init, t.mesh.F, r.shape_fit.scan, cut_query, options.nicp, regions, wrist_landmarks);
 #pragma omp parallel for schedule(static)
     for (int i = 0; i < nv; ++i) r.nicp.residual(i) = query.Closest(r.nicp.V.row(i).transpose()).distance;
   } else {
-    r.nicp = NonRigidIcp(V_init, t.mesh.F, scan_hand, query, options.nicp, regions);
+    r.nicp = NonRigidIcp(V_init, t.mesh.F, scan_hand, query, options.nicp, regions, wrist_landmarks);
   }
   r.seconds.nicp = SecondsSince(t0);
 
@@ -402,6 +466,9 @@ nlohmann::json RegistrationResult::ToJson() const {
           {"verdict", check.VerdictName()},
           {"check", check.ToJson()},
           {"scan_digits", scan_digits.ToJson()},
+          {"wrist_cut", std::isfinite(wrist_offset_mm)
+                            ? nlohmann::json{{"ring_distal_of_cut_mm", wrist_offset_mm}, {"pulled", wrist_pulled_to_cut}}
+                            : nlohmann::json(nullptr)},
           {"alignment", alignment.ToJson()},
           {"pose", pose.bone_transforms.empty() ? nlohmann::json(nullptr) : pose.ToJson()},
           {"shape_prior", shape_fit.coefficients.size() > 0 ? shape_fit.ToJson() : nlohmann::json(nullptr)},

@@ -12,6 +12,7 @@
 // through `initial`: template-topology vertex positions on the scan, which replace the
 // align and pose steps and are refined by NICP.
 #include <array>
+#include <limits>
 #include <nlohmann/json.hpp>
 #include <string>
 #include <utility>
@@ -57,6 +58,12 @@ struct RegistrationOptions {
   // outside its span worse).
   bool release_shape_prior = true;
   NicpOptions nicp;
+  // A scan cut open (ScanDigits::wrist_is_cut): when the posed template's wrist ring lies
+  // within this distance of the cut (mm, along the hand), the cut is taken for the wrist and
+  // NICP pulls the ring onto it (landmarks). Farther off it is a forearm's cut, left alone,
+  // and the self-check asks for review beyond its own limit (the same 6 mm): a forearm stub
+  // and a palm longer than the prior's span look alike there. 0: never.
+  double wrist_cut_reach_mm = 6.0;
   // Below this fitness of the pose step (fraction of template samples matched within
   // its last threshold) the scan does not look like a hand: InputError, unless
   // allow_low_confidence (then the result carries a warning and low_confidence).
@@ -99,6 +106,10 @@ struct RegistrationResult {
   Chirality chirality = Chirality::kRight;
   ScanDigits scan_digits;        // found on the prepared scan (scan frame)
   RegistrationCheck check;       // the self-check's verdict
+  // A scan cut at the wrist: the posed template's wrist ring distal of the cut before NICP
+  // (mm), and whether NICP pulled the ring onto the cut (RegistrationOptions::wrist_cut_reach_mm).
+  double wrist_offset_mm = std::numeric_limits<double>::quiet_NaN();
+  bool wrist_pulled_to_cut = false;
   InitialAlignment alignment;    // includes hand_from_scan (of the mirrored scan for a left hand)
   ArticulatedPose pose;          // empty bone transforms when not run
   ShapePriorFit shape_fit;       // empty coefficients when no shape prior was given

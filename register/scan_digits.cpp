@@ -210,6 +210,7 @@ ScanDigits FindScanDigits(const TriangleMesh& scan, const ScanDigitOptions& opti
       }
       out.wrist = c / static_cast<double>(loop.size());
       out.wrist_is_cut = true;
+      out.wrist_loop = loop;
     }
   }
   if (sources.empty()) {

@@ -55,6 +55,7 @@ struct ScanDigits {
   std::vector<int> digit_of_vertex;    // #V(scan): 0..4 on a digit beyond its web, -1 elsewhere
   Eigen::Vector3d wrist = Eigen::Vector3d::Zero();  // the wrist cut's centroid, or the forearm's end
   bool wrist_is_cut = false;           // the scan ends in an open wrist loop
+  std::vector<int> wrist_loop;         // that loop's scan vertices, in order (empty when not a cut)
   int num_branches = 0;                // persistent branches found (5 expected)
   // Web-distance gap between the thumb and the next digit nearest the wrist, mm, and
   // whether the thumb is also the thickest digit: how sure the thumb is.

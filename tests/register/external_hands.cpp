@@ -5,6 +5,7 @@
 #include "core/error.h"
 #include "core/file_util.h"
 #include "core/mesh_io.h"
+#include "core/mesh_measures.h"
 #include "core/mesh_remesh.h"
 #include "model/hand_topology.h"
 #include "model/laplacian.h"
@@ -126,9 +127,46 @@ DistanceStats VertexToSurface(const TriangleMesh& from, const TriangleMesh& to) 
 
 }  // namespace
 
+TriangleMesh CutOpen(const TriangleMesh& mesh, const Eigen::Vector3d& point, const Eigen::Vector3d& normal) {
+  std::vector<int> new_index(mesh.NumVertices(), -1);
+  int nv = 0;
+  for (int i = 0; i < mesh.NumVertices(); ++i)
+    if ((mesh.V.row(i).transpose() - point).dot(normal) > 0) new_index[i] = nv++;
+  std::vector<int> kept;
+  for (int f = 0; f < mesh.NumFaces(); ++f)
+    if (new_index[mesh.F(f, 0)] >= 0 && new_index[mesh.F(f, 1)] >= 0 && new_index[mesh.F(f, 2)] >= 0) kept.push_back(f);
+  TriangleMesh out;
+  out.V.resize(nv, 3);
+  for (int i = 0; i < mesh.NumVertices(); ++i)
+    if (new_index[i] >= 0) out.V.row(new_index[i]) = mesh.V.row(i);
+  out.F.resize(static_cast<int>(kept.size()), 3);
+  for (size_t k = 0; k < kept.size(); ++k)
+    for (int c = 0; c < 3; ++c) out.F(static_cast<int>(k), c) = new_index[mesh.F(kept[k], c)];
+  return out;
+}
+
+Plane WristCapPlane(const TriangleMesh& hand, const std::vector<bool>& cap) {
+  HS_CHECK(static_cast<int>(cap.size()) == hand.NumVertices(), "wrist cap ", cap.size());
+  const Vertices normals = VertexNormals(hand);
+  Plane plane;
+  plane.normal.setZero();
+  int count = 0;
+  for (int i = 0; i < hand.NumVertices(); ++i)
+    if (cap[i]) {
+      plane.point += hand.V.row(i).transpose();
+      plane.normal -= normals.row(i).transpose();
+      ++count;
+    }
+  HS_CHECK(count > 0, "no wrist cap");
+  plane.point /= count;
+  plane.normal.normalize();
+  return plane;
+}
+
 ExternalFigures MeasureExternal(const TriangleMesh& registered, const std::vector<int>& labels,
-                                const ExternalHand& hand) {
+                                const std::vector<bool>& wrist_cap, const ExternalHand& hand) {
   HS_CHECK(static_cast<int>(labels.size()) == registered.NumVertices(), "labels ", labels.size());
+  HS_CHECK(static_cast<int>(wrist_cap.size()) == registered.NumVertices(), "wrist cap ", wrist_cap.size());
   ExternalFigures f;
   const Eigen::Vector3d wrist = hand.Wrist();
   Eigen::Vector3d mcp = Eigen::Vector3d::Zero();
@@ -138,7 +176,14 @@ ExternalFigures MeasureExternal(const TriangleMesh& registered, const std::vecto
   const TriangleMesh scan_hand = HandOnly(hand.mesh, wrist, normal, kDistalOfWrist);
   const TriangleMesh reg_hand = HandOnly(registered, wrist, normal, kDistalOfWrist);
   f.scan_to_registered = VertexToSurface(scan_hand, reg_hand);
-  f.registered_to_scan = VertexToSurface(reg_hand, scan_hand);
+  f.registered_to_scan_with_cap = VertexToSurface(reg_hand, scan_hand);
+  TriangleMesh reg_skin = reg_hand;
+  std::vector<int> skin_faces;
+  for (int k = 0; k < reg_hand.NumFaces(); ++k)
+    if (!wrist_cap[reg_hand.F(k, 0)] && !wrist_cap[reg_hand.F(k, 1)] && !wrist_cap[reg_hand.F(k, 2)]) skin_faces.push_back(k);
+  reg_skin.F.resize(static_cast<int>(skin_faces.size()), 3);
+  for (size_t k = 0; k < skin_faces.size(); ++k) reg_skin.F.row(static_cast<int>(k)) = reg_hand.F.row(skin_faces[k]);
+  f.registered_to_scan = VertexToSurface(reg_skin, scan_hand);
 
   // The scan digit's end: scan vertices within kTipReach along the surface of the vertex
   // nearest its tip landmark (in space, a neighbouring digit is as close).

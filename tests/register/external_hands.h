@@ -7,7 +7,10 @@
 //            vertex nearest the tip landmark joint-r-finger-D-4; "distal" along the landmarks
 //            D-3 -> D-4)
 //   surface  distances both ways on the hand only: both meshes cut 8 mm distal of the wrist
-//            plane (through joint-r-hand, normal towards the finger MCPs' mean)
+//            plane (through joint-r-hand, normal towards the finger MCPs' mean), and the
+//            registered template's flat wrist cap left out (it closes the template where the
+//            scan is open: on an oblique cut part of it lies distal of that plane, facing no
+//            scan surface); registered_to_scan_with_cap keeps it
 // Shared by the external-hand tests and benchmarks/register_external_bench.
 #include <array>
 #include <filesystem>
@@ -40,15 +43,28 @@ const char* VariantName(Variant v);
 // or triangulated anew (isotropic, 1.0 mm or 3.0 mm edges); landmarks moved alike.
 ExternalHand MakeVariant(const ExternalHand& hand, Variant variant);
 
+// The part of `mesh` on the side of the plane (point, normal) that normal points to: the
+// faces with every corner there, left open; unused vertices dropped.
+TriangleMesh CutOpen(const TriangleMesh& mesh, const Eigen::Vector3d& point, const Eigen::Vector3d& normal);
+
+// The wrist plane of a template-topology hand (a simulated subject's truth): its wrist cap's
+// centroid and its distal normal (the cap faces the forearm). cap: reg::WristCapVertices.
+struct Plane {
+  Eigen::Vector3d point = Eigen::Vector3d::Zero(), normal = Eigen::Vector3d::UnitY();
+};
+Plane WristCapPlane(const TriangleMesh& hand, const std::vector<bool>& cap);
+
 struct ExternalFigures {
   std::array<double, 5> tip_mm{};     // thumb .. little
   double worst_tip_mm = 0;
   DistanceStats scan_to_registered;   // hand only
-  DistanceStats registered_to_scan;   // hand only
+  DistanceStats registered_to_scan;   // hand only, the wrist cap left out
+  DistanceStats registered_to_scan_with_cap;
 };
 
-// registered: template topology with the template's part labels (labels: per vertex).
+// registered: template topology with the template's part labels (labels: per vertex) and
+// wrist cap (per vertex, reg::WristCapVertices).
 ExternalFigures MeasureExternal(const TriangleMesh& registered, const std::vector<int>& labels,
-                                const ExternalHand& hand);
+                                const std::vector<bool>& wrist_cap, const ExternalHand& hand);
 
 }  // namespace hs::reg::testing

@@ -90,7 +90,7 @@ struct Case {
 // correspondence mean over 2 mm or p95 over 5 mm (simulated).
 bool TrulyWrong(const Case& c, const RegistrationResult& r, std::string* figures) {
   if (c.external) {
-    const testing::ExternalFigures f = testing::MeasureExternal(r.registered, SharedTemplate().mesh.labels, *c.external);
+    const testing::ExternalFigures f = testing::MeasureExternal(r.registered, SharedTemplate().mesh.labels, WristCapVertices(SharedTemplate()), *c.external);
     *figures = Concat("worst tip ", f.worst_tip_mm, " mm, p95 ", f.scan_to_registered.p95, " / ",
                       f.registered_to_scan.p95, " mm");
     return f.worst_tip_mm > 5.0 || f.scan_to_registered.p95 > 1.5 || f.registered_to_scan.p95 > 1.5;

@@ -4,6 +4,7 @@
 // seeds; the prior's are Generate(kPriorSeed, i)).
 #include <cstdint>
 
+#include "model/skinning.h"
 #include "register/shape_prior.h"
 #include "sim/subject_generator.h"
 #include "tests/sim/sim_test_fixture.h"
@@ -18,6 +19,12 @@ inline const ShapePrior& SharedShapePrior(int hands = kPriorHands, int component
       ShapePriorFromModel(sim::PopulationShapeModel(sim::testing::SharedTemplate(), hands, kPriorSeed),
                           sim::testing::SharedTemplate(), components);
   return p;
+}
+
+// The shared template's skinning weights, computed once per process.
+inline const model::SkinningWeights& SharedWeights() {
+  static const model::SkinningWeights w = model::ComputeSkinningWeights(sim::testing::SharedTemplate());
+  return w;
 }
 
 }  // namespace hs::reg::testing
