@@ -184,13 +184,38 @@ std::vector<NicpLandmark> WristCutLandmarks(const model::HandTemplate& t, const 
   return out;
 }
 
+// Whether a rigid alignment keeps the thumbs together: the scan vertex nearest the centre of
+// a template digit's middle part (the thumb's proximal phalanx) is on the scan's thumb for
+// the template's thumb (or on no digit: the palm), and not for any finger. One finger over,
+// or mirrored, it is not. The fingers' order is not asked for: the digit finder names fused
+// fingers in another order (as the self-check, docs/REGISTRATION.md).
+bool ThumbsAgree(const model::HandTemplate& t, const InitialAlignment& alignment, const TriangleMesh& scan,
+                 const ScanDigits& digits) {
+  const Vertices scan_hand = ToHandFrame(alignment, scan).V;
+  for (int d = 0; d < 5; ++d) {
+    const int part = 3 * d + 2;  // thumb_proximal, index_middle, ...
+    Eigen::Vector3d c = Eigen::Vector3d::Zero();
+    int count = 0;
+    for (int i = 0; i < t.mesh.NumVertices(); ++i)
+      if (t.mesh.labels[i] == part) {
+        c += t.mesh.V.row(i).transpose();
+        ++count;
+      }
+    int nearest = 0;
+    (scan_hand.rowwise() - (c / std::max(1, count)).transpose()).rowwise().squaredNorm().minCoeff(&nearest);
+    const int on = digits.digit_of_vertex[nearest];
+    if (d == 0 ? on > 0 : on == 0) return false;
+  }
+  return true;
+}
+
 // One registration of a prepared scan; template_digits: the alignment starts from the digits
 // (the scan's and these, the template's: InitialAlignmentOptions::use_digits); null: from the
-// scan's principal axes.
+// scan's principal axes, or `axes_alignment` when given (computed already).
 RegistrationResult RegisterPrepared(const model::HandTemplate& t, const model::SkinningWeights& weights,
                                     const PreparedScan& prep, const ScanDigits& scan_digits,
                                     const RegistrationOptions& options, const InitialCorrespondence* initial,
-                                    const ScanDigits* template_digits) {
+                                    const ScanDigits* template_digits, const InitialAlignment* axes_alignment) {
   const auto start = Clock::now();
   const int nv = t.mesh.NumVertices();
   RegistrationResult r;
@@ -205,6 +230,8 @@ RegistrationResult RegisterPrepared(const model::HandTemplate& t, const model::S
   Vertices V_init;
   if (initial) {
     r.alignment = AlignmentFromMap(t, options.preparation.scale * initial->V);
+  } else if (axes_alignment && !template_digits) {
+    r.alignment = *axes_alignment;
   } else {
     InitialAlignmentOptions alignment = options.alignment;
     alignment.use_digits = template_digits != nullptr;
@@ -410,43 +437,63 @@ RegistrationResult RegisterScan(const model::HandTemplate& t, const model::Skinn
   if (release) tries.push_back({false, false});
   if (by_digits) tries.push_back({true, true});
   if (by_digits && release) tries.push_back({true, false});
+  // The principal axes' alignment is cheap next to a try's pose and NICP: when it puts the
+  // digits one over or mirrored, its tries cannot pass the check, so the digits' go first.
+  std::optional<ScanDigits> template_digits;
+  std::optional<InitialAlignment> axes_alignment;
+  bool digits_first = false;
+  double axes_seconds = 0;
+  if (by_digits) {
+    template_digits = FindScanDigits(t.mesh, options.digits);
+    InitialAlignmentOptions axes = options.alignment;
+    axes.use_digits = false;
+    const auto t_axes = Clock::now();
+    try {
+      axes_alignment = AlignTemplateToScan(t, prep.mesh, axes);
+    } catch (const InputError&) {  // the tries say why
+    }
+    digits_first = axes_alignment && !ThumbsAgree(t, *axes_alignment, prep.mesh, digits);
+    if (digits_first) std::stable_partition(tries.begin(), tries.end(), [](const Try& a) { return a.by_digits; });
+    axes_seconds = SecondsSince(t_axes);
+  }
   auto describe = [&](const Try& attempt) {
     return Concat(attempt.by_digits ? "from the digits found on the scan" : "from the scan's principal axes",
                   options.shape_prior ? (attempt.prior ? " with the shape prior" : " without the shape prior") : "");
   };
   std::optional<RegistrationResult> best;
   std::optional<InputError> first_error;
-  std::string history;
-  double seconds = 0;
+  std::string history = digits_first ? "the principal axes laid the template's thumb off the scan's: the "
+                                      "digits' tries first; "
+                                    : "";
+  double seconds = axes_seconds;
   int tries_run = 0;
-  std::optional<ScanDigits> template_digits;  // found once, for the first try that needs them
   for (const Try& attempt : tries) {
     ++tries_run;
     RegistrationOptions o = options;
     if (!attempt.prior) o.shape_prior = nullptr;
-    if (attempt.by_digits && !template_digits) template_digits = FindScanDigits(t.mesh, options.digits);
     try {
       RegistrationResult r =
-          RegisterPrepared(t, weights, prep, digits, o, initial, attempt.by_digits ? &*template_digits : nullptr);
+          RegisterPrepared(t, weights, prep, digits, o, initial, attempt.by_digits ? &*template_digits : nullptr,
+                           axes_alignment ? &*axes_alignment : nullptr);
       seconds += r.seconds.total;
       const bool better = !best || r.check.verdict < best->check.verdict;
-      history += Concat(history.empty() ? "" : "; ", describe(attempt), ": ", r.check.VerdictName());
+      history += Concat(tries_run == 1 ? "" : "; ", describe(attempt), ": ", r.check.VerdictName());
       for (const std::string& reason : r.check.reasons) history += Concat(", ", reason);
       if (better) best = std::move(r);
     } catch (const InputError& e) {
       if (!first_error) first_error = e;
-      history += Concat(history.empty() ? "" : "; ", describe(attempt), ": ", e.what());
+      history += Concat(tries_run == 1 ? "" : "; ", describe(attempt), ": ", e.what());
     }
     if (best && best->check.verdict == Verdict::kOk) break;
   }
   if (!best) throw *first_error;
-  if (tries_run > 1)
+  if (tries_run > 1 || digits_first)
     best->warnings.push_back(Concat("registered ", best->alignment.from_digits ? "from the digits found on the scan"
                                                                               : "from the scan's principal axes",
                                     best->shape_fit.coefficients.size() > 0 || !options.shape_prior
                                         ? ""
                                         : " without the shape prior",
-                                    " after several tries (", history, ")"));
+                                    tries_run > 1 ? " after several tries (" : " (", history, ")"));
   best->seconds.align += seconds - best->seconds.total;  // the other tries' time
   return finish(std::move(*best));
 }
