@@ -151,6 +151,23 @@ CREATE INDEX login_failures_last ON login_failures(last_failure_unix_ms);
       R"sql(
 ALTER TABLE scans ADD COLUMN source TEXT NOT NULL DEFAULT 'capture';
 )sql",
+      // 5: failed logins also per username at one address ('pair', key "<address> <username>"), with
+      // the time of that account's last successful login from there (web/login_throttle.h).
+      R"sql(
+CREATE TABLE login_failures_5(
+  kind TEXT NOT NULL CHECK(kind IN ('username','address','pair')),
+  key TEXT NOT NULL,
+  failures INTEGER NOT NULL,
+  refused_until_unix_ms INTEGER NOT NULL,
+  last_failure_unix_ms INTEGER NOT NULL,
+  last_success_unix_ms INTEGER NOT NULL DEFAULT 0,
+  PRIMARY KEY(kind, key)) WITHOUT ROWID;
+INSERT INTO login_failures_5(kind, key, failures, refused_until_unix_ms, last_failure_unix_ms)
+  SELECT kind, key, failures, refused_until_unix_ms, last_failure_unix_ms FROM login_failures;
+DROP TABLE login_failures;
+ALTER TABLE login_failures_5 RENAME TO login_failures;
+CREATE INDEX login_failures_last ON login_failures(last_failure_unix_ms);
+)sql",
   };
   return migrations;
 }
@@ -528,37 +545,49 @@ void Catalogue::DeleteLoginSession(const std::string& token) {
 namespace {
 constexpr const char* kUsernameKind = "username";
 constexpr const char* kAddressKind = "address";
+constexpr const char* kPairKind = "pair";
+std::string PairKey(const std::string& username, const std::string& address) { return address + " " + username; }
 }  // namespace
 
 LoginFailures Catalogue::FindLoginFailuresLocked(const char* kind, const std::string& key) {
-  Statement s(db_, "SELECT failures, refused_until_unix_ms, last_failure_unix_ms FROM login_failures WHERE kind = ? AND key = ?");
+  Statement s(db_, "SELECT failures, refused_until_unix_ms, last_failure_unix_ms, last_success_unix_ms FROM login_failures "
+                   "WHERE kind = ? AND key = ?");
   s.Bind(1, std::string(kind)).Bind(2, key);
   if (!s.Step()) return {};
-  return {static_cast<int>(s.Int(0)), s.Int(1), s.Int(2)};
+  return {static_cast<int>(s.Int(0)), s.Int(1), s.Int(2), s.Int(3)};
 }
 
 void Catalogue::WriteLoginFailuresLocked(const char* kind, const std::string& key, const LoginFailures& f) {
+  if (f.failures == 0 && f.refused_until_unix_ms == 0 && f.last_success_unix_ms == 0) {  // nothing to remember
+    Statement(db_, "DELETE FROM login_failures WHERE kind = ? AND key = ?").Bind(1, std::string(kind)).Bind(2, key).Run();
+    return;
+  }
   Statement(db_,
-            "INSERT INTO login_failures(kind, key, failures, refused_until_unix_ms, last_failure_unix_ms) VALUES(?,?,?,?,?) "
-            "ON CONFLICT(kind, key) DO UPDATE SET failures = excluded.failures, "
-            "refused_until_unix_ms = excluded.refused_until_unix_ms, last_failure_unix_ms = excluded.last_failure_unix_ms")
+            "INSERT INTO login_failures(kind, key, failures, refused_until_unix_ms, last_failure_unix_ms, last_success_unix_ms) "
+            "VALUES(?,?,?,?,?,?) ON CONFLICT(kind, key) DO UPDATE SET failures = excluded.failures, "
+            "refused_until_unix_ms = excluded.refused_until_unix_ms, last_failure_unix_ms = excluded.last_failure_unix_ms, "
+            "last_success_unix_ms = excluded.last_success_unix_ms")
       .Bind(1, std::string(kind)).Bind(2, key).Bind(3, f.failures).Bind(4, f.refused_until_unix_ms)
-      .Bind(5, f.last_failure_unix_ms).Run();
+      .Bind(5, f.last_failure_unix_ms).Bind(6, f.last_success_unix_ms).Run();
 }
 
 LoginFailurePair Catalogue::FindLoginFailures(const std::string& username, const std::string& address) {
   std::lock_guard lock(mutex_);
-  return {FindLoginFailuresLocked(kUsernameKind, username), FindLoginFailuresLocked(kAddressKind, address)};
+  return {FindLoginFailuresLocked(kUsernameKind, username), FindLoginFailuresLocked(kAddressKind, address),
+          FindLoginFailuresLocked(kPairKind, PairKey(username, address))};
 }
 
 void Catalogue::UpdateLoginFailures(const std::string& username, const std::string& address,
                                     const std::function<void(LoginFailurePair&)>& update) {
   std::lock_guard lock(mutex_);
   Transaction t(*this);
-  LoginFailurePair p{FindLoginFailuresLocked(kUsernameKind, username), FindLoginFailuresLocked(kAddressKind, address)};
+  const std::string pair_key = PairKey(username, address);
+  LoginFailurePair p{FindLoginFailuresLocked(kUsernameKind, username), FindLoginFailuresLocked(kAddressKind, address),
+                     FindLoginFailuresLocked(kPairKind, pair_key)};
   update(p);
   WriteLoginFailuresLocked(kUsernameKind, username, p.by_username);
   WriteLoginFailuresLocked(kAddressKind, address, p.by_address);
+  WriteLoginFailuresLocked(kPairKind, pair_key, p.by_username_at_address);
   t.Commit();
 }
 
@@ -569,8 +598,9 @@ void Catalogue::ClearLoginFailures(const std::string& username) {
 
 int Catalogue::ForgetLoginFailures(int64_t before_unix_ms) {
   std::lock_guard lock(mutex_);
-  Statement(db_, "DELETE FROM login_failures WHERE last_failure_unix_ms < ? AND refused_until_unix_ms < ?")
-      .Bind(1, before_unix_ms).Bind(2, before_unix_ms).Run();
+  Statement(db_, "DELETE FROM login_failures WHERE last_failure_unix_ms < ? AND refused_until_unix_ms < ? "
+                 "AND last_success_unix_ms < ?")
+      .Bind(1, before_unix_ms).Bind(2, before_unix_ms).Bind(3, before_unix_ms).Run();
   return sqlite3_changes(db_);
 }
 

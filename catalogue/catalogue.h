@@ -144,15 +144,17 @@ struct ExportResult {
   std::vector<std::string> skipped;  // opaque ids with the reason
 };
 
-// The failed logins of one username or one client address (web/login_throttle.h
-// decides what they mean); all zero when there were none. Wall-clock milliseconds.
+// The failed logins of one username, one client address or one username at one address
+// (web/login_throttle.h decides what they mean); all zero when there were none. Wall-clock
+// milliseconds.
 struct LoginFailures {
   int failures = 0;                   // in a row
   int64_t refused_until_unix_ms = 0;  // attempts before this are refused
   int64_t last_failure_unix_ms = 0;
+  int64_t last_success_unix_ms = 0;   // the username at the address: its last successful login there
 };
 struct LoginFailurePair {
-  LoginFailures by_username, by_address;
+  LoginFailures by_username, by_address, by_username_at_address;
 };
 
 struct RecoveryReport {
@@ -162,7 +164,7 @@ struct RecoveryReport {
 
 class Catalogue {
  public:
-  static constexpr int kSchemaVersion = 4;
+  static constexpr int kSchemaVersion = 5;
 
   // Opens (creating if needed) <data_dir>/catalogue.sqlite and applies missing
   // migrations. InputError naming the file if it is not a catalogue or is newer
@@ -193,12 +195,13 @@ class Catalogue {
 
   // Failed logins, kept in the catalogue so that a restart does not clear them.
   LoginFailurePair FindLoginFailures(const std::string& username, const std::string& address);
-  // Reads both records, lets `update` change them and writes them back, in one transaction
-  // (`update` runs under the catalogue lock: keep it short).
+  // Reads the three records, lets `update` change them and writes them back, in one transaction
+  // (`update` runs under the catalogue lock: keep it short). A record left all zero is deleted.
   void UpdateLoginFailures(const std::string& username, const std::string& address,
                            const std::function<void(LoginFailurePair&)>& update);
   void ClearLoginFailures(const std::string& username);
-  // Deletes the records whose last failure and wait both ended before `before_unix_ms`; returns how many.
+  // Deletes the records whose last failure, wait and last success all ended before `before_unix_ms`;
+  // returns how many.
   int ForgetLoginFailures(int64_t before_unix_ms);
 
   // Subjects. The pseudonym is the only identifier the station stores: 1 to 64 of [A-Za-z0-9_-].

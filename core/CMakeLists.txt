@@ -6,8 +6,10 @@ find_package(OpenMP REQUIRED)
 hs_add_library(hs_core
   SOURCES
     camera_model.cpp
+    child_process.cpp
     durable.cpp
     error.cpp
+    file_lock.cpp
     file_util.cpp
     mesh.cpp
     mesh_io.cpp

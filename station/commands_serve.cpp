@@ -212,7 +212,7 @@ struct ServeArgs {
   std::string data, ui = HS_WEB_STATIC_DIR, vendor = HS_WEB_VENDOR_DIR, bind = "127.0.0.1", rig, model, tls_cert, tls_key;
   bool no_colmap = false;
   SimCaptureSpec sim;
-  int port = 8080, workers = 2, capacity = 32, session_minutes = 480, max_upload_mib = 64;
+  int port = 8080, workers = 2, capacity = 32, session_minutes = 480, max_upload_mib = 64, wait_for_lock = 0;
   bool test_stages = false;
 };
 
@@ -238,6 +238,12 @@ void Serve(const ServeArgs& a) {
   o.session_ttl = std::chrono::minutes(a.session_minutes);
   if (a.max_upload_mib < 1 || a.max_upload_mib > 4096) throw InputError("--max-upload-mib: 1 to 4096");
   o.max_upload_bytes = static_cast<size_t>(a.max_upload_mib) << 20;
+  if (a.wait_for_lock < 0) throw InputError("--wait-for-lock: at least 0 s");
+  // The data folder's lock before the rig's cameras are opened or the model loaded: a second
+  // serve on a busy folder touches nothing of the first.
+  if (a.wait_for_lock > 0) std::cout << "handstation serve: taking the lock of " << a.data << " (waiting up to "
+                                     << a.wait_for_lock << " s for another serve to stop)" << std::endl;
+  o.data_lock = web::LockDataFolder(a.data, std::chrono::seconds(a.wait_for_lock));
   web::Stages stages = web::TestStages();
   if (!a.test_stages) {
     if (a.rig.empty()) throw InputError("--rig: needed unless --test-stages (e.g. config/rigs/sim-50.yaml)");
@@ -319,6 +325,9 @@ void RegisterServeCommands(CLI::App& app) {
   serve->add_option("--capacity", serve_args->capacity, "jobs waiting at most (more get 503)")->capture_default_str();
   serve->add_option("--session-minutes", serve_args->session_minutes, "login session lifetime")->capture_default_str();
   serve->add_option("--max-upload-mib", serve_args->max_upload_mib, "largest scan mesh a curator may import (MiB)")
+      ->capture_default_str();
+  serve->add_option("--wait-for-lock", serve_args->wait_for_lock,
+                    "seconds to wait while another serve holds the data folder (a restart: its jobs finish first)")
       ->capture_default_str();
   serve->add_flag("--test-stages", serve_args->test_stages, "stand-in stages that need no rig (UI work, tests)");
   serve->callback([serve_args] { Serve(*serve_args); });

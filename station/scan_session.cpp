@@ -11,7 +11,9 @@
 #include "capture/capture_set.h"
 #include "capture/quality_gate.h"
 #include "capture/rig.h"
+#include "core/child_process.h"
 #include "core/durable.h"
+#include "core/file_lock.h"
 #include "core/error.h"
 #include "core/file_util.h"
 #include "core/mesh_io.h"
@@ -186,15 +188,28 @@ ScanSession ScanSession::Create(const fs::path& folder, const ScanSessionConfig&
   return session;
 }
 
-ScanSession ScanSession::Open(const fs::path& folder) {
+namespace {
+
+json ReadSessionState(const fs::path& folder) {
   const fs::path file = folder / "session.json";
   if (!fs::is_regular_file(file)) throw InputError(Concat(folder.string(), ": no session.json (not a scan session)"));
   json state = ReadJson(file);
   if (state.value("format", "") != kFormat)
     throw InputError(Concat(file.string(), ": format '", state.value("format", ""), "', expected ", kFormat));
-  ScanSessionConfig config = ScanSessionConfig::FromJson(state.at("config"), file.string());
   for (SessionStage s : kOrder)
     if (!state["stages"].contains(StageName(s))) state["stages"][StageName(s)] = {{"state", "pending"}};
+  return state;
+}
+
+// One process at a time changes a session (a `handstation scan` beside a `serve` on the same
+// folder): the lock is on the folder itself, so nothing is added to it.
+DirectoryLock LockSession(const fs::path& folder) { return DirectoryLock(folder, Concat("scan session ", folder.string())); }
+
+}  // namespace
+
+ScanSession ScanSession::Open(const fs::path& folder) {
+  json state = ReadSessionState(folder);
+  ScanSessionConfig config = ScanSessionConfig::FromJson(state.at("config"), (folder / "session.json").string());
   return ScanSession(folder, std::move(config), std::move(state));
 }
 
@@ -220,6 +235,10 @@ void ScanSession::Run(const ProgressCallback& progress, std::optional<SessionSta
     p.message = message;
     progress(p);
   };
+  const DirectoryLock lock = LockSession(folder_);
+  state_ = ReadSessionState(folder_);  // as the last run left it, which may have been another process's
+  // A COLMAP (or Chromium) that a killed run left must not write into a folder this run reuses.
+  KillStaleChildren(folder_);
   if (!cache_) {  // the model first: a bad model file should not wait for a capture to fail
     cache_ = std::make_shared<Cache>();
     cache_->bundle = LoadModelBundle(config_.model);
@@ -283,6 +302,8 @@ void ScanSession::Run(const ProgressCallback& progress, std::optional<SessionSta
 // Stages
 
 void ScanSession::AcceptRegistration(const std::string& by) {
+  const DirectoryLock lock = LockSession(folder_);
+  state_ = ReadSessionState(folder_);
   if (!Done(SessionStage::kRegister))
     throw InputError(Concat(folder_.string(), ": no registration to accept yet (the register stage has not run)"));
   const json registration = ReadJson(StageFolder(SessionStage::kRegister) / "report.json");

@@ -1,9 +1,9 @@
 #include "station/session_report.h"
 
-#include <sys/wait.h>
 #include <unistd.h>
 
 #include <algorithm>
+#include <atomic>
 #include <utility>
 #include <cstdlib>
 #include <fstream>
@@ -12,6 +12,7 @@
 #include <sstream>
 #include <vector>
 
+#include "core/child_process.h"
 #include "core/error.h"
 #include "core/file_util.h"
 #include "core/mesh_io.h"
@@ -221,12 +222,6 @@ std::string ReportHtml(const fs::path& session, const json& written) {
   return h.str();
 }
 
-std::string ShellQuote(const std::string& s) {
-  std::string o = "'";
-  for (char c : s) o += c == '\'' ? std::string("'\\''") : std::string(1, c);
-  return o + "'";
-}
-
 }  // namespace
 
 std::optional<fs::path> FindChromium() {
@@ -245,19 +240,28 @@ std::optional<fs::path> FindChromium() {
 
 bool PrintToPdf(const fs::path& chromium, const fs::path& html, const fs::path& pdf, std::string* why) {
   const fs::path log = pdf.string() + ".log";
-  // A throwaway profile keeps runs independent; --no-sandbox because stations run it as root.
-  const fs::path profile = fs::temp_directory_path() / Concat("hs-chromium-", getpid());
-  const std::string command =
-      Concat("timeout 120 ", ShellQuote(chromium.string()), " --headless --no-sandbox --disable-gpu --no-pdf-header-footer",
-             " --user-data-dir=", ShellQuote(profile.string()), " --print-to-pdf=", ShellQuote(fs::absolute(pdf).string()),
-             " ", ShellQuote("file://" + fs::absolute(html).string()), " > ", ShellQuote(log.string()), " 2>&1");
-  const int status = std::system(command.c_str());
+  // A throwaway profile keeps runs independent (two exports of a station's workers too);
+  // --no-sandbox because stations run it as root.
+  static std::atomic<int> runs{0};
+  const fs::path profile = fs::temp_directory_path() / Concat("hs-chromium-", getpid(), "-", runs++);
+  // A child that dies with the station (core/child_process.h), killed with its group after 120 s.
+  ChildResult r;
+  try {
+    r = RunChild({chromium.string(), "--headless", "--no-sandbox", "--disable-gpu", "--no-pdf-header-footer",
+                  "--user-data-dir=" + profile.string(), "--print-to-pdf=" + fs::absolute(pdf).string(),
+                  "file://" + fs::absolute(html).string()},
+                 {.log = log, .timeout_seconds = 120});
+  } catch (const InputError& e) {  // it could not start
+    if (why) *why = e.what();
+    return false;
+  }
   fs::remove_all(profile);
-  const bool ok = status == 0 && fs::is_regular_file(pdf) && fs::file_size(pdf) > 0;
+  const bool ok = r.exit_code == 0 && fs::is_regular_file(pdf) && fs::file_size(pdf) > 0;
   if (ok) {
     fs::remove(log);
   } else if (why) {
-    *why = Concat("chromium exited with status ", WIFEXITED(status) ? WEXITSTATUS(status) : -1, " (log ", log.string(), ")");
+    *why = Concat("chromium ", r.timed_out ? "was killed after 120 s" : Concat("exited with status ", r.exit_code), " (log ",
+                  log.string(), ")");
   }
   return ok;
 }

@@ -5,6 +5,7 @@
 #include <optional>
 #include <set>
 
+#include "core/child_process.h"
 #include "core/error.h"
 
 namespace hs::web {
@@ -77,6 +78,12 @@ LeftoverReport RemoveLeftovers(catalogue::Catalogue& catalogue, std::ostream& lo
       return;
     }
     std::error_code ec;
+    try {
+      KillStaleChildren(data / rel);  // a COLMAP the killed station left (core/child_process.h)
+    } catch (const InputError& e) {
+      log << "handstation serve: kept leftover " << rel.string() << ": " << e.what() << "\n";
+      return;
+    }
     fs::remove_all(data / rel, ec);
     if (ec) {
       log << "handstation serve: cannot remove leftover " << rel.string() << ": " << ec.message() << "\n";

@@ -26,21 +26,29 @@ LoginThrottle::LoginThrottle(catalogue::Catalogue& store, LoginThrottleOptions o
   options_.Check();
 }
 
-std::optional<std::chrono::seconds> LoginThrottle::Refused(const std::string& username, const std::string& address,
-                                                           Clock::time_point now) {
-  const int64_t now_ms = UnixMs(now);
-  const catalogue::LoginFailurePair p = store_.FindLoginFailures(username, address);
-  int64_t until_ms = std::max({now_ms, p.by_username.refused_until_unix_ms, p.by_address.refused_until_unix_ms});
+// The wait in force for the records `p`, cut to max_wait from now (written before the wall
+// clock went back); nullopt when there is none.
+std::optional<std::chrono::seconds> LoginThrottle::Wait(catalogue::LoginFailurePair& p, int64_t now_ms) const {
+  const int64_t forget_ms = std::chrono::milliseconds(options_.forget_after).count();
+  const bool known_here = p.by_username_at_address.last_success_unix_ms > 0 &&
+                          now_ms - p.by_username_at_address.last_success_unix_ms < forget_ms;
+  int64_t until_ms = std::max(now_ms, p.by_username.refused_until_unix_ms);
+  if (!known_here) until_ms = std::max(until_ms, p.by_address.refused_until_unix_ms);
   if (until_ms <= now_ms) return std::nullopt;
   const int64_t max_wait_ms = std::chrono::milliseconds(options_.max_wait).count();
-  if (until_ms - now_ms > max_wait_ms) {  // written before the wall clock went back
+  if (until_ms - now_ms > max_wait_ms) {
     until_ms = now_ms + max_wait_ms;
-    store_.UpdateLoginFailures(username, address, [until_ms](catalogue::LoginFailurePair& q) {
-      for (catalogue::LoginFailures* r : {&q.by_username, &q.by_address})
-        r->refused_until_unix_ms = std::min(r->refused_until_unix_ms, until_ms);
-    });
+    for (catalogue::LoginFailures* r : {&p.by_username, &p.by_address})
+      r->refused_until_unix_ms = std::min(r->refused_until_unix_ms, until_ms);
   }
   return std::chrono::ceil<std::chrono::seconds>(std::chrono::milliseconds(until_ms - now_ms));
+}
+
+std::optional<std::chrono::seconds> LoginThrottle::Refused(const std::string& username, const std::string& address,
+                                                           Clock::time_point now) {
+  std::optional<std::chrono::seconds> wait;
+  store_.UpdateLoginFailures(username, address, [&](catalogue::LoginFailurePair& p) { wait = Wait(p, UnixMs(now)); });
+  return wait;
 }
 
 void LoginThrottle::Count(catalogue::LoginFailures& r, int free_failures, int64_t now_ms) const {
@@ -52,15 +60,40 @@ void LoginThrottle::Count(catalogue::LoginFailures& r, int free_failures, int64_
   r.refused_until_unix_ms = now_ms + std::chrono::milliseconds(wait).count();
 }
 
+void LoginThrottle::CountAll(catalogue::LoginFailurePair& p, int64_t now_ms) const {
+  Count(p.by_username, options_.free_failures, now_ms);
+  Count(p.by_address, options_.address_free_failures, now_ms);
+  ++p.by_username_at_address.failures;  // no wait of its own: what a success takes off the address's count
+  p.by_username_at_address.last_failure_unix_ms = now_ms;
+}
+
 void LoginThrottle::Failed(const std::string& username, const std::string& address, Clock::time_point now) {
   const int64_t now_ms = UnixMs(now);
   store_.ForgetLoginFailures(now_ms - std::chrono::milliseconds(options_.forget_after).count());
-  store_.UpdateLoginFailures(username, address, [&](catalogue::LoginFailurePair& p) {
-    Count(p.by_username, options_.free_failures, now_ms);
-    Count(p.by_address, options_.address_free_failures, now_ms);
-  });
+  store_.UpdateLoginFailures(username, address, [&](catalogue::LoginFailurePair& p) { CountAll(p, now_ms); });
 }
 
-void LoginThrottle::Succeeded(const std::string& username) { store_.ClearLoginFailures(username); }
+std::optional<std::chrono::seconds> LoginThrottle::Attempt(const std::string& username, const std::string& address,
+                                                           Clock::time_point now) {
+  const int64_t now_ms = UnixMs(now);
+  store_.ForgetLoginFailures(now_ms - std::chrono::milliseconds(options_.forget_after).count());
+  std::optional<std::chrono::seconds> wait;
+  store_.UpdateLoginFailures(username, address, [&](catalogue::LoginFailurePair& p) {
+    wait = Wait(p, now_ms);
+    if (!wait) CountAll(p, now_ms);  // reserved before the password check: parallel guesses see it
+  });
+  return wait;
+}
+
+void LoginThrottle::Succeeded(const std::string& username, const std::string& address, Clock::time_point now) {
+  store_.UpdateLoginFailures(username, address, [&](catalogue::LoginFailurePair& p) {
+    p.by_username = {};
+    catalogue::LoginFailures& here = p.by_username_at_address;
+    p.by_address.failures = std::max(0, p.by_address.failures - here.failures);
+    if (p.by_address.failures < options_.address_free_failures) p.by_address.refused_until_unix_ms = 0;
+    if (p.by_address.failures == 0) p.by_address = {};
+    here = {.last_success_unix_ms = UnixMs(now)};
+  });
+}
 
 }  // namespace hs::web

@@ -352,11 +352,16 @@ void ServerOptions::Check() const {
   HS_CHECK(max_upload_bytes >= max_body_bytes, "max_upload_bytes=", max_upload_bytes, " < max_body_bytes=", max_body_bytes);
   HS_CHECK(http_threads >= 2, "http_threads=", http_threads);
   HS_CHECK(preview_interval.count() > 0, "preview_interval=", preview_interval.count());
+  HS_CHECK(data_lock_wait.count() >= 0, "data_lock_wait=", data_lock_wait.count());
   if (tls_certificate.empty() != tls_private_key.empty())
     throw InputError("TLS needs both a certificate and its private key (--tls-cert and --tls-key)");
   jobs.Check();
   catalogue.Check();
   login_throttle.Check();
+}
+
+std::shared_ptr<PidLockFile> LockDataFolder(const fs::path& data_dir, std::chrono::milliseconds wait) {
+  return std::make_shared<PidLockFile>(data_dir / "serve.lock", Concat("data folder ", data_dir.string()), wait);
 }
 
 Stages TestStages(std::chrono::milliseconds step, int steps) {
@@ -442,6 +447,11 @@ Server::Server(ServerOptions options, Stages stages) : options_(std::move(option
   std::error_code ec;
   if (!options_.vendor_dir.empty() && fs::is_directory(options_.vendor_dir, ec))
     vendor_root_ = fs::canonical(options_.vendor_dir);
+  // Before anything in the data folder is read or changed: a second server on it (or a restart
+  // while the old process still finishes its jobs) must not mark the first one's jobs
+  // interrupted nor remove their partial folders.
+  data_lock_ = options_.data_lock ? options_.data_lock : LockDataFolder(options_.data_dir, options_.data_lock_wait);
+  HS_CHECK(data_lock_->file() == options_.data_dir / "serve.lock", "data_lock is ", data_lock_->file());
   catalogue_ = std::make_unique<catalogue::Catalogue>(options_.data_dir, options_.catalogue);
   recovery_ = catalogue_->MarkInterruptedWork();
   RemoveLeftovers(*catalogue_, std::cerr);  // after the marking: it tells what a resume can still use
@@ -471,6 +481,7 @@ void Server::Stop() {
   if (http_) http_->stop();
   if (listener_.joinable()) listener_.join();
   queue_.reset();  // joins the workers after their current job
+  if (data_lock_) data_lock_->Release();  // another server may take the data folder now
 }
 
 void Server::WaitForJobs() { queue_->WaitIdle(); }
@@ -852,9 +863,10 @@ void Server::Routes() {
       throw ApiError(404, "no such session");
     return s;
   };
-  // 429 with Retry-After while failed logins for `user` from this address must wait.
+  // 429 with Retry-After while failed logins for `user` from this address must wait; else the
+  // attempt is counted as a failure until LoginThrottle::Succeeded takes it back.
   auto refuse_throttled_login = [this](Request& r, const std::string& user) {
-    if (const auto wait = login_throttle_->Refused(user, r.http.remote_addr)) {
+    if (const auto wait = login_throttle_->Attempt(user, r.http.remote_addr)) {
       r.res.set_header("Retry-After", std::to_string(wait->count()));
       throw ApiError(429, Concat("too many failed logins: try again in ", wait->count(), " s"));
     }
@@ -868,11 +880,8 @@ void Server::Routes() {
     const std::string pass = RequireString(r.body, "password", 1024);
     refuse_throttled_login(r, user);
     const std::optional<Account> a = catalogue_->Authenticate(user, pass);
-    if (!a) {
-      login_throttle_->Failed(user, r.http.remote_addr);
-      throw ApiError(401, "wrong username or password");
-    }
-    login_throttle_->Succeeded(user);
+    if (!a) throw ApiError(401, "wrong username or password");  // counted already
+    login_throttle_->Succeeded(user, r.http.remote_addr);
     if (a->disabled) throw ApiError(403, "this account is disabled: ask a station administrator");
     const catalogue::LoginSession s = catalogue_->CreateLoginSession(*a, options_.session_ttl);
     r.res.set_header("Set-Cookie", Concat(kCookie, "=", s.token, cookie_attributes, "; Max-Age=",
@@ -894,10 +903,8 @@ void Server::Routes() {
     const std::string next = RequireString(r.body, "new_password", 1024);
     const std::string& user = r.who().username;
     refuse_throttled_login(r, user);
-    if (!catalogue_->Authenticate(user, current)) {
-      login_throttle_->Failed(user, r.http.remote_addr);
-      throw ApiError(403, "the current password is wrong");
-    }
+    if (!catalogue_->Authenticate(user, current)) throw ApiError(403, "the current password is wrong");  // counted already
+    login_throttle_->Succeeded(user, r.http.remote_addr);
     if (next == current) throw ApiError(400, "new_password: the same as the current one");
     try {
       catalogue_->ChangePassword(r.who(), next, r.session.token);

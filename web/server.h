@@ -23,6 +23,7 @@
 
 #include "catalogue/catalogue.h"
 #include "web/job_queue.h"
+#include "core/file_lock.h"
 #include "web/login_throttle.h"
 #include "web/mesh_files.h"
 
@@ -49,7 +50,11 @@ struct ServerOptions {
   std::chrono::milliseconds preview_interval{200};  // > 0: the rig preview is grabbed at most this often
   JobQueueOptions jobs;
   catalogue::CatalogueOptions catalogue;
-  LoginThrottleOptions login_throttle;     // failed logins in a row before a wait (per username and per address)
+  LoginThrottleOptions login_throttle;     // failed logins before a wait (per account, per address and account, per address)
+  // One server per data folder: LockDataFolder before the catalogue is opened; while another
+  // process holds it the constructor waits up to this long, then throws an InputError naming it.
+  std::chrono::milliseconds data_lock_wait{0};
+  std::shared_ptr<PidLockFile> data_lock;  // when the caller has taken it already (LockDataFolder)
   void Check() const;
 };
 
@@ -127,10 +132,15 @@ struct Stages {
 // tests and for running the UI without the chain.
 Stages TestStages(std::chrono::milliseconds step = std::chrono::milliseconds(100), int steps = 5);
 
+// <data>/serve.lock (flock; the holder's pid in it), for one server per data folder: InputError
+// naming the data folder and the holder's pid when another process holds it after `wait`.
+std::shared_ptr<PidLockFile> LockDataFolder(const std::filesystem::path& data_dir, std::chrono::milliseconds wait);
+
 class Server {
  public:
-  // Opens the catalogue and marks work left running by a previous process as
-  // interrupted. InputError for a bad data or UI folder.
+  // Takes the data folder's lock (ServerOptions::data_lock_wait), then opens the catalogue and
+  // marks work left running by a previous process as interrupted. InputError for a bad data or
+  // UI folder, or a data folder another server holds.
   Server(ServerOptions options, Stages stages);
   ~Server();
   Server(const Server&) = delete;
@@ -138,7 +148,7 @@ class Server {
 
   int Start();  // binds and listens on a background thread; returns the port; InputError if it cannot bind
   bool Tls() const { return !options_.tls_certificate.empty(); }
-  void Stop();  // stops listening, lets running jobs finish
+  void Stop();  // stops listening, lets running jobs finish, then releases the data folder (serve.lock)
   void WaitForJobs();
 
   catalogue::Catalogue& catalogue() { return *catalogue_; }
@@ -187,6 +197,7 @@ class Server {
   std::atomic<int> captures_running_{0};
   std::string csp_;                 // Content-Security-Policy, with the hash of index.html's import map
   std::filesystem::path vendor_root_;  // canonical vendor_dir; empty when not installed
+  std::shared_ptr<PidLockFile> data_lock_;  // held until everything below is gone
   std::unique_ptr<catalogue::Catalogue> catalogue_;
   catalogue::RecoveryReport recovery_;
   std::unique_ptr<LoginThrottle> login_throttle_;

@@ -9,6 +9,13 @@ hs_add_test(reconstruct_test
   TIMEOUT 900)
 target_compile_definitions(reconstruct_test PRIVATE HS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
+# COLMAP dies with the station (a stand-in binary, fake_colmap.sh): about a second.
+hs_add_test(colmap_kill_test
+  SOURCES colmap_kill_test.cpp
+  DEPS hs_reconstruct
+  TIMEOUT 120)
+target_compile_definitions(colmap_kill_test PRIVATE HS_FAKE_COLMAP="${CMAKE_CURRENT_SOURCE_DIR}/fake_colmap.sh")
+
 # End to end on the simulated 50-camera rig (renderer -> capture set -> scan).
 hs_add_test(reconstruct_sim_test TEMPLATE
   SOURCES reconstruction_test.cpp

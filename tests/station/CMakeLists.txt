@@ -27,3 +27,8 @@ hs_add_test(station_serve_kill_test
 target_compile_definitions(station_serve_kill_test PRIVATE HS_HANDSTATION_EXE="$<TARGET_FILE:handstation>"
                                                           HS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(station_serve_kill_test handstation)
+
+# One `handstation serve` per data folder, with the real processes (tests/station/serve_lock_test.sh): a few seconds.
+add_test(NAME station_serve_lock_test
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/serve_lock_test.sh $<TARGET_FILE:handstation> ${CMAKE_CURRENT_BINARY_DIR})
+set_tests_properties(station_serve_lock_test PROPERTIES TIMEOUT 120)

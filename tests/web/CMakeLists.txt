@@ -19,6 +19,10 @@ set_tests_properties(web_browser_test PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 240
 add_test(NAME web_browser_registration_test
   COMMAND ${browser_dir}/run.sh registration_test.js $<TARGET_FILE:handstation> ${CMAKE_CURRENT_BINARY_DIR}/browser)
 set_tests_properties(web_browser_registration_test PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300 COST 60)
+# No Chromium outlives a SIGKILLed browser test (a few seconds).
+add_test(NAME web_browser_kill_test
+  COMMAND ${browser_dir}/run.sh kill_test.js $<TARGET_FILE:handstation> ${CMAKE_CURRENT_BINARY_DIR}/browser)
+set_tests_properties(web_browser_kill_test PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 120)
 # The whole scan chain from the browser, on the simulated 50-camera rig.
 add_test(NAME web_browser_chain_test
   COMMAND ${browser_dir}/run.sh chain_test.js $<TARGET_FILE:handstation> ${CMAKE_CURRENT_BINARY_DIR}/browser

@@ -14,6 +14,7 @@
 
 #include <algorithm>
 #include <atomic>
+#include <condition_variable>
 #include <mutex>
 #include <optional>
 #include <regex>
@@ -169,7 +170,7 @@ TEST(LoginThrottle, WaitsDoubleAfterTheFreeFailuresAndASuccessClearsThem) {
   EXPECT_EQ(t.Refused("tom", "10.0.0.1", t0 + 30s), 10s);
   t.Failed("tina", "10.0.0.1", t0 + 70s);
   EXPECT_EQ(t.Refused("tina", "10.0.0.9", t0 + 70s), 60s);
-  t.Succeeded("tina");
+  t.Succeeded("tina", "10.0.0.1", t0 + 70s);
   EXPECT_FALSE(t.Refused("tina", "10.0.0.9", t0 + 70s));
   EXPECT_THROW(LoginThrottle(store, {.free_failures = 0}), InputError);
   EXPECT_THROW(LoginThrottle(store, {.first_wait = 10s, .max_wait = 5s}), InputError);
@@ -275,6 +276,112 @@ TEST(WebServer, TheAddressLimitOfTheLoginThrottleOutlivesARestart) {
   }
   std::this_thread::sleep_until(failed_at + 2100ms);
   s.LogIn("admin");
+}
+
+// 16 wrong passwords at once: each attempt is counted before its password is checked, in one
+// transaction with the check of the wait, so only the free ones reach the check.
+TEST(WebServer, ParallelWrongPasswordsAreCountedBeforeTheyAreChecked) {
+  ServerOptions o;
+  o.login_throttle.free_failures = 5;
+  Station s("web_throttle_parallel", o);
+  std::atomic<int> wrong{0}, refused{0}, other{0};
+  std::vector<std::thread> guessers;
+  for (int i = 0; i < 16; ++i)
+    guessers.emplace_back([&] {
+      auto c = s.Client();
+      const auto r = c.Post("/api/login", R"({"username":"tech1","password":"wrong-password"})", "application/json");
+      (!r ? other : r->status == 401 ? wrong : r->status == 429 ? refused : other)++;
+    });
+  for (auto& t : guessers) t.join();
+  EXPECT_EQ(wrong, 5) << "wrong passwords checked";
+  EXPECT_EQ(refused, 11);
+  EXPECT_EQ(other, 0);
+  s.LogIn("tech2");  // the address is not held up (its cap is looser)
+}
+
+// Behind one proxy address: a guesser's failures hold up that address, but not the accounts
+// that logged in from it lately, and a user's own mistyped passwords are taken back by the
+// success that follows them.
+TEST(WebServer, AGuesserBehindAProxyAddressDoesNotLockOutItsUsers) {
+  ServerOptions o;
+  o.login_throttle.free_failures = 10;
+  o.login_throttle.address_free_failures = 4;
+  o.login_throttle.first_wait = 60s;
+  Station s("web_throttle_proxy", o);
+  auto login = [&](const std::string& user, const std::string& password) {
+    auto c = s.Client();
+    const auto r = c.Post("/api/login", json{{"username", user}, {"password", password}}.dump(), "application/json");
+    return r ? r->status : -1;
+  };
+  for (int i = 0; i < 3; ++i) EXPECT_EQ(login("tech1", "mistyped-password"), 401);
+  EXPECT_EQ(login("tech1", "tech1-password"), 200);  // takes its three failures off the address's count
+  for (const char* user : {"tech2", "nobody", "root"}) EXPECT_EQ(login(user, "guess-guess"), 401);
+  EXPECT_EQ(login("cur", "guess-guess"), 401);  // the fourth counted at the address: it waits now
+  EXPECT_EQ(login("admin", "admin-password"), 429) << "an account not seen at this address waits with it";
+  EXPECT_EQ(login("tech1", "tech1-password"), 200) << "an account that logged in from here is not held up";
+  s.Restart();  // the same after a restart
+  EXPECT_EQ(login("tech2", "tech2-password"), 429);
+  EXPECT_EQ(login("tech1", "tech1-password"), 200);
+  // The per-account limit still holds for a known account: ten wrong ones, then it waits too.
+  for (int i = 0; i < 10; ++i) EXPECT_EQ(login("tech1", "wrong-password"), 401);
+  EXPECT_EQ(login("tech1", "tech1-password"), 429);
+}
+
+// One server per data folder: a second one (a second `serve --data D`, or a restart while the old
+// process still finishes its jobs) is refused with the holder's pid, and nothing of the first is
+// touched: its running job and that job's partial folder stay, and the job ends done.
+TEST(WebServer, ASecondServerOnABusyDataFolderIsRefusedAndTouchesNothing) {
+  std::mutex m;
+  std::condition_variable cv;
+  bool started = false, release = false;
+  Stages stages = TestStages(1ms, 1);
+  stages.capture = [&, inner = stages.capture](const StageContext& ctx, const std::string& out_rel) {
+    EnsureDirectory(ctx.data_dir / (out_rel + ".partial"));  // what a real capture has half written
+    {
+      std::unique_lock lock(m);
+      started = true;
+      cv.notify_all();
+      cv.wait(lock, [&] { return release; });
+    }
+    fs::remove_all(ctx.data_dir / (out_rel + ".partial"));
+    return inner(ctx, out_rel);
+  };
+  Station s("web_data_lock", {}, stages);
+  const Login tech = s.LogIn("tech1");
+  const json job = json::parse(s.Post(tech, "/api/sessions", {{"pseudonym", "LOCK-1"}, {"consent", "given"}})->body)["job"];
+  {
+    std::unique_lock lock(m);
+    ASSERT_TRUE(cv.wait_for(lock, 60s, [&] { return started; }));
+  }
+  const fs::path data = s.dir.path / "data";
+  const fs::path partial = data / Concat("captures/session_", job["session_id"].get<int64_t>(), ".partial");
+  ASSERT_TRUE(fs::is_directory(partial));
+  try {
+    Server second(s.options, TestStages());
+    ADD_FAILURE() << "a second server opened the busy data folder";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find(Concat("is in use by process ", ::getpid())), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find((data / "serve.lock").string()), std::string::npos) << e.what();
+  }
+  EXPECT_TRUE(fs::is_directory(partial)) << "the second server removed the running job's partial folder";
+  EXPECT_EQ(json::parse(s.Get(tech, Concat("/api/jobs/", job["id"].get<int64_t>()))->body)["state"], "running");
+  EXPECT_EQ(s.server->catalogue().FindJob(job["id"])->state, "running");
+
+  // A restart that waits: the new server gets the folder once the old one's job has finished.
+  ServerOptions waiting = s.options;
+  waiting.data_lock_wait = 60s;
+  std::unique_ptr<Server> next;
+  std::thread restart([&] { next = std::make_unique<Server>(waiting, TestStages()); });
+  {
+    std::lock_guard lock(m);
+    release = true;
+    cv.notify_all();
+  }
+  s.server.reset();  // stops: the running job finishes first, then the lock goes
+  restart.join();
+  ASSERT_TRUE(next);
+  EXPECT_EQ(next->recovery().interrupted_jobs, 0);
+  EXPECT_EQ(next->catalogue().FindJob(job["id"])->state, "done");
 }
 
 TEST(WebServer, PasswordChangeNeedsTheCurrentOneAndEndsTheOtherLogins) {

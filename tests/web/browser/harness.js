@@ -3,6 +3,7 @@
 'use strict';
 const { chromium } = require('playwright-core');
 const { spawn, spawnSync } = require('child_process');
+const path = require('path');
 
 const tally = { passed: 0, failed: 0 };
 
@@ -25,9 +26,12 @@ function handstation(exe, args, input) {
   return r.stdout;
 }
 
+// Children that die with this test when it is killed (dies_with_parent.sh).
+const diesWithParent = path.join(__dirname, 'dies_with_parent.sh');
+
 // `handstation serve <args>`; resolves once it listens: { server, url, log() }.
 function startServer(exe, args, timeoutMs = 20000) {
-  const server = spawn(exe, ['serve', ...args], { stdio: ['ignore', 'pipe', 'pipe'] });
+  const server = spawn(diesWithParent, [exe, 'serve', ...args], { stdio: ['ignore', 'pipe', 'pipe'] });  // exec: the same pid
   let log = '';
   return new Promise((resolve, reject) => {
     const timer = setTimeout(() => reject(new Error(`server did not start: ${log}`)), timeoutMs);
@@ -50,7 +54,8 @@ async function stopServer(station, signal = 'SIGTERM') {
 
 // SwiftShader gives headless Chromium WebGL for the 3D viewer without a GPU.
 function launchBrowser() {
-  return chromium.launch({ executablePath: process.env.CHROMIUM, headless: true,
+  return chromium.launch({ executablePath: path.join(__dirname, 'chromium.sh'), headless: true,
+    env: { ...process.env, HS_CHROMIUM: process.env.CHROMIUM || '/usr/bin/chromium' },
     args: ['--no-sandbox', '--use-angle=swiftshader', '--enable-unsafe-swiftshader'] });
 }
 
