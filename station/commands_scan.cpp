@@ -27,7 +27,7 @@ namespace {
 
 struct ScanArgs {
   std::string session, rerun;
-  bool accept_registration = false;
+  bool accept_registration = false, verify = false;
   ScanSessionConfig config;
   SimCaptureSpec sim;
   std::vector<CLI::Option*> config_options;  // given with an existing session: an error
@@ -87,8 +87,30 @@ class ProgressPrinter {
   bool stop_ = false;
 };
 
+// --verify: the done stages' files against their recorded checksums; nothing runs.
+void VerifyScan(const fs::path& folder) {
+  const ScanSession session = ScanSession::Open(folder);
+  const SessionCheck check = session.Verify();
+  for (const std::string& d : check.damaged) std::cout << "damaged: " << d << "\n";
+  for (const std::string& stage : check.unchecked) std::cout << "not checked: " << stage << " (finished before checksums were recorded)\n";
+  if (!check.damaged.empty())
+    throw InputError(Concat("scan session ", folder.string(), ": ", check.damaged.size(), " damaged file(s), the first in stage ",
+                            StageName(*check.first_damaged), "; redo it with `handstation scan --session ", folder.string(),
+                            " --rerun ", StageName(*check.first_damaged), "`"));
+  std::cout << "scan session " << folder.string() << ": " << check.files << " files of " << check.stages
+            << " done stages match their checksums\n";
+}
+
 void RunScan(ScanArgs& a) {
   const fs::path folder(a.session);
+  if (a.verify) {
+    if (!a.rerun.empty() || a.accept_registration) throw InputError("--verify runs nothing: not with --rerun or --accept-registration");
+    for (const auto* options : {&a.config_options, &a.sim_options})
+      for (const CLI::Option* o : *options)
+        if (o->count() > 0) throw InputError(Concat("--verify checks an existing session: not with ", o->get_name()));
+    VerifyScan(folder);
+    return;
+  }
   const bool exists = fs::exists(folder / "session.json");
   std::optional<ScanSession> session;
   if (exists) {
@@ -143,6 +165,8 @@ void RegisterScanCommands(CLI::App& app) {
   cmd->add_option("--rerun", a->rerun, "re-run this stage and the ones after it (e.g. register)");
   cmd->add_flag("--accept-registration", a->accept_registration,
                 "go on past a registration whose self-check said review or failed, after looking at it");
+  cmd->add_flag("--verify", a->verify,
+                "check a session's finished stages against the checksums recorded in session.json (runs nothing)");
   auto& c = a->config;
   auto& o = a->config_options;
   o.push_back(cmd->add_option("--model", c.model, "shape model (.hsm, built with --template and --weights)"));

@@ -11,6 +11,7 @@
 #include "capture/capture_set.h"
 #include "capture/quality_gate.h"
 #include "capture/rig.h"
+#include "catalogue/catalogue.h"
 #include "core/child_process.h"
 #include "core/durable.h"
 #include "core/file_lock.h"
@@ -205,7 +206,55 @@ json ReadSessionState(const fs::path& folder) {
 // folder): the lock is on the folder itself, so nothing is added to it.
 DirectoryLock LockSession(const fs::path& folder) { return DirectoryLock(folder, Concat("scan session ", folder.string())); }
 
+// Every file of a finished stage folder with its checksum, by path relative to the folder.
+json FileChecksums(const fs::path& folder) {
+  std::vector<fs::path> all;
+  for (const auto& e : fs::recursive_directory_iterator(folder))
+    if (e.is_regular_file()) all.push_back(e.path());
+  std::sort(all.begin(), all.end());
+  json files = json::object();
+  for (const fs::path& f : all) files[fs::relative(f, folder).generic_string()] = catalogue::ChecksumPath(f);
+  return files;
+}
+
+// InputError when `check` found a damaged file: the files, and the --rerun that redoes them.
+void ThrowIfDamaged(const SessionCheck& check, const fs::path& folder, const std::string& when) {
+  if (check.damaged.empty()) return;
+  std::string files;
+  for (const std::string& d : check.damaged) files += (files.empty() ? "" : "; ") + d;
+  throw InputError(Concat("scan session ", folder.string(), ": ", files, " (found ", when,
+                          "): nothing of it is reused; redo it with `handstation scan --session ", folder.string(),
+                          " --rerun ", StageName(*check.first_damaged), "`"));
+}
+
 }  // namespace
+
+SessionCheck ScanSession::Verify(std::optional<SessionStage> before) const {
+  SessionCheck check;
+  for (SessionStage stage : kOrder) {
+    if (before && OrderOf(stage) >= OrderOf(*before)) break;
+    const json& st = state_["stages"][StageName(stage)];
+    if (st.value("state", "") != "done") continue;
+    if (!st.contains("files")) {
+      check.unchecked.push_back(StageName(stage));
+      continue;
+    }
+    ++check.stages;
+    for (const auto& [rel, sum] : st["files"].items()) {
+      ++check.files;
+      const fs::path file = StageFolder(stage) / rel;
+      const std::string name = (fs::path(StageName(stage)) / rel).generic_string();
+      std::error_code ec;
+      std::string problem;
+      if (!fs::is_regular_file(file, ec)) problem = "missing";
+      else if (catalogue::ChecksumPath(file) != sum.get<std::string>()) problem = "changed since the stage finished (its checksum differs)";
+      if (problem.empty()) continue;
+      check.damaged.push_back(Concat(name, ": ", problem));
+      if (!check.first_damaged) check.first_damaged = stage;
+    }
+  }
+  return check;
+}
 
 ScanSession ScanSession::Open(const fs::path& folder) {
   json state = ReadSessionState(folder);
@@ -239,7 +288,9 @@ void ScanSession::Run(const ProgressCallback& progress, std::optional<SessionSta
   state_ = ReadSessionState(folder_);  // as the last run left it, which may have been another process's
   // A COLMAP (or Chromium) that a killed run left must not write into a folder this run reuses.
   KillStaleChildren(folder_);
-  if (!cache_) {  // the model first: a bad model file should not wait for a capture to fail
+  const bool all_done = !from && std::all_of(kOrder.begin(), kOrder.end(), [this](SessionStage s) { return Done(s); });
+  if (all_done) ThrowIfDamaged(Verify(), folder_, "on a resume with every stage done");
+  if (!cache_ && !all_done) {  // the model first: a bad model file should not wait for a capture to fail
     cache_ = std::make_shared<Cache>();
     cache_->bundle = LoadModelBundle(config_.model);
     cache_->corrector = std::make_unique<model::PostureCorrector>(cache_->bundle.hand_template, cache_->bundle.weights);
@@ -267,6 +318,8 @@ void ScanSession::Run(const ProgressCallback& progress, std::optional<SessionSta
       continue;
     }
     rerun = true;
+    // The files the clinic gets are made from the earlier stages' outputs as they were recorded.
+    if (stage == SessionStage::kExport) ThrowIfDamaged(Verify(stage), folder_, "before the export");
     report(stage, StageProgress::Event::kStart, 0, "");
     const fs::path partial = folder_ / (name + ".partial");
     fs::remove_all(partial);
@@ -292,7 +345,8 @@ void ScanSession::Run(const ProgressCallback& progress, std::optional<SessionSta
     fs::remove_all(folder_ / (name + ".failed"));
     RenameDurably(partial, StageFolder(stage));  // its files on disk before the stage is recorded done
     const double seconds = SecondsSince(t0);
-    st = {{"state", "done"}, {"seconds", seconds}, {"finished_utc", UtcTimestamp()}, {"summary", summary}};
+    st = {{"state", "done"}, {"seconds", seconds}, {"finished_utc", UtcTimestamp()}, {"summary", summary},
+          {"files", FileChecksums(StageFolder(stage))}};
     Save();
     report(stage, StageProgress::Event::kDone, seconds, summary.value("line", ""));
   }

@@ -28,6 +28,8 @@
 #include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
+#include <vector>
+#include <string>
 
 #include "station/sim_capture.h"
 
@@ -77,6 +79,15 @@ struct StageProgress {
 };
 using ProgressCallback = std::function<void(const StageProgress&)>;
 
+// What ScanSession::Verify found: the done stages' files against the checksums recorded when
+// each stage finished.
+struct SessionCheck {
+  int stages = 0, files = 0;                  // checked
+  std::vector<std::string> damaged;           // "register/registered.ply: changed since ..." or ": missing"
+  std::optional<SessionStage> first_damaged;  // the stage to re-run
+  std::vector<std::string> unchecked;         // done before checksums were recorded
+};
+
 class ScanSession {
  public:
   // InputError when the folder holds a session already or the config is bad.
@@ -100,6 +111,13 @@ class ScanSession {
   const nlohmann::json& state() const { return state_; }
   std::filesystem::path StageFolder(SessionStage stage) const { return folder_ / StageName(stage); }
   bool Done(SessionStage stage) const;
+
+  // Integrity: each stage's files get a checksum in session.json when it finishes
+  // (`stages.<name>.files`, catalogue::ChecksumPath: BLAKE2b-256). Verify compares them with the
+  // files; Run checks them before the export stage and when it finds every stage done, and
+  // throws an InputError naming the damaged file and the --rerun that redoes it.
+  // `before`: only the stages before that one.
+  SessionCheck Verify(std::optional<SessionStage> before = {}) const;
 
  private:
   ScanSession(std::filesystem::path folder, ScanSessionConfig config, nlohmann::json state);

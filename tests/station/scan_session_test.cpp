@@ -12,11 +12,14 @@
 #include <cmath>
 #include <cstdlib>
 #include <fstream>
+#include <functional>
 #include <optional>
 #include <thread>
 #include <vector>
 
+#include "catalogue/catalogue.h"
 #include "core/error.h"
+#include "core/file_lock.h"
 #include "core/file_util.h"
 #include "core/mesh_io.h"
 #include "station/scan_session.h"
@@ -130,6 +133,54 @@ TEST(ScanSession, ConfigurationErrorsNameTheField) {
   ScanSession s = ScanSession::Open(dir.path / "s");
   EXPECT_THROW(s.Run(), InputError);
   EXPECT_FALSE(fs::exists(dir.path / "s" / "capture"));
+}
+
+// Integrity without running a chain: a session whose stages session.json records as done with
+// their files' checksums (as Run records them). A resume that finds every stage done names a
+// truncated file and the --rerun that redoes it, and so does `handstation scan --verify`;
+// another run of the same session meanwhile is refused.
+TEST(ScanSession, DamagedStageOutputsAreNamedOnResumeAndByVerify) {
+  auto ExpectInputError = [](const std::function<void()>& f, const std::string& part) {
+    const std::string message = hs::testing::InputErrorMessage(f);
+    EXPECT_NE(message.find(part), std::string::npos) << message;
+  };
+  TempDir dir("scan_session_verify");
+  const fs::path folder = dir.path / "session";
+  WriteTextAtomically(dir.path / "hand.ply", "not read: the stages below are made by hand\n");
+  ScanSessionConfig c;
+  c.patient = "V-1";
+  c.model = (dir.path / "model.hsm").string();  // never loaded: nothing is left to run
+  c.scan_mesh = (dir.path / "hand.ply").string();
+  ScanSession::Create(folder, c);
+  json state = ReadJson(folder / "session.json");
+  for (int i = 0; i < kNumSessionStages; ++i) {
+    const std::string name = StageName(static_cast<SessionStage>(i));
+    WriteTextAtomically(folder / name / "out.txt", "the output of " + name + "\n");
+    state["stages"][name] = {{"state", "done"}, {"files", {{"out.txt", catalogue::ChecksumPath(folder / name / "out.txt")}}}};
+  }
+  WriteJson(folder / "session.json", state);
+  const SessionCheck clean = ScanSession::Open(folder).Verify();
+  EXPECT_TRUE(clean.damaged.empty());
+  EXPECT_EQ(clean.files, kNumSessionStages);
+  ScanSession::Open(folder).Run();  // every stage done and whole: nothing runs, no model is needed
+
+  fs::resize_file(folder / "register" / "out.txt", 3);  // truncated
+  const std::string damaged = "register/out.txt: changed since the stage finished";
+  ExpectInputError([&] { ScanSession::Open(folder).Run(); }, damaged);
+  ExpectInputError([&] { ScanSession::Open(folder).Run(); }, Concat("--session ", folder.string(), " --rerun register"));
+  const fs::path log = dir.path / "verify.log";
+  const int status = std::system(Concat(HS_HANDSTATION_EXE, " scan --session ", folder.string(), " --verify > ", log.string(), " 2>&1").c_str());
+  EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 2) << status << ReadTextFile(log);
+  EXPECT_NE(ReadTextFile(log).find("damaged: " + damaged), std::string::npos) << ReadTextFile(log);
+  fs::remove(folder / "export" / "out.txt");
+  const SessionCheck broken = ScanSession::Open(folder).Verify();
+  EXPECT_EQ(broken.damaged, (std::vector<std::string>{damaged + " (its checksum differs)", "export/out.txt: missing"}));
+  EXPECT_EQ(broken.first_damaged, SessionStage::kRegister);
+
+  {
+    const DirectoryLock other_run(folder, "scan session (held by this test)");
+    ExpectInputError([&] { ScanSession::Open(folder).Run(); }, Concat("scan session ", folder.string(), " is in use by another run"));
+  }
 }
 
 // `handstation scan` as a separate process that can be killed (SIGKILL: no cleanup): a new
@@ -362,6 +413,11 @@ TEST(ScanSession, AnExistingScanMeshIsRegisteredAndFitted) {
   registration["verdict"] = "review";
   registration["check"]["reasons"] = {"scan surface far from the registration (rewritten by the test)"};
   WriteJson(folder / "register" / "report.json", registration);
+  {  // with its checksum, as the register stage records what it wrote (else the export refuses it)
+    json state = ReadJson(folder / "session.json");
+    state["stages"]["register"]["files"]["report.json"] = catalogue::ChecksumPath(folder / "register" / "report.json");
+    WriteJson(folder / "session.json", state);
+  }
   ScanSession gated = ScanSession::Open(folder);
   const std::string stop = hs::testing::InputErrorMessage([&] { gated.Run({}, SessionStage::kCorrect); });
   EXPECT_NE(stop.find("self-check says review; scan surface far"), std::string::npos) << stop;
