@@ -22,8 +22,8 @@
 #include <vector>
 
 #include "catalogue/catalogue.h"
-#include "web/job_queue.h"
 #include "core/file_lock.h"
+#include "web/job_queue.h"
 #include "web/login_throttle.h"
 #include "web/mesh_files.h"
 
