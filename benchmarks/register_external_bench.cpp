@@ -4,7 +4,12 @@
 // the time, and with --model the SSM fit RMSE of the posture-corrected registration.
 //   build/benchmarks/register_external_bench [--prior none|population|both] [--variant all|as-given|mirrored|turned|remeshed-1mm|remeshed-3mm]
 //       [--only NAME] [--model M.hsm] [--json OUT.json]
-// --prior both registers every case with and without the prior, side by side.
+//   build/benchmarks/register_external_bench --sim-seeds 1000 1001 [--sim-preset NAME] [--sim-hand-length MM]
+//       [--sim-left] [--sim-forearm MM] [--digits-only] [--prior ...]
+// --prior both registers every case with and without the prior, side by side. --sim-seeds
+// registers simulated scan-like meshes instead and measures them against their truth: the
+// digits found on the scan against the true fingertips, the correspondence error, the
+// registered fingertips, and whether a wrong registration was reported ok.
 #include <CLI/CLI.hpp>
 
 #include <cstdio>
@@ -19,6 +24,7 @@
 #include "model/posture_correction.h"
 #include "model/ssm_fit.h"
 #include "core/surface_distance.h"
+#include "model/hand_topology.h"
 #include "register/registration.h"
 #include "sim/subject_generator.h"
 #include "sim/template_builder.h"
@@ -61,6 +67,36 @@ void Print(const Row& r) {
   if (!r.result.scan_digits.found) std::printf("      digits: %s\n", r.result.scan_digits.reason.c_str());
 }
 
+// The digits found on a simulated scan against the subject's true fingertips (the
+// simulator's distal bone ends, world frame): each found tip's distance to its digit's true
+// tip, and whether every found digit is nearest its own true tip and within 12 mm of it.
+struct SimDigits {
+  std::array<double, 5> tip_mm{-1, -1, -1, -1, -1};
+  bool right = false;
+};
+
+SimDigits MeasureSimDigits(const reg::ScanDigits& d, const sim::Subject& s) {
+  SimDigits out;
+  if (!d.found) return out;
+  out.right = true;
+  for (int k = 0; k < 5; ++k) {
+    int nearest = 0;
+    double best = 1e30;
+    for (int j = 0; j < 5; ++j) {
+      const double e = (d.digits[k].tip - s.anatomical_joints.row(model::kNumJoints + j).transpose()).norm();
+      if (j == k) out.tip_mm[k] = e;
+      if (e < best) {
+        best = e;
+        nearest = j;
+      }
+    }
+    out.right = out.right && nearest == k && out.tip_mm[k] < 12.0;
+  }
+  return out;
+}
+
+const char* kDigitLetters = "TIMRL";
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -75,8 +111,19 @@ int main(int argc, char** argv) {
   app.add_option("--model", model_path, "shape model (.hsm) for the fit RMSE");
   app.add_option("--json", json_out, "write every row here");
   std::vector<int> sim_seeds;
-  app.add_option("--sim-seeds", sim_seeds, "instead: simulated scan-like meshes of these seeds (standard preset), "
+  app.add_option("--sim-seeds", sim_seeds, "instead: simulated scan-like meshes of these seeds (subject 0 of each), "
                                           "with their correspondence error");
+  std::string sim_preset = "standard";
+  double sim_hand_length = 0, sim_forearm = -1;
+  bool sim_left = false, digits_only = false;
+  app.add_option("--sim-preset", sim_preset, "posture preset of the simulated hands (standard, wide, relaxed, adducted, "
+                                            "pointing, pinching)")->capture_default_str();
+  app.add_option("--sim-hand-length", sim_hand_length, "simulated hands scaled to this hand length, mm (0: as sampled)")
+      ->capture_default_str();
+  app.add_flag("--sim-left", sim_left, "simulated left hands");
+  app.add_option("--sim-forearm", sim_forearm, "forearm stub of the simulated scans, mm (-1: the simulator's 15 to 60)")
+      ->capture_default_str();
+  app.add_flag("--digits-only", digits_only, "simulated hands: only the digits found on the scan, no registration");
   bool no_digits = false;
   app.add_flag("--no-digits", no_digits, "align by the principal axes, not by the digits found on the scan");
   CLI11_PARSE(app, argc, argv);
@@ -92,8 +139,11 @@ int main(int argc, char** argv) {
     if (priors.empty()) throw InputError(Concat("--prior ", prior_mode, " is not one of none, population, both"));
 
     const model::HandTemplate t = sim::BuildTemplate();
-    const model::SkinningWeights weights = model::ComputeSkinningWeights(t);
-    const reg::ShapePrior prior = reg::ShapePriorFromModel(sim::PopulationShapeModel(t, 60, 7000), t);
+    const bool registering = sim_seeds.empty() || !digits_only;
+    const model::SkinningWeights weights = registering ? model::ComputeSkinningWeights(t) : model::SkinningWeights{};
+    const reg::ShapePrior prior = registering && priors.back()
+                                      ? reg::ShapePriorFromModel(sim::PopulationShapeModel(t, 60, 7000), t)
+                                      : reg::ShapePrior{};
     std::optional<model::ModelFile> model;
     std::optional<model::PostureCorrector> corrector;
     if (!model_path.empty()) {
@@ -101,22 +151,100 @@ int main(int argc, char** argv) {
       corrector.emplace(t, weights);
     }
     nlohmann::json rows = nlohmann::json::array();
+    sim::SubjectOptions sim_options;
+    sim_options.preset = sim::ParsePosturePreset(sim_preset);
+    sim_options.hand_length = sim_hand_length;
+    sim_options.left_hand_fraction = sim_left ? 1.0 : 0.0;
+    if (sim_forearm >= 0) sim_options.artefacts.forearm_min = sim_options.artefacts.forearm_max = sim_forearm;
+    sim_options.Check();
+    const sim::SubjectGenerator generator(t, sim_options);
+    int sim_digits_right = 0, sim_rows = 0, sim_wrong = 0, sim_wrong_ok = 0;
     for (const int seed : sim_seeds) {
-      const sim::Subject subject = sim::SubjectGenerator(t, sim::SubjectOptions{}).Generate(seed, 0);
+      const sim::Subject subject = generator.Generate(seed, 0);
+      const std::string name = Concat("sim ", seed, " ", sim_preset, " ", static_cast<int>(subject.shape.hand_length + 0.5),
+                                      " mm", subject.left ? " left" : "");
+      const reg::ScanDigits digits = reg::FindScanDigits(subject.scan);
+      const SimDigits sd = MeasureSimDigits(digits, subject);
+      sim_digits_right += sd.right ? 1 : 0;
+      std::printf("%-36s digits %s", name.c_str(), digits.found ? (sd.right ? "right" : "WRONG") : "not found");
+      if (digits.found)
+        std::printf(" tips %5.1f %5.1f %5.1f %5.1f %5.1f, thumb margin %.1f mm%s", sd.tip_mm[0], sd.tip_mm[1],
+                    sd.tip_mm[2], sd.tip_mm[3], sd.tip_mm[4], digits.thumb_margin_mm,
+                    digits.thumb_thickest ? " thickest" : "");
+      else
+        std::printf(" (%s)", digits.reason.c_str());
+      std::printf(", %d branches, %.2f s\n", digits.num_branches, digits.seconds);
+      nlohmann::json row = {{"case", name},
+                            {"seed", seed},
+                            {"preset", sim_preset},
+                            {"hand_length_mm", subject.shape.hand_length},
+                            {"left", subject.left},
+                            {"digits", digits.ToJson()},
+                            {"digits_right", sd.right},
+                            {"digit_tip_mm", sd.tip_mm}};
+      std::fflush(stdout);
+      if (digits_only) {
+        rows.push_back(row);
+        continue;
+      }
       for (const bool with_prior : priors) {
         reg::RegistrationOptions o;
         if (with_prior) o.shape_prior = &prior;
         o.alignment.use_digits = !no_digits;
-        const reg::RegistrationResult r = reg::RegisterScan(t, weights, subject.scan, o);
+        const auto start = std::chrono::steady_clock::now();
+        std::string outcome = "registered";
+        reg::RegistrationResult r;
+        try {
+          r = reg::RegisterScan(t, weights, subject.scan, o);
+        } catch (const std::exception& e) {
+          outcome = e.what();
+        }
+        const double seconds = SecondsSince(start);
+        ++sim_rows;
+        nlohmann::json reg_row = row;
+        reg_row["prior"] = with_prior;
+        reg_row["outcome"] = outcome;
+        reg_row["seconds"] = seconds;
+        if (outcome != "registered") {
+          std::printf("      prior %d: FAILED: %s (%.1f s)\n", with_prior, outcome.c_str(), seconds);
+          rows.push_back(reg_row);
+          continue;
+        }
+        // Wrong by the truth: correspondence mean over 2 mm, p95 over 5 mm, or a fingertip
+        // (the template's vertex sets on both) over 5 mm off.
         const DistanceStats e = Summarize(VertexErrors(r.registered.V, subject.posed.V));
-        std::printf("sim %d prior %d: corr mean %.3f p95 %.3f | %s | %.1f s\n", seed, with_prior, e.mean, e.p95,
-                    r.check.VerdictName(), r.seconds.total);
+        std::array<double, 5> tip{};
+        double worst_tip = 0;
+        for (int k = 0; k < 5; ++k) {
+          tip[k] = (r.joints.row(model::kNumJoints + k) - subject.joints.row(model::kNumJoints + k)).norm();
+          worst_tip = std::max(worst_tip, tip[k]);
+        }
+        const bool wrong = e.mean > 2.0 || e.p95 > 5.0 || worst_tip > 5.0;
+        const bool wrong_ok = wrong && r.check.verdict == reg::Verdict::kOk;
+        sim_wrong += wrong ? 1 : 0;
+        sim_wrong_ok += wrong_ok ? 1 : 0;
+        std::printf("      prior %d: %-5s corr mean %.3f p95 %.3f | tips", with_prior,
+                    reg::ChiralityName(r.chirality), e.mean, e.p95);
+        for (int k = 0; k < 5; ++k) std::printf(" %c %.1f", kDigitLetters[k], tip[k]);
+        std::printf(" | %-6s %-6s | %.1f s%s\n", wrong ? "wrong" : "right", r.check.VerdictName(), seconds,
+                    wrong_ok ? "   <-- WRONG BUT OK" : "");
         for (const std::string& w : r.warnings)
-          if (w.find("tries") != std::string::npos) std::printf("      %s\n", w.c_str());
-        for (const std::string& reason : r.check.reasons) std::printf("      check: %s\n", reason.c_str());
-        for (const std::string& note : r.check.notes) std::printf("      note: %s\n", note.c_str());
+          if (w.find("tries") != std::string::npos) std::printf("        %s\n", w.c_str());
+        for (const std::string& reason : r.check.reasons) std::printf("        check: %s\n", reason.c_str());
+        for (const std::string& note : r.check.notes) std::printf("        note: %s\n", note.c_str());
+        std::fflush(stdout);
+        reg_row["chirality"] = reg::ChiralityName(r.chirality);
+        reg_row["correspondence_mm"] = ToJson(e);
+        reg_row["registered_tip_mm"] = tip;
+        reg_row["wrong"] = wrong;
+        reg_row["check"] = r.check.ToJson();
+        rows.push_back(reg_row);
       }
     }
+    if (!sim_seeds.empty())
+      std::printf("%s, %s mm: digits right on %d of %zu; registrations %d, %d wrong by the truth, %d of them ok\n",
+                  sim_preset.c_str(), sim_hand_length > 0 ? Concat(sim_hand_length).c_str() : "sampled",
+                  sim_digits_right, sim_seeds.size(), sim_rows, sim_wrong, sim_wrong_ok);
     for (const ExternalHand& hand : reg::testing::LoadExternalHands(hands_dir)) {
       if (!sim_seeds.empty()) break;
       if (!only.empty() && hand.name != only) continue;

@@ -192,7 +192,9 @@ RegistrationCheck CheckRegistration(const model::HandTemplate& t, const Vertices
                                     "finding names them (fused fingers move their webs)");
     }
   } else {
-    c.notes.push_back(Concat("digit coverage not checked: ", digits.reason));
+    // Without the scan's digits a digit shifted one over or two on one finger can hide from
+    // the surface distances: never ok.
+    flag(Verdict::kReview, Concat("digit coverage not checked: ", digits.reason));
   }
 
   // Inverted faces (against the scan surface they lie on) and folded ones (against their neighbours).
