@@ -16,30 +16,15 @@
 #include "core/file_lock.h"
 #include "core/file_util.h"
 #include "tests/catalogue/test_dir.h"
+#include "tests/process_watch.h"
 
 namespace hs {
 namespace {
 namespace fs = std::filesystem;
 using namespace std::chrono_literals;
 
-template <class Done>
-bool WaitFor(Done done, std::chrono::seconds limit) {
-  const auto until = std::chrono::steady_clock::now() + limit;
-  while (!done()) {
-    if (std::chrono::steady_clock::now() > until) return false;
-    std::this_thread::sleep_for(1ms);
-  }
-  return true;
-}
-
-// A process that runs (a zombie has ended: it only waits to be reaped).
-bool Alive(int pid) {
-  std::ifstream in(Concat("/proc/", pid, "/stat"));
-  std::string line;
-  if (!std::getline(in, line)) return false;
-  const size_t paren = line.rfind(')');
-  return paren != std::string::npos && paren + 2 < line.size() && line[paren + 2] != 'Z';
-}
+using hs::testing::Alive;
+using hs::testing::WaitFor;
 
 void ExpectMessage(const std::function<void()>& f, const std::string& part) {
   try {

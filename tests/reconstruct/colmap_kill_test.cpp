@@ -17,6 +17,7 @@
 #include "core/file_util.h"
 #include "reconstruct/colmap_runner.h"
 #include "tests/catalogue/test_dir.h"
+#include "tests/process_watch.h"
 
 namespace hs::reconstruct {
 namespace {
@@ -24,25 +25,8 @@ namespace fs = std::filesystem;
 using namespace std::chrono_literals;
 using Clock = std::chrono::steady_clock;
 
-// Polls every millisecond; `limit` is generous (a loaded machine), the figures are asserted apart.
-template <class Done>
-bool WaitFor(Done done, std::chrono::seconds limit) {
-  const auto until = Clock::now() + limit;
-  while (!done()) {
-    if (Clock::now() > until) return false;
-    std::this_thread::sleep_for(1ms);
-  }
-  return true;
-}
-
-// A process that runs (a zombie has ended: it only waits to be reaped).
-bool Alive(int pid) {
-  std::ifstream in(Concat("/proc/", pid, "/stat"));
-  std::string line;
-  if (!std::getline(in, line)) return false;
-  const size_t paren = line.rfind(')');
-  return paren != std::string::npos && paren + 2 < line.size() && line[paren + 2] != 'Z';
-}
+using hs::testing::Alive;
+using hs::testing::WaitFor;
 
 // A stand-in station: a child process that runs one COLMAP step into `work` and blocks in it.
 pid_t StartStation(const fs::path& work) {
