@@ -621,6 +621,16 @@ void Server::RunJob(int64_t job_id) {
 
 // The cache lies outside the session folder: that folder is the scan's files, whose
 // checksum the catalogue keeps, so nothing is added to it after the scan's row.
+std::string Server::DecimateOnRequest(Request& r, int64_t session_id, const std::string& name, fs::path* file) {
+  if (!r.http.has_param("faces")) return "";
+  const DecimatedFile d = DecimatedExport(session_id, name, *file, FacesParameter(r.http.get_param_value("faces"), name));
+  r.res.set_header("X-Mesh-Faces", std::to_string(d.faces));
+  r.res.set_header("X-Mesh-Original-Faces", std::to_string(d.original_faces));
+  r.res.set_header("X-Mesh-Cache", d.from_cache ? "hit" : "miss");
+  *file = d.path;
+  return Concat(" (", d.faces, " of ", d.original_faces, " faces", d.from_cache ? ", cached" : "", ")");
+}
+
 DecimatedFile Server::DecimatedExport(int64_t session_id, const std::string& name, const fs::path& original, int faces) {
   std::lock_guard lock(decimate_mutex_);  // one decimation at a time: the station has two cores
   try {
@@ -990,15 +1000,7 @@ void Server::Routes() {
     const std::string name = r.http.matches[2];
     fs::path file = options_.data_dir / SessionFolder(s->id) / "export" / name;
     if (name.find("..") != std::string::npos || !fs::is_regular_file(file)) throw ApiError(404, "no such file");
-    std::string decimated;
-    if (r.http.has_param("faces")) {
-      const DecimatedFile d = DecimatedExport(s->id, name, file, FacesParameter(r.http.get_param_value("faces"), name));
-      r.res.set_header("X-Mesh-Faces", std::to_string(d.faces));
-      r.res.set_header("X-Mesh-Original-Faces", std::to_string(d.original_faces));
-      r.res.set_header("X-Mesh-Cache", d.from_cache ? "hit" : "miss");
-      decimated = Concat(" (", d.faces, " of ", d.original_faces, " faces", d.from_cache ? ", cached" : "", ")");
-      file = d.path;
-    }
+    const std::string decimated = DecimateOnRequest(r, s->id, name, &file);
     catalogue_->Audit(r.who(), "view.session_file", s->subject_id, Concat("session ", s->id, ": ", name, decimated));
     r.res.status = 200;
     // An exported document (the report) runs no script at all and loads nothing but its own
@@ -1120,15 +1122,7 @@ void Server::Routes() {
         throw ApiError(500, "register/registered.ply cannot be read as a part-labelled mesh (logged on the station)");
       }
     }
-    std::string decimated;
-    if (r.http.has_param("faces")) {
-      const DecimatedFile d = DecimatedExport(s->id, name, file, FacesParameter(r.http.get_param_value("faces"), name));
-      r.res.set_header("X-Mesh-Faces", std::to_string(d.faces));
-      r.res.set_header("X-Mesh-Original-Faces", std::to_string(d.original_faces));
-      r.res.set_header("X-Mesh-Cache", d.from_cache ? "hit" : "miss");
-      decimated = Concat(" (", d.faces, " of ", d.original_faces, " faces", d.from_cache ? ", cached" : "", ")");
-      file = d.path;
-    }
+    const std::string decimated = DecimateOnRequest(r, s->id, name, &file);
     catalogue_->Audit(r.who(), "view.session_registration", s->subject_id, Concat("session ", s->id, ": ", which, ".ply", decimated));
     r.res.status = 200;
     r.res.set_content(ReadTextFile(file), MimeType(file));

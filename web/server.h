@@ -173,6 +173,9 @@ class Server {
   // <data>/cache/session_<id>/ (web/mesh_files.h); 500 when the export is not a readable mesh.
   DecimatedFile DecimatedExport(int64_t session_id, const std::string& name, const std::filesystem::path& original,
                                 int faces);
+  // With ?faces=N: *file becomes its decimated copy (DecimatedExport) and the response says so in
+  // X-Mesh-* headers; returns the audit's note (" (N of M faces[, cached])"), empty otherwise.
+  std::string DecimateOnRequest(Request& r, int64_t session_id, const std::string& name, std::filesystem::path* file);
   // The viewer's first mesh of a session whose chain has just written its export (kViewerMesh
   // at kViewerFaces, web/mesh_files.h) made now; a failure is logged, never thrown (the viewer's
   // request then decimates it, or says why it cannot).
