@@ -175,8 +175,7 @@ void ScanDigitOptions::Check() const {
   HS_CHECK(cell_mm > 0, "cell_mm ", cell_mm);
   HS_CHECK(min_persistence_mm > 0 && min_persistence_fraction >= 0, "persistence ", min_persistence_mm, " ",
            min_persistence_fraction);
-  HS_CHECK(min_wrist_loop_mm > 0 && min_wrist_loop_across_mm >= 0, "wrist loop ", min_wrist_loop_mm, " ",
-           min_wrist_loop_across_mm);
+  HS_CHECK(min_wrist_loop_mm > 0, "min_wrist_loop_mm ", min_wrist_loop_mm);
 }
 
 ScanDigits FindScanDigits(const TriangleMesh& scan, const ScanDigitOptions& options) {
@@ -201,14 +200,7 @@ ScanDigits FindScanDigits(const TriangleMesh& scan, const ScanDigitOptions& opti
     double length = 0;
     for (size_t k = 0; k < loop.size(); ++k)
       length += (scan.V.row(loop[k]) - scan.V.row(loop[(k + 1) % loop.size()])).norm();
-    if (length < options.min_wrist_loop_mm || length <= best_loop) continue;
-    // A cut goes round the forearm, so it is about a third of its length across; a hole,
-    // however long its ragged or slit-like boundary, is narrow.
-    double across = 0;
-    for (const int a : loop)
-      for (const int b : loop) across = std::max(across, (scan.V.row(a) - scan.V.row(b)).squaredNorm());
-    across = std::sqrt(across);
-    if (across >= std::max(options.min_wrist_loop_across_mm, length / 4.0)) {
+    if (length >= options.min_wrist_loop_mm && length > best_loop) {
       best_loop = length;
       sources.clear();
       Eigen::Vector3d c = Eigen::Vector3d::Zero();
@@ -264,7 +256,7 @@ ScanDigits FindScanDigits(const TriangleMesh& scan, const ScanDigitOptions& opti
     if (!std::isfinite(b.web)) return finish("a digit without a web (one digit only?)");
 
   std::array<ScanDigit, 5> found;
-  std::array<std::vector<int>, 5> regions, bands;
+  std::array<std::vector<int>, 5> regions;
   for (int k = 0; k < 5; ++k) {
     const Branch& b = branches[k];
     ScanDigit& digit = found[k];
@@ -275,69 +267,43 @@ ScanDigits FindScanDigits(const TriangleMesh& scan, const ScanDigitOptions& opti
     digit.length_mm = d(b.tip) - b.web;
     std::vector<int> band, girth;
     const double band_top = b.web + std::min(5.0, 0.25 * digit.length_mm);
-    for (const int n : regions[k])
+    const double girth_hi = d(b.tip) - std::min(10.0, 0.3 * digit.length_mm);
+    const double girth_lo = d(b.tip) - std::min(20.0, 0.6 * digit.length_mm);
+    for (const int n : regions[k]) {
       if (d(n) <= band_top) band.push_back(n);
-    // The girth on rings about the tip (across the digit however it is flexed; the wrist's
-    // level sets cut a flexed digit obliquely).
-    const Eigen::VectorXd from_tip = model::EdgeDistances(g.P, g.neighbours, {b.tip});
-    const double girth_lo = std::min(10.0, 0.3 * digit.length_mm), girth_hi = std::min(20.0, 0.6 * digit.length_mm);
-    for (const int n : regions[k])
-      if (from_tip(n) >= girth_lo && from_tip(n) <= girth_hi) girth.push_back(n);
+      if (d(n) >= girth_lo && d(n) <= girth_hi) girth.push_back(n);
+    }
     digit.base = MeanOf(g.P, band.empty() ? regions[k] : band);
-    bands[k] = band.empty() ? regions[k] : band;
     const Eigen::Vector3d c = MeanOf(g.P, girth);
     double r = 0;
     for (const int n : girth) r += (g.P.row(n).transpose() - c).norm();
     digit.radius_mm = girth.empty() ? 0.0 : r / girth.size();
-    digit.folded = (digit.tip - out.wrist).norm() < (digit.base - out.wrist).norm();
   }
 
   // The thumb leaves the palm nearest the wrist; where two webs are close, the thicker one.
-  // A finger folded onto the palm joins it early (its web is where it touches): no thumb.
-  std::vector<int> by_web;
-  for (int k = 0; k < 5; ++k)
-    if (!found[k].folded) by_web.push_back(k);
-  if (by_web.size() < 2) return finish("four or more digits folded back onto the palm (a fist?)");
+  std::array<int, 5> by_web;
+  std::iota(by_web.begin(), by_web.end(), 0);
   std::sort(by_web.begin(), by_web.end(),
             [&](int a, int b) { return found[a].web_distance_mm < found[b].web_distance_mm; });
   int thumb = by_web[0];
   out.thumb_margin_mm = found[by_web[1]].web_distance_mm - found[by_web[0]].web_distance_mm;
   constexpr double kCloseWebs = 8.0;  // mm
-  if (out.thumb_margin_mm < kCloseWebs) {
-    // Two digits leave the palm together: the thicker is the thumb, unless its tip reaches
-    // farther from the wrist than every other digit's (the thumb is never the longest
-    // digit; an index is thicker than a thumb alongside it).
-    const int a = by_web[0], b = by_web[1];
-    const int thicker = found[b].radius_mm > found[a].radius_mm ? b : a;
-    bool farthest = true;
-    for (int k = 0; k < 5; ++k)
-      farthest = farthest && (k == thicker || (found[k].tip - out.wrist).norm() < (found[thicker].tip - out.wrist).norm());
-    thumb = farthest ? a + b - thicker : thicker;
-  }
+  if (out.thumb_margin_mm < kCloseWebs && found[by_web[1]].radius_mm > found[by_web[0]].radius_mm) thumb = by_web[1];
   out.thumb_thickest = true;
   for (int k = 0; k < 5; ++k) out.thumb_thickest = out.thumb_thickest && found[k].radius_mm <= found[thumb].radius_mm;
   std::vector<int> fingers;
   for (int k = 0; k < 5; ++k)
     if (k != thumb) fingers.push_back(k);
   // The finger webs lie along the knuckles: ordered along the line through them, from the
-  // end nearer the thumb's web along the surface (the thumb's web adjoins the index; in
-  // space the thumb's base can lie over the middle of the line).
+  // end nearer the thumb.
   Eigen::Vector3d mean = Eigen::Vector3d::Zero();
   for (const int k : fingers) mean += found[k].base / 4.0;
   Eigen::Matrix3d scatter = Eigen::Matrix3d::Zero();
   for (const int k : fingers) scatter += (found[k].base - mean) * (found[k].base - mean).transpose();
   Eigen::Vector3d line = Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(scatter).eigenvectors().col(2);
+  if ((found[thumb].base - mean).dot(line) < 0) line = -line;
   std::sort(fingers.begin(), fingers.end(),
             [&](int a, int b) { return (found[a].base - mean).dot(line) > (found[b].base - mean).dot(line); });
-  const Eigen::VectorXd from_thumb = model::EdgeDistances(g.P, g.neighbours, bands[thumb]);
-  // Less the band's own distance from the wrist, so that a web high up a finger (where it
-  // touches its neighbour) counts as much as a web at the knuckles.
-  auto band_distance = [&](int k) {
-    double sum = 0;
-    for (const int n : bands[k]) sum += std::isfinite(from_thumb(n)) ? from_thumb(n) - d(n) : 1e6;
-    return bands[k].empty() ? kInf : sum / bands[k].size();
-  };
-  if (band_distance(fingers[3]) < band_distance(fingers[0])) std::reverse(fingers.begin(), fingers.end());
   const std::array<int, 5> order = {thumb, fingers[0], fingers[1], fingers[2], fingers[3]};
   std::vector<int> digit_of_node(g.NumNodes(), -1);
   for (int k = 0; k < 5; ++k) {
@@ -368,8 +334,7 @@ nlohmann::json ScanDigits::ToJson() const {
                       {"base", {s.base.x(), s.base.y(), s.base.z()}},
                       {"web_distance_mm", s.web_distance_mm},
                       {"length_mm", s.length_mm},
-                      {"radius_mm", s.radius_mm},
-                      {"folded", s.folded}});
+                      {"radius_mm", s.radius_mm}});
     }
     j["digits"] = list;
   }

@@ -15,10 +15,8 @@
 //            joins a longer digit; branches that live longer than min_persistence are digits,
 //            and a digit's region is its branch just above its web
 //   thumb    the digit whose web is nearest the wrist (the thumb leaves the palm far
-//            proximal of the finger webs), checked against its girth; a digit folded back
-//            (its tip nearer the wrist than its web: a finger flexed onto the palm) is no thumb
-//   order    index, middle, ring, little along the line through their webs, from the end
-//            nearer the thumb's web along the surface
+//            proximal of the finger webs), checked against its girth
+//   order    index, middle, ring, little along the line through their webs, from the thumb's side
 // Geodesic distances are shortest paths along the graph's edges (a few percent longer than
 // true geodesics, the same on every digit).
 #include <array>
@@ -37,8 +35,7 @@ struct ScanDigitOptions {
   // and knuckles a few mm.
   double min_persistence_mm = 10.0;
   double min_persistence_fraction = 0.05;  // ... of the scan's bounding-box diagonal
-  double min_wrist_loop_mm = 60.0;     // an open boundary loop at least this long is a wrist cut ...
-  double min_wrist_loop_across_mm = 25.0;  // ... when it is this wide and a quarter of its length across (not a hole)
+  double min_wrist_loop_mm = 60.0;     // an open boundary loop at least this long is a wrist cut
   void Check() const;
 };
 
@@ -48,8 +45,7 @@ struct ScanDigit {
   Eigen::Vector3d base = Eigen::Vector3d::Zero();  // centroid of the region's proximal band (its web level)
   double web_distance_mm = 0.0;        // geodesic distance of the web from the wrist
   double length_mm = 0.0;              // geodesic, web to tip (the branch's persistence)
-  double radius_mm = 0.0;              // half-thickness 10 to 20 mm from the tip along the surface
-  bool folded = false;                 // its tip nearer the wrist than its web (flexed onto the palm)
+  double radius_mm = 0.0;              // half-thickness 10 to 20 mm proximal of the tip
 };
 
 struct ScanDigits {

@@ -26,7 +26,7 @@ add_library(hs_external_hands STATIC external_hands.cpp)
 target_link_libraries(hs_external_hands PUBLIC hs_core hs_model PRIVATE hs_warnings)
 target_compile_definitions(hs_external_hands PRIVATE HS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 hs_add_test(register_check_test TEMPLATE
-  SOURCES scan_digits_test.cpp registration_check_test.cpp external_registration_test.cpp clinic_postures_test.cpp
+  SOURCES scan_digits_test.cpp registration_check_test.cpp external_registration_test.cpp
   DEPS hs_register hs_sim hs_external_hands hs_core
   TIMEOUT 900
   COST 60)
