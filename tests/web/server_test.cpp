@@ -289,7 +289,11 @@ TEST(WebServer, ParallelWrongPasswordsAreCountedBeforeTheyAreChecked) {
   for (int i = 0; i < 16; ++i)
     guessers.emplace_back([&] {
       auto c = s.Client();
-      const auto r = c.Post("/api/login", R"({"username":"tech1","password":"wrong-password"})", "application/json");
+      // A request that got no answer at all never reached the throttle: 16 at once can overflow
+      // the listen backlog on a loaded machine (issue 23, item 4), so it is sent again.
+      auto r = c.Post("/api/login", R"({"username":"tech1","password":"wrong-password"})", "application/json");
+      for (int retry = 0; !r && retry < 5; ++retry)
+        r = c.Post("/api/login", R"({"username":"tech1","password":"wrong-password"})", "application/json");
       (!r ? other : r->status == 401 ? wrong : r->status == 429 ? refused : other)++;
     });
   for (auto& t : guessers) t.join();
